@@ -1,0 +1,16 @@
+# sac_module(<name> FILES <module interface units...> [DEPS <targets...>])
+# One library target sac_<name> (exported as sac::<name>) per dependency layer, its module
+# interface units in a CXX_MODULES file set rooted at the source directory.
+function(sac_module name)
+  cmake_parse_arguments(ARG "" "BASE" "FILES;DEPS" ${ARGN})
+  if(NOT ARG_BASE)
+    set(ARG_BASE ${PROJECT_SOURCE_DIR})
+  endif()
+  set(target sac_${name})
+  add_library(${target})
+  add_library(sac::${name} ALIAS ${target})
+  set_target_properties(${target} PROPERTIES EXPORT_NAME ${name})
+  target_sources(${target} PUBLIC FILE_SET CXX_MODULES BASE_DIRS ${ARG_BASE} FILES ${ARG_FILES})
+  target_link_libraries(${target} PUBLIC sac_options ${ARG_DEPS} PRIVATE $<BUILD_INTERFACE:sac_warnings>)
+  set_property(GLOBAL APPEND PROPERTY SAC_MODULE_TARGETS ${target})
+endfunction()

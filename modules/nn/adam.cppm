@@ -1,0 +1,114 @@
+// Adam (Kingma and Ba 2015) with PyTorch's arithmetic (torch.optim.Adam, no weight decay, no
+// amsgrad): bias-corrected step size, eps added to sqrt(v_hat).
+module;
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <initializer_list>
+#include <span>
+#include <string>
+
+export module sac.nn:adam;
+
+import sac.core;
+
+export namespace sac::nn {
+
+/// Adam's hyperparameters; defaults are PyTorch's, except lr, which is the tutorial's 3e-4.
+struct AdamOptions {
+  double lr = 3e-4;      ///< learning rate (the tutorial's table)
+  double beta1 = 0.9;    ///< decay of the first moment (PyTorch's default)
+  double beta2 = 0.999;  ///< decay of the second moment (PyTorch's default)
+  double eps = 1e-8;     ///< added to sqrt(v_hat) (PyTorch's default)
+
+  /// An error naming the first field outside its range: lr > 0, beta in [0, 1), eps >= 0.
+  [[nodiscard]] Expected<void> validate(const std::string& prefix = "adam") const {
+    if (!(lr > 0.0) || !std::isfinite(lr)) return fail(ErrorCode::invalid_options, prefix + ".lr must be > 0 and finite");
+    if (!(beta1 >= 0.0 && beta1 < 1.0)) return fail(ErrorCode::invalid_options, prefix + ".beta1 must be in [0, 1)");
+    if (!(beta2 >= 0.0 && beta2 < 1.0)) return fail(ErrorCode::invalid_options, prefix + ".beta2 must be in [0, 1)");
+    if (!(eps >= 0.0) || !std::isfinite(eps)) return fail(ErrorCode::invalid_options, prefix + ".eps must be >= 0 and finite");
+    return ok();
+  }
+};
+
+/// One parameter array and its gradient, for an Adam step over several arrays.
+template <class Scalar>
+struct ParameterGroup {
+  std::span<Scalar> parameters;       ///< updated in place
+  std::span<const Scalar> gradients;  ///< same size as parameters
+};
+
+/// Adam over a fixed set of parameters: `size` scalars, given to step() in the same order each time.
+template <class Scalar = float>
+class Adam {
+ public:
+  /// Moments for `size` parameters, zeroed; precondition: options.validate() succeeds.
+  Adam(std::size_t size, AdamOptions options) : options_(options), m_(size), v_(size) {
+    expects(options.validate().has_value(), "Adam: invalid options (validate them first)");
+  }
+
+  /// One step over a single parameter array.
+  void step(std::span<Scalar> parameters, std::span<const Scalar> gradients) {
+    step({ParameterGroup<Scalar>{parameters, gradients}});
+  }
+  /// One step over several arrays, whose sizes add up to size().
+  void step(std::initializer_list<ParameterGroup<Scalar>> groups) {
+    ++t_;
+    // PyTorch: step_size = lr / (1 - beta1^t); denom = sqrt(v) / sqrt(1 - beta2^t) + eps
+    const double bias_correction1 = 1.0 - std::pow(options_.beta1, static_cast<double>(t_));
+    const double bias_correction2 = 1.0 - std::pow(options_.beta2, static_cast<double>(t_));
+    const auto neg_step = static_cast<Scalar>(-(options_.lr / bias_correction1));
+    const auto bc2_sqrt = static_cast<Scalar>(std::sqrt(bias_correction2));
+    const auto b1 = static_cast<Scalar>(options_.beta1);
+    const auto b2 = static_cast<Scalar>(options_.beta2);
+    const auto one_minus_b1 = static_cast<Scalar>(1.0 - options_.beta1);
+    const auto one_minus_b2 = static_cast<Scalar>(1.0 - options_.beta2);
+    const auto eps = static_cast<Scalar>(options_.eps);
+    std::size_t offset = 0;
+    for (const ParameterGroup<Scalar>& group : groups) {
+      expects(group.parameters.size() == group.gradients.size(), "Adam::step: parameters and gradients differ in size");
+      expects(offset + group.parameters.size() <= m_.size(), "Adam::step: more parameters than the optimiser holds");
+      Scalar* __restrict p = group.parameters.data();
+      const Scalar* __restrict g = group.gradients.data();
+      Scalar* __restrict m = m_.data() + offset;
+      Scalar* __restrict v = v_.data() + offset;
+      const std::size_t n = group.parameters.size();
+      for (std::size_t i = 0; i < n; ++i) {
+        m[i] = m[i] * b1 + g[i] * one_minus_b1;         // m = beta1 m + (1 - beta1) g
+        v[i] = v[i] * b2 + g[i] * g[i] * one_minus_b2;  // v = beta2 v + (1 - beta2) g^2
+        const Scalar denom = std::sqrt(v[i]) / bc2_sqrt + eps;
+        p[i] = p[i] + neg_step * m[i] / denom;  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
+      }
+      offset += n;
+    }
+    expects(offset == m_.size(), "Adam::step: the groups must cover exactly the optimiser's parameters");
+  }
+
+  /// Number of parameters.
+  [[nodiscard]] std::size_t size() const noexcept { return m_.size(); }
+  /// Steps taken so far (PyTorch's `state['step']`).
+  [[nodiscard]] std::int64_t steps() const noexcept { return t_; }
+  /// The hyperparameters.
+  [[nodiscard]] const AdamOptions& options() const noexcept { return options_; }
+  /// First moments.
+  [[nodiscard]] std::span<Scalar> first_moments() noexcept { return m_.span(); }
+  /// First moments.
+  [[nodiscard]] std::span<const Scalar> first_moments() const noexcept { return m_.span(); }
+  /// Second moments.
+  [[nodiscard]] std::span<Scalar> second_moments() noexcept { return v_.span(); }
+  /// Second moments.
+  [[nodiscard]] std::span<const Scalar> second_moments() const noexcept { return v_.span(); }
+  /// Sets the step count (restoring a checkpoint); precondition t >= 0.
+  void set_steps(std::int64_t t) {
+    expects(t >= 0, "Adam::set_steps: the step count cannot be negative");
+    t_ = t;
+  }
+
+ private:
+  AdamOptions options_;
+  AlignedBuffer<Scalar> m_;
+  AlignedBuffer<Scalar> v_;
+  std::int64_t t_ = 0;
+};
+
+}  // namespace sac::nn

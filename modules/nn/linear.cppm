@@ -1,0 +1,144 @@
+// A fully connected layer y = W x + b with compile-time sizes. Weights (Out x In, PyTorch's
+// [out, in] layout) and bias sit in one flat parameter array [W | b]; the gradients in a second
+// array of the same layout. The kernels in LinearKernel serve both the standalone Linear and the
+// layers inside an Mlp, whose parameters are one contiguous array for all layers.
+module;
+#include <Eigen/Core>
+#include <cmath>
+#include <cstddef>
+#include <span>
+
+export module sac.nn:linear;
+
+import sac.core;
+import :eigen;
+
+export namespace sac::nn {
+
+/// The maths of one Out x In layer over flat parameter storage [W | b] (no storage of its own).
+template <int In, int Out, class Scalar>
+struct LinearKernel {
+  static_assert(In > 0 && Out > 0, "SAC_LAYER_SIZES_MUST_BE_POSITIVE: Linear<In, Out> needs In > 0 and Out > 0");
+
+  static constexpr int in = In;                               ///< input features
+  static constexpr int out = Out;                             ///< output features
+  static constexpr std::size_t weight_count = std::size_t{Out} * In;  ///< entries of W
+  static constexpr std::size_t parameter_count = weight_count + Out;  ///< entries of W and b
+
+  /// W viewed in a parameter (or gradient) array.
+  static WeightMap<In, Out, Scalar> weight(Scalar* p) { return WeightMap<In, Out, Scalar>(p); }
+  /// W viewed in a read-only parameter array.
+  static ConstWeightMap<In, Out, Scalar> weight(const Scalar* p) { return ConstWeightMap<In, Out, Scalar>(p); }
+  /// b viewed in a parameter (or gradient) array.
+  static BiasMap<Out, Scalar> bias(Scalar* p) { return BiasMap<Out, Scalar>(p + weight_count); }
+  /// b viewed in a read-only parameter array.
+  static ConstBiasMap<Out, Scalar> bias(const Scalar* p) { return ConstBiasMap<Out, Scalar>(p + weight_count); }
+
+  /// PyTorch's default nn.Linear initialisation: W and b ~ U(-1/sqrt(In), 1/sqrt(In)), W row by row then b.
+  static void initialize(Scalar* p, Rng& rng) {
+    const double bound = 1.0 / std::sqrt(static_cast<double>(In));
+    for (std::size_t i = 0; i < parameter_count; ++i) {
+      p[i] = static_cast<Scalar>(rng.uniform(-bound, bound));
+    }
+  }
+
+  /// y = W x + b for every column.
+  static void forward(const Scalar* p, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
+    y.colwise() = bias(p);
+    y.noalias() += weight(p) * x;
+  }
+  /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array).
+  static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy) {
+    weight(g).noalias() = dy * x.transpose();
+    bias(g).noalias() = dy.rowwise().sum();
+  }
+  /// dx = W^T dy.
+  static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {
+    dx.noalias() = weight(p).transpose() * dy;
+  }
+};
+
+/// Checks at compile time that a batch expression has `Rows` rows, naming the mistake.
+template <int Rows, class Derived>
+consteval void require_rows() {
+  static_assert(Derived::RowsAtCompileTime == Rows,
+                "SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT: the batch must have the layer's input size as its "
+                "compile-time row count (features are rows, samples are columns)");
+}
+
+/// A standalone fully connected layer with its own parameters, gradients and no workspace: the
+/// caller passes the input, output and gradient batches.
+template <int In, int Out, class Scalar = float>
+class Linear {
+ public:
+  using Kernel = LinearKernel<In, Out, Scalar>;  ///< the maths
+  static constexpr int in = In;                  ///< input features
+  static constexpr int out = Out;                ///< output features
+  static constexpr std::size_t parameter_count = Kernel::parameter_count;  ///< entries of W and b
+
+  /// A layer initialised as PyTorch does, from `rng`.
+  explicit Linear(Rng& rng) : params_(parameter_count), grads_(parameter_count) {
+    Kernel::initialize(params_.data(), rng);
+  }
+
+  /// W (Out x In).
+  [[nodiscard]] WeightMap<In, Out, Scalar> weight() { return Kernel::weight(params_.data()); }
+  /// W (Out x In).
+  [[nodiscard]] ConstWeightMap<In, Out, Scalar> weight() const { return Kernel::weight(params_.data()); }
+  /// b (Out).
+  [[nodiscard]] BiasMap<Out, Scalar> bias() { return Kernel::bias(params_.data()); }
+  /// b (Out).
+  [[nodiscard]] ConstBiasMap<Out, Scalar> bias() const { return Kernel::bias(params_.data()); }
+  /// dL/dW from the last backward.
+  [[nodiscard]] ConstWeightMap<In, Out, Scalar> weight_grad() const { return Kernel::weight(grads_.data()); }
+  /// dL/db from the last backward.
+  [[nodiscard]] ConstBiasMap<Out, Scalar> bias_grad() const { return Kernel::bias(grads_.data()); }
+  /// All parameters, flat: W row by row, then b.
+  [[nodiscard]] std::span<Scalar> parameters() { return params_.span(); }
+  /// All parameters, flat: W row by row, then b.
+  [[nodiscard]] std::span<const Scalar> parameters() const { return params_.span(); }
+  /// All gradients, in the layout of parameters().
+  [[nodiscard]] std::span<const Scalar> gradients() const { return grads_.span(); }
+
+  /// y = W x + b; x is In x B, y is Out x B (any B).
+  template <class X, class Y>
+  void forward(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<Y>& y) const {
+    require_rows<In, X>();
+    static_assert(Y::RowsAtCompileTime == Out,
+                  "SAC_OUTPUT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: the output batch must have Out rows");
+    auto& out = const_cast<Eigen::MatrixBase<Y>&>(y);  // Eigen's idiom for output parameters
+    expects(out.cols() == x.cols(), "Linear::forward: input and output batches differ in size");
+    out.colwise() = bias();
+    out.noalias() += weight() * x;
+  }
+  /// Given x and dL/dy, stores dL/dW and dL/db and writes dL/dx = W^T dy.
+  template <class X, class DY, class DX>
+  void backward(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<DY>& dy, const Eigen::MatrixBase<DX>& dx) {
+    backward_parameters(x, dy);
+    backward_input(dy, dx);
+  }
+  /// Given x and dL/dy, stores dL/dW and dL/db only.
+  template <class X, class DY>
+  void backward_parameters(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<DY>& dy) {
+    require_rows<In, X>();
+    static_assert(DY::RowsAtCompileTime == Out, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: dy must have Out rows");
+    expects(x.cols() == dy.cols(), "Linear::backward: x and dy differ in batch size");
+    Kernel::weight(grads_.data()).noalias() = dy * x.transpose();
+    Kernel::bias(grads_.data()).noalias() = dy.rowwise().sum();
+  }
+  /// Writes dL/dx = W^T dy only: the parameters' gradients are left untouched.
+  template <class DY, class DX>
+  void backward_input(const Eigen::MatrixBase<DY>& dy, const Eigen::MatrixBase<DX>& dx) const {
+    static_assert(DY::RowsAtCompileTime == Out, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: dy must have Out rows");
+    static_assert(DX::RowsAtCompileTime == In, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_INPUT: dx must have In rows");
+    auto& out = const_cast<Eigen::MatrixBase<DX>&>(dx);
+    expects(out.cols() == dy.cols(), "Linear::backward_input: dy and dx differ in batch size");
+    out.noalias() = weight().transpose() * dy;
+  }
+
+ private:
+  AlignedBuffer<Scalar> params_;
+  AlignedBuffer<Scalar> grads_;
+};
+
+}  // namespace sac::nn

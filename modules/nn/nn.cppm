@@ -1,0 +1,11 @@
+// sac.nn: compile-time dimensioned networks on Eigen: Linear layers, activations, Sequential/Mlp
+// with preallocated workspaces, Adam, and flat-parameter operations.
+export module sac.nn;
+
+export import sac.core;
+export import :eigen;
+export import :linear;
+export import :activation;
+export import :sequential;
+export import :adam;
+export import :parameters;

@@ -1,0 +1,236 @@
+// Networks composed at compile time. Sequential<Scalar, Activation, Dense<I0, O0>, Dense<I1, O1>...>
+// checks that the sizes chain, keeps every layer's parameters in ONE contiguous array (so Adam,
+// Polyak averaging, checkpoints and hashing see a flat span) and preallocates every workspace for
+// a maximum batch, so forward and backward never allocate. Mlp<In, Out, Hidden<H...>> is the usual
+// spelling: In -> H... -> Out with the activation after every hidden layer and a linear output.
+module;
+#include <Eigen/Core>
+#include <array>
+#include <cstddef>
+#include <span>
+#include <utility>
+
+export module sac.nn:sequential;
+
+import sac.core;
+import :eigen;
+import :linear;
+import :activation;
+
+export namespace sac::nn {
+
+/// The shape of one fully connected layer in a Sequential: In inputs, Out outputs.
+template <int In, int Out>
+struct Dense {
+  static constexpr int in = In;    ///< input features
+  static constexpr int out = Out;  ///< output features
+};
+
+/// Hidden layer widths of an Mlp, e.g. Hidden<256, 256> (the tutorial's default).
+template <int... H>
+struct Hidden {
+  static constexpr std::size_t count = sizeof...(H);  ///< number of hidden layers
+};
+
+/// A stack of fully connected layers with `Activation` after all but the last.
+template <class Scalar, class Activation, class... Layers>
+class Sequential {
+  static_assert(sizeof...(Layers) >= 1, "SAC_SEQUENTIAL_NEEDS_A_LAYER: a Sequential needs at least one Dense layer");
+  static constexpr std::size_t L = sizeof...(Layers);
+  static constexpr std::array<int, L> ins{Layers::in...};
+  static constexpr std::array<int, L> outs{Layers::out...};
+  static constexpr bool chains = [] {
+    for (std::size_t l = 1; l < L; ++l) {
+      if (ins[l] != outs[l - 1]) return false;
+    }
+    return true;
+  }();
+  static_assert(chains,
+                "SAC_LAYERS_DO_NOT_CHAIN: each Dense layer's input size must equal the previous layer's output size");
+
+ public:
+  static constexpr int in = ins[0];               ///< input features
+  static constexpr int out = outs[L - 1];         ///< output features
+  static constexpr std::size_t layer_count = L;   ///< number of Dense layers
+  /// The kernel (sizes and maths) of layer l.
+  template <std::size_t l>
+  using Kernel = LinearKernel<ins[l], outs[l], Scalar>;
+  /// Where layer l's [W | b] starts in parameters(); offsets[L] is the total count.
+  static constexpr std::array<std::size_t, L + 1> offsets = [] {
+    std::array<std::size_t, L + 1> o{};
+    for (std::size_t l = 0; l < L; ++l) o[l + 1] = o[l] + std::size_t(ins[l]) * outs[l] + outs[l];
+    return o;
+  }();
+  static constexpr std::size_t parameter_count = offsets[L];  ///< all weights and biases
+  /// Multiply-adds of one sample through the layers (the FLOP count of a forward is twice this).
+  static constexpr std::size_t macs_per_sample = [] {
+    std::size_t m = 0;
+    for (std::size_t l = 0; l < L; ++l) m += std::size_t(ins[l]) * outs[l];
+    return m;
+  }();
+
+  /// A network initialised layer by layer as PyTorch's nn.Linear, with workspaces for batches of
+  /// up to `max_batch` samples.
+  Sequential(Rng& rng, Index max_batch)
+      : params_(parameter_count),
+        grads_(parameter_count),
+        input_(std::size_t(in) * std::size_t(max_batch)),
+        grad_a_(std::size_t(widest) * std::size_t(max_batch)),
+        grad_b_(std::size_t(widest) * std::size_t(max_batch)),
+        grad_x_(std::size_t(in) * std::size_t(max_batch)),
+        max_batch_(max_batch) {
+    expects(max_batch >= 1, "Sequential: max_batch must be at least 1");
+    for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(std::size_t(outs[l]) * std::size_t(max_batch));
+    init_layers(rng, std::make_index_sequence<L>{});
+  }
+
+  /// The largest batch the workspaces hold.
+  [[nodiscard]] Index max_batch() const noexcept { return max_batch_; }
+  /// All parameters, flat: layer 0's W (row by row) and b, then layer 1's, ...
+  [[nodiscard]] std::span<Scalar> parameters() noexcept { return params_.span(); }
+  /// All parameters, flat.
+  [[nodiscard]] std::span<const Scalar> parameters() const noexcept { return params_.span(); }
+  /// All gradients from the last backward, in the layout of parameters().
+  [[nodiscard]] std::span<const Scalar> gradients() const noexcept { return grads_.span(); }
+  /// Layer l's weight matrix.
+  template <std::size_t l>
+  [[nodiscard]] auto weight() { return Kernel<l>::weight(params_.data() + offsets[l]); }
+  /// Layer l's bias.
+  template <std::size_t l>
+  [[nodiscard]] auto bias() { return Kernel<l>::bias(params_.data() + offsets[l]); }
+
+  /// Runs the batch x (in x B, B <= max_batch) through the network and returns the output
+  /// (out x B), a view into a workspace valid until the next forward.
+  template <class X>
+  ConstBatchMap<out, Scalar> forward(const Eigen::MatrixBase<X>& x) {
+    require_rows<in, X>();
+    const Index batch = x.cols();
+    expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
+    batch_map<in>(input_.data(), batch) = x;
+    batch_ = batch;
+    forward_layers(std::make_index_sequence<L>{});
+    return output();
+  }
+  /// The output of the last forward.
+  [[nodiscard]] ConstBatchMap<out, Scalar> output() const { return batch_map<out>(acts_[L - 1].data(), batch_); }
+
+  /// Given dL/dy for the last forward's batch, stores dL/dparameters in gradients().
+  template <class DY>
+  void backward(const Eigen::MatrixBase<DY>& dy) {
+    backward_impl<true, false>(dy);
+  }
+  /// Given dL/dy, stores dL/dparameters and returns dL/dx (a workspace view).
+  template <class DY>
+  ConstBatchMap<in, Scalar> backward_with_input(const Eigen::MatrixBase<DY>& dy) {
+    backward_impl<true, true>(dy);
+    return batch_map<in>(std::as_const(grad_x_).data(), batch_);
+  }
+  /// Given dL/dy, returns dL/dx only: gradients() is left untouched and no weight gradient is
+  /// computed (the actor's gradient through the critic).
+  template <class DY>
+  ConstBatchMap<in, Scalar> backward_input(const Eigen::MatrixBase<DY>& dy) {
+    backward_impl<false, true>(dy);
+    return batch_map<in>(std::as_const(grad_x_).data(), batch_);
+  }
+
+ private:
+  static constexpr int widest = [] {
+    int w = 0;
+    for (int o : outs) w = o > w ? o : w;
+    return w;
+  }();
+
+  template <std::size_t... I>
+  void init_layers(Rng& rng, std::index_sequence<I...>) {
+    (Kernel<I>::initialize(params_.data() + offsets[I], rng), ...);
+  }
+  template <std::size_t l>
+  [[nodiscard]] const Scalar* layer_input() const {
+    if constexpr (l == 0) {
+      return input_.data();
+    } else {
+      return acts_[l - 1].data();
+    }
+  }
+  template <std::size_t... I>
+  void forward_layers(std::index_sequence<I...>) {
+    (forward_layer<I>(), ...);
+  }
+  template <std::size_t l>
+  void forward_layer() {
+    BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data(), batch_);
+    Kernel<l>::forward(params_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), y);
+    if constexpr (l + 1 < L) Activation::forward(y);
+  }
+
+  // Layer l reads dL/d(its output) from one ping-pong buffer and writes dL/d(its input) into the other.
+  template <std::size_t l>
+  Scalar* grad_buffer() {
+    return (L - 1 - l) % 2 == 0 ? grad_a_.data() : grad_b_.data();
+  }
+  template <bool Params, bool Input, class DY>
+  void backward_impl(const Eigen::MatrixBase<DY>& dy) {
+    static_assert(DY::RowsAtCompileTime == out,
+                  "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
+    expects(dy.cols() == batch_, "Sequential::backward: dy must match the batch of the last forward");
+    batch_map<out>(grad_buffer<L - 1>(), batch_) = dy;
+    backward_layers<Params, Input>(std::make_index_sequence<L>{});
+  }
+  template <bool Params, bool Input, std::size_t... I>
+  void backward_layers(std::index_sequence<I...>) {
+    (backward_layer<L - 1 - I, Params, Input>(), ...);
+  }
+  template <std::size_t l, bool Params, bool Input>
+  void backward_layer() {
+    ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), batch_);
+    if constexpr (Params) {
+      Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
+    }
+    if constexpr (l > 0) {
+      BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), batch_);
+      Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
+      Activation::backward(g_in, batch_map<ins[l]>(layer_input<l>(), batch_));
+    } else if constexpr (Input) {
+      Kernel<0>::backward_input(params_.data(), g, batch_map<in>(grad_x_.data(), batch_));
+    }
+  }
+  template <std::size_t l>
+  const Scalar* grad_buffer_c() const {
+    return (L - 1 - l) % 2 == 0 ? grad_a_.data() : grad_b_.data();
+  }
+
+  AlignedBuffer<Scalar> params_;
+  AlignedBuffer<Scalar> grads_;
+  AlignedBuffer<Scalar> input_;
+  std::array<AlignedBuffer<Scalar>, L> acts_;
+  AlignedBuffer<Scalar> grad_a_;
+  AlignedBuffer<Scalar> grad_b_;
+  AlignedBuffer<Scalar> grad_x_;
+  Index max_batch_;
+  Index batch_ = 0;
+};
+
+namespace detail {
+template <class Scalar, class Activation, auto dims, class Indices>
+struct SequentialFromDims;
+template <class Scalar, class Activation, auto dims, std::size_t... I>
+struct SequentialFromDims<Scalar, Activation, dims, std::index_sequence<I...>> {
+  using type = Sequential<Scalar, Activation, Dense<dims[I], dims[I + 1]>...>;
+};
+template <int In, int Out, class H, class Scalar, class Activation>
+struct MlpFor {
+  static_assert(sizeof(H) == 0, "SAC_MLP_HIDDEN_MUST_BE_A_HIDDEN_LIST: write Mlp<In, Out, Hidden<256, 256>>");
+};
+template <int In, int Out, int... H, class Scalar, class Activation>
+struct MlpFor<In, Out, Hidden<H...>, Scalar, Activation> {
+  static constexpr std::array<int, sizeof...(H) + 2> dims{In, H..., Out};
+  using type = typename SequentialFromDims<Scalar, Activation, dims, std::make_index_sequence<sizeof...(H) + 1>>::type;
+};
+}  // namespace detail
+
+/// A multilayer perceptron In -> H... -> Out with `Activation` (ReLU by default) after each hidden
+/// layer and a linear output, as the tutorial's nn.Sequential networks.
+template <int In, int Out, class H = Hidden<256, 256>, class Scalar = float, class Activation = Relu>
+using Mlp = typename detail::MlpFor<In, Out, H, Scalar, Activation>::type;
+
+}  // namespace sac::nn

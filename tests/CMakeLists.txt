@@ -1,0 +1,50 @@
+# Test executables (one per layer, doctest's main shared), compile-fail checks and the install
+# consumer check. Labels: unit, allocation, compile_fail, consumer (and later determinism, learning).
+add_library(sac_doctest_main OBJECT doctest_main.cpp)
+target_link_libraries(sac_doctest_main PUBLIC doctest::doctest)
+
+find_package(doctest REQUIRED)
+
+# sac_test(<name> LABELS <labels...> SOURCES <files...> LIBS <targets...>)
+function(sac_test name)
+  cmake_parse_arguments(ARG "" "" "LABELS;SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES} $<TARGET_OBJECTS:sac_doctest_main>)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} doctest::doctest sac_warnings)
+  add_test(NAME ${name} COMMAND ${name} --no-intro --no-version)
+  set_tests_properties(${name} PROPERTIES LABELS "${ARG_LABELS}")
+endfunction()
+
+sac_test(core_tests LABELS unit
+  SOURCES core/expected_test.cpp core/contract_test.cpp core/rng_test.cpp core/aligned_buffer_test.cpp
+  LIBS sac::core)
+sac_test(nn_tests LABELS unit
+  SOURCES nn/linear_test.cpp nn/activation_test.cpp nn/sequential_test.cpp nn/adam_test.cpp nn/parameters_test.cpp
+  LIBS sac::nn)
+sac_test(nn_allocation_tests LABELS allocation
+  SOURCES nn/allocation_test.cpp support/allocation_counter.cpp
+  LIBS sac::nn)
+
+# Compile-fail checks: each file is a target left out of `all`; the test builds it and passes only
+# when the build fails with the named static_assert (a regression that lets it compile is caught).
+# sac_compile_fail(<name> <source> <regex> <libs...>)
+function(sac_compile_fail name source regex)
+  add_executable(${name} EXCLUDE_FROM_ALL ${source})
+  target_link_libraries(${name} PRIVATE ${ARGN})
+  add_test(NAME ${name}
+    COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target ${name})
+  set_tests_properties(${name} PROPERTIES LABELS compile_fail PASS_REGULAR_EXPRESSION "${regex}"
+    RESOURCE_LOCK build_tree)
+endfunction()
+sac_compile_fail(cf_linear_wrong_rows compile_fail/linear_wrong_rows.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
+sac_compile_fail(cf_layers_do_not_chain compile_fail/layers_do_not_chain.cpp SAC_LAYERS_DO_NOT_CHAIN sac::nn)
+sac_compile_fail(cf_mlp_wrong_input compile_fail/mlp_wrong_input.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
+
+# The installed package works from a separate project: install, configure tests/consumer against
+# the install tree, build it and run it.
+add_test(NAME consumer
+  COMMAND ${CMAKE_COMMAND}
+    -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+    -DWORK_DIR=${CMAKE_BINARY_DIR}/consumer-check -DCXX=${CMAKE_CXX_COMPILER}
+    -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/check.cmake)
+set_tests_properties(consumer PROPERTIES LABELS consumer RESOURCE_LOCK build_tree)

@@ -1,0 +1,38 @@
+#include <doctest/doctest.h>
+
+#include <cstdint>
+
+#include "../support/contract_throw.hpp"
+
+import sac.core;
+
+TEST_CASE("AlignedBuffer is zeroed, 64-byte aligned and deep-copied") {
+  sac::AlignedBuffer<float> a(37);
+  REQUIRE(a.size() == 37);
+  CHECK(reinterpret_cast<std::uintptr_t>(a.data()) % sac::buffer_alignment == 0);
+  for (float x : a.span()) CHECK(x == 0.0f);
+  a[3] = 2.5f;
+  sac::AlignedBuffer<float> b = a;
+  CHECK(b.data() != a.data());
+  CHECK(b[3] == 2.5f);
+  b[3] = -1.0f;
+  CHECK(a[3] == 2.5f);  // a copy is a deep copy
+  sac::AlignedBuffer<float> c = std::move(b);
+  CHECK(c[3] == -1.0f);
+  CHECK(b.size() == 0);  // NOLINT: moved-from is empty by contract
+}
+
+TEST_CASE("copy-assignment between equal sizes reuses the storage") {
+  sac::AlignedBuffer<double> a(8), b(8);
+  a[0] = 1.0;
+  const double* before = b.data();
+  b = a;
+  CHECK(b.data() == before);
+  CHECK(b[0] == 1.0);
+}
+
+TEST_CASE("out-of-range access is a contract violation") {
+  sac::test::ThrowOnContract guard;
+  sac::AlignedBuffer<int> a(4);
+  CHECK_THROWS_AS((void)a[4], sac::test::ContractBroken);
+}

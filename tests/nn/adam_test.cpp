@@ -1,0 +1,59 @@
+#include <doctest/doctest.h>
+
+#include <vector>
+
+#include "../support/contract_throw.hpp"
+
+import sac.nn;
+
+// One parameter p = 1, lr = 0.1, betas (0.9, 0.999), eps 1e-8, gradients 0.5, -0.25, 1.0.
+// Step 1: m = 0.1 * 0.5 = 0.05; v = 0.001 * 0.25 = 2.5e-4; bias corrections 1 - 0.9 = 0.1 and
+//   1 - 0.999 = 0.001; denom = sqrt(2.5e-4) / sqrt(0.001) + 1e-8 = 0.5 + 1e-8;
+//   p = 1 - (0.1 / 0.1) * 0.05 / 0.50000001 = 0.900000002.
+// Step 2: m = 0.9 * 0.05 + 0.1 * (-0.25) = 0.02; v = 0.999 * 2.5e-4 + 0.001 * 0.0625 = 3.1225e-4;
+//   corrections 0.19 and 0.001999; denom = sqrt(3.1225e-4 / 0.001999) + 1e-8 = 0.395225390701667;
+//   p = 0.900000002 - (0.1 / 0.19) * 0.02 / 0.395225390701667 = 0.8733662987078463.
+// Step 3: m = 0.9 * 0.02 + 0.1 * 1.0 = 0.118; v = 0.999 * 3.1225e-4 + 0.001 = 1.31193775e-3;
+//   corrections 0.271 and 0.002997001; denom = 0.6616269347878361;
+//   p = 0.8733662987078463 - (0.1 / 0.271) * 0.118 / 0.6616269347878361 = 0.8075551396770898.
+TEST_CASE("Adam matches PyTorch's update, computed by hand") {
+  std::vector<double> p{1.0};
+  std::vector<double> g{0.5};
+  sac::nn::Adam<double> adam(1, {.lr = 0.1, .beta1 = 0.9, .beta2 = 0.999, .eps = 1e-8});
+  adam.step(p, g);
+  CHECK(adam.steps() == 1);
+  CHECK(adam.first_moments()[0] == doctest::Approx(0.05).epsilon(1e-14));
+  CHECK(adam.second_moments()[0] == doctest::Approx(2.5e-4).epsilon(1e-14));
+  CHECK(p[0] == doctest::Approx(0.900000002).epsilon(1e-14));
+  g[0] = -0.25;
+  adam.step(p, g);
+  CHECK(p[0] == doctest::Approx(0.8733662987078463).epsilon(1e-14));
+  g[0] = 1.0;
+  adam.step(p, g);
+  CHECK(p[0] == doctest::Approx(0.8075551396770898).epsilon(1e-14));
+}
+
+TEST_CASE("Adam over several groups equals Adam over their concatenation") {
+  std::vector<float> a{0.1f, -0.2f}, b{0.3f}, whole{0.1f, -0.2f, 0.3f};
+  std::vector<float> ga{1.0f, 2.0f}, gb{-3.0f}, gwhole{1.0f, 2.0f, -3.0f};
+  sac::nn::Adam<float> split(3, {}), joined(3, {});
+  for (int i = 0; i < 5; ++i) {
+    split.step({{a, ga}, {b, gb}});
+    joined.step(whole, gwhole);
+  }
+  CHECK(sac::nn::bitwise_equal(std::vector<float>{a[0], a[1], b[0]}, whole));
+}
+
+TEST_CASE("Adam options are validated, and a wrong group size is a contract violation") {
+  CHECK(sac::nn::AdamOptions{}.validate().has_value());
+  const auto bad_lr = sac::nn::AdamOptions{.lr = 0.0}.validate();
+  REQUIRE_FALSE(bad_lr.has_value());
+  CHECK(bad_lr.error().detail.find("lr") != std::string::npos);
+  CHECK_FALSE(sac::nn::AdamOptions{.beta1 = 1.0}.validate().has_value());
+  CHECK_FALSE(sac::nn::AdamOptions{.beta2 = -0.1}.validate().has_value());
+  CHECK_FALSE(sac::nn::AdamOptions{.eps = -1.0}.validate().has_value());
+  sac::test::ThrowOnContract guard;
+  sac::nn::Adam<float> adam(2, {});
+  std::vector<float> p{0, 0, 0}, g{0, 0, 0};
+  CHECK_THROWS_AS(adam.step(p, g), sac::test::ContractBroken);
+}

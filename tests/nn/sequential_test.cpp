@@ -1,0 +1,102 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <vector>
+
+#include "../support/contract_throw.hpp"
+#include "../support/gradcheck.hpp"
+
+import sac.nn;
+
+namespace {
+using sac::nn::Batch;
+using sac::nn::Hidden;
+
+template <int In, int Out, class H, class Act = sac::nn::Relu>
+void check_mlp_gradients(int batch, std::uint64_t seed) {
+  sac::Rng rng(seed);
+  sac::nn::Mlp<In, Out, H, double, Act> net(rng, batch);
+  Batch<In, double> x(In, batch);
+  Batch<Out, double> c(Out, batch);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_double();
+  for (Eigen::Index i = 0; i < c.size(); ++i) c.data()[i] = rng.normal_double();
+  (void)net.forward(x);
+  const auto dx_view = net.backward_with_input(c);
+  const std::vector<double> analytic_dx(dx_view.data(), dx_view.data() + dx_view.size());
+  const std::vector<double> analytic(net.gradients().begin(), net.gradients().end());
+  auto loss = [&] { return (c.array() * net.forward(x).array()).sum(); };
+
+  const auto params = sac::test::check_gradient(net.parameters(), analytic, loss);
+  CHECK(params.checked == net.parameter_count);
+  CHECK(params.max_rel_error < 1e-6);
+  CHECK(params.max_abs_numeric > 0.0);
+  const auto input = sac::test::check_gradient(std::span<double>(x.data(), std::size_t(x.size())), analytic_dx, loss);
+  CHECK(input.max_rel_error < 1e-6);
+}
+}  // namespace
+
+TEST_CASE("Mlp sizes, parameter count and layout are the compile-time ones") {
+  using Net = sac::nn::Mlp<3, 1, Hidden<256, 256>>;
+  static_assert(Net::in == 3 && Net::out == 1 && Net::layer_count == 3);
+  static_assert(Net::parameter_count == (3 * 256 + 256) + (256 * 256 + 256) + (256 + 1));
+  static_assert(Net::offsets[1] == 3 * 256 + 256);
+  static_assert(Net::macs_per_sample == 3 * 256 + 256 * 256 + 256);
+  using Single = sac::nn::Mlp<4, 2, Hidden<>>;
+  static_assert(Single::layer_count == 1 && Single::parameter_count == 10);
+}
+
+TEST_CASE("Mlp gradients (parameters and input) match central differences") {
+  check_mlp_gradients<3, 1, Hidden<7, 17>>(5, 21);
+  check_mlp_gradients<1, 3, Hidden<17>>(1, 22);
+  check_mlp_gradients<7, 2, Hidden<3, 3, 3>>(17, 23);
+  check_mlp_gradients<17, 7, Hidden<>>(3, 24);
+  check_mlp_gradients<3, 2, Hidden<7, 7>, sac::nn::Tanh>(4, 25);
+}
+
+TEST_CASE("backward_input gives dL/dx and leaves the weight gradients alone") {
+  sac::Rng rng(3);
+  sac::nn::Mlp<4, 1, Hidden<8, 8>, double> net(rng, 6);
+  Batch<4, double> x = Batch<4, double>::Random(4, 6);
+  Batch<1, double> dy = Batch<1, double>::Ones(1, 6);
+  (void)net.forward(x);
+  const std::vector<double> dx_full = [&] {
+    auto v = net.backward_with_input(dy);
+    return std::vector<double>(v.data(), v.data() + v.size());
+  }();
+  const std::vector<double> grads(net.gradients().begin(), net.gradients().end());
+  (void)net.forward(x);
+  auto dx_only = net.backward_input(dy * 2.0);
+  for (std::size_t i = 0; i < dx_full.size(); ++i) CHECK(dx_only.data()[i] == doctest::Approx(2.0 * dx_full[i]));
+  CHECK(sac::nn::bitwise_equal(grads, net.gradients()));
+}
+
+TEST_CASE("the same seed gives bitwise-equal outputs and gradients; another seed differs") {
+  sac::Rng r1(77), r2(77), r3(78);
+  sac::nn::Mlp<3, 2, Hidden<64, 64>> a(r1, 32), b(r2, 32), c(r3, 32);
+  CHECK(sac::nn::bitwise_equal(a.parameters(), b.parameters()));
+  CHECK_FALSE(sac::nn::bitwise_equal(a.parameters(), c.parameters()));
+  sac::Rng data(5);
+  Batch<3> x(3, 32);
+  Batch<2> dy(2, 32);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = data.normal_float();
+  for (Eigen::Index i = 0; i < dy.size(); ++i) dy.data()[i] = data.normal_float();
+  const auto ya = a.forward(x);
+  const auto yb = b.forward(x);
+  CHECK(sac::nn::bitwise_equal(std::span<const float>(ya.data(), 64), std::span<const float>(yb.data(), 64)));
+  a.backward(dy);
+  b.backward(dy);
+  CHECK(sac::nn::bitwise_equal(a.gradients(), b.gradients()));
+  CHECK(sac::nn::hash_bits(a.parameters()) == sac::nn::hash_bits(b.parameters()));
+  CHECK(sac::nn::hash_bits(a.parameters()) != sac::nn::hash_bits(c.parameters()));
+}
+
+TEST_CASE("a copy is deep and a batch above max_batch is a contract violation") {
+  sac::Rng rng(4);
+  sac::nn::Mlp<2, 1, Hidden<4>> a(rng, 3);
+  auto b = a;
+  b.parameters()[0] += 1.0f;
+  CHECK(a.parameters()[0] != b.parameters()[0]);
+  sac::test::ThrowOnContract guard;
+  Batch<2> too_big = Batch<2>::Zero(2, 4);
+  CHECK_THROWS_AS((void)a.forward(too_big), sac::test::ContractBroken);
+}
