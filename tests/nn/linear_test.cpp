@@ -30,22 +30,25 @@ void check_linear_gradients(int batch, std::uint64_t seed) {
     layer.forward(x, y);
     return (c.array() * y.array()).sum();
   };
-  const sac::test::GradCheck params = sac::test::check_gradient(layer.parameters(), analytic, loss);
+  // The loss is linear in every entry, so central differences have no truncation error and a
+  // large step keeps rounding noise (eps |L| / h) far below the tolerance.
+  const double h = 1e-3;
+  const sac::test::GradCheck params = sac::test::check_gradient(layer.parameters(), analytic, loss, h);
   CHECK(params.checked == layer.parameter_count);
-  CHECK(params.max_rel_error < 1e-6);
+  CHECK(params.max_rel_error < 1e-9);
   CHECK(params.max_abs_numeric > 0.0);
 
   const std::vector<double> analytic_dx(dx.data(), dx.data() + dx.size());
   INFO("Linear<" << In << ", " << Out << "> batch " << batch);
   const sac::test::GradCheck input =
-      sac::test::check_gradient(std::span<double>(x.data(), std::size_t(x.size())), analytic_dx, loss);
-  CHECK(input.max_rel_error < 1e-6);
+      sac::test::check_gradient(std::span<double>(x.data(), std::size_t(x.size())), analytic_dx, loss, h);
+  CHECK(input.max_rel_error < 1e-9);
 
   // The checker itself catches a wrong gradient: scale one entry by 1%.
   std::vector<double> wrong = analytic;
   wrong[0] *= 1.01;
   wrong[0] += 1e-3;
-  CHECK(sac::test::check_gradient(layer.parameters(), wrong, loss).max_rel_error > 1e-4);
+  CHECK(sac::test::check_gradient(layer.parameters(), wrong, loss, h).max_rel_error > 1e-4);
 }
 }  // namespace
 
