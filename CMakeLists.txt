@@ -44,9 +44,14 @@ sac_module(nn
         modules/nn/sequential.cppm modules/nn/adam.cppm modules/nn/parameters.cppm
   DEPS sac_core Eigen3::Eigen range-v3::range-v3)
 
+sac_module(rl
+  FILES modules/rl/rl.cppm modules/rl/environment.cppm modules/rl/wrappers.cppm modules/rl/replay_buffer.cppm
+        modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm
+  DEPS sac_nn)
+
 add_library(sac INTERFACE)
 set_target_properties(sac PROPERTIES EXPORT_NAME sac)
-target_link_libraries(sac INTERFACE sac_core sac_nn)
+target_link_libraries(sac INTERFACE sac_core sac_nn sac_rl)
 add_library(sac::sac ALIAS sac)
 
 if(SAC_BUILD_TESTS)

@@ -48,3 +48,9 @@ add_test(NAME consumer
     -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/check.cmake)
 set_tests_properties(consumer PROPERTIES LABELS consumer RESOURCE_LOCK build_tree)
+
+sac_test(rl_tests LABELS unit
+  SOURCES rl/environment_static_test.cpp rl/wrappers_test.cpp rl/replay_buffer_test.cpp rl/policy_test.cpp
+          rl/critic_test.cpp rl/agent_test.cpp
+  LIBS sac::rl)
+sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)

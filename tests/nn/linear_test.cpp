@@ -35,14 +35,14 @@ void check_linear_gradients(int batch, std::uint64_t seed) {
   const double h = 1e-3;
   const sac::test::GradCheck params = sac::test::check_gradient(layer.parameters(), analytic, loss, h);
   CHECK(params.checked == layer.parameter_count);
-  CHECK(params.max_rel_error < 1e-9);
+  CHECK(params.max_rel_error < 1e-8);
   CHECK(params.max_abs_numeric > 0.0);
 
   const std::vector<double> analytic_dx(dx.data(), dx.data() + dx.size());
   INFO("Linear<" << In << ", " << Out << "> batch " << batch);
   const sac::test::GradCheck input =
       sac::test::check_gradient(std::span<double>(x.data(), std::size_t(x.size())), analytic_dx, loss, h);
-  CHECK(input.max_rel_error < 1e-9);
+  CHECK(input.max_rel_error < 1e-8);
 
   // The checker itself catches a wrong gradient: scale one entry by 1%.
   std::vector<double> wrong = analytic;

@@ -1,0 +1,91 @@
+// The twin soft Q critic (the tutorial's TwinQCritic): Q1 and Q2, each an MLP on concat(s, a).
+// A critic is a value: copying it gives the target network, which polyak_update() then moves.
+// With twin = false only Q1 is used (the single-Q ablation).
+module;
+#include <Eigen/Core>
+#include <cstddef>
+#include <span>
+
+export module sac.rl:critic;
+
+import sac.core;
+import sac.nn;
+
+export namespace sac::rl {
+
+/// Q1(s, a) and Q2(s, a) for S-dimensional states and A-dimensional actions.
+template <int S, int A, class H = nn::Hidden<256, 256>, class Scalar = float>
+class TwinCritic {
+ public:
+  using Network = nn::Mlp<S + A, 1, H, Scalar>;  ///< one Q network
+  static constexpr int state_size = S;           ///< dim(S)
+  static constexpr int action_size = A;          ///< dim(A)
+
+  /// Q1 then Q2 initialised from `rng` as PyTorch's layers, workspaces for max_batch samples.
+  TwinCritic(Rng& rng, nn::Index max_batch, bool twin = true)
+      : q1_(rng, max_batch), q2_(rng, max_batch), input_(std::size_t(S + A) * std::size_t(max_batch)), twin_(twin) {}
+
+  /// Evaluates Q1 (and Q2 when twin) on the columns of concat(states, actions).
+  template <class X, class U>
+  void forward(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
+    static_assert(X::RowsAtCompileTime == S, "SAC_CRITIC_STATE_ROWS_MISMATCH: states must have S rows");
+    static_assert(U::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: actions must have A rows");
+    expects(states.cols() == actions.cols(), "TwinCritic::forward: states and actions differ in batch size");
+    batch_ = states.cols();
+    nn::BatchMap<S + A, Scalar> x = nn::batch_map<S + A>(input_.data(), batch_);
+    x.template topRows<S>() = states;
+    x.template bottomRows<A>() = actions;
+    (void)q1_.forward(x);
+    if (twin_) (void)q2_.forward(x);
+  }
+  /// Q1 of the last forward, 1 x B.
+  [[nodiscard]] nn::ConstBatchMap<1, Scalar> q1() const { return q1_.output(); }
+  /// Q2 of the last forward, 1 x B (Q1 again in single-Q mode).
+  [[nodiscard]] nn::ConstBatchMap<1, Scalar> q2() const { return twin_ ? q2_.output() : q1_.output(); }
+
+  /// Stores dL/dparameters given dL/dQ1 and dL/dQ2 (the latter ignored in single-Q mode).
+  template <class G1, class G2>
+  void backward(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2) {
+    q1_.backward(grad_q1);
+    if (twin_) q2_.backward(grad_q2);
+  }
+  /// dL/da (A x B, written to `grad_actions`) given dL/dQ1 and dL/dQ2, without computing any
+  /// weight gradient: the actor's gradient flows through the critic, which stays untouched.
+  template <class G1, class G2, class GA>
+  void backward_actions(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2,
+                        const Eigen::MatrixBase<GA>& grad_actions) {
+    auto& out = const_cast<Eigen::MatrixBase<GA>&>(grad_actions);
+    out = q1_.backward_input(grad_q1).template bottomRows<A>();
+    if (twin_) out += q2_.backward_input(grad_q2).template bottomRows<A>();
+  }
+
+  /// Whether Q2 is in use.
+  [[nodiscard]] bool twin() const noexcept { return twin_; }
+  /// Q1's network.
+  [[nodiscard]] Network& q1_network() noexcept { return q1_; }
+  /// Q2's network.
+  [[nodiscard]] Network& q2_network() noexcept { return q2_; }
+  /// Q1's network.
+  [[nodiscard]] const Network& q1_network() const noexcept { return q1_; }
+  /// Q2's network.
+  [[nodiscard]] const Network& q2_network() const noexcept { return q2_; }
+  /// Parameters in use, in order: Q1's then (when twin) Q2's.
+  [[nodiscard]] std::size_t parameter_count() const noexcept {
+    return Network::parameter_count * (twin_ ? 2 : 1);
+  }
+
+ private:
+  Network q1_, q2_;
+  AlignedBuffer<Scalar> input_;
+  nn::Index batch_ = 0;
+  bool twin_;
+};
+
+/// theta' <- tau theta + (1 - tau) theta' for both Q networks (the soft target update).
+template <int S, int A, class H, class Scalar>
+void polyak_update(TwinCritic<S, A, H, Scalar>& target, const TwinCritic<S, A, H, Scalar>& online, Scalar tau) {
+  nn::polyak_update(target.q1_network().parameters(), online.q1_network().parameters(), tau);
+  if (online.twin()) nn::polyak_update(target.q2_network().parameters(), online.q2_network().parameters(), tau);
+}
+
+}  // namespace sac::rl

@@ -1,0 +1,64 @@
+// SAC's hyperparameters, defaults from the tutorial's table, validated into an Error naming the
+// field and its constraint.
+module;
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <string>
+
+export module sac.rl:options;
+
+import sac.core;
+import :policy;
+
+export namespace sac::rl {
+
+/// How the temperature alpha is set.
+enum class AlphaMode : std::uint8_t {
+  automatic,  ///< tuned by gradient descent on log_alpha towards target_entropy (the tutorial's default)
+  fixed,      ///< held at `alpha` (0.2 for the ablation; 0 for no entropy bonus, TD3-like)
+};
+
+/// Everything an Agent's update needs to know; defaults are the tutorial's table.
+struct SacOptions {
+  double actor_lr = 3e-4;         ///< Adam learning rate of the policy (tutorial)
+  double critic_lr = 3e-4;        ///< Adam learning rate of both critics (tutorial)
+  double alpha_lr = 3e-4;         ///< Adam learning rate of log_alpha (tutorial)
+  double gamma = 0.99;            ///< discount (tutorial)
+  double tau = 0.005;             ///< Polyak coefficient of the target critics (tutorial)
+  int batch_size = 256;           ///< transitions per update (tutorial)
+  AlphaMode alpha_mode = AlphaMode::automatic;  ///< tuned alpha (tutorial's auto_alpha=True)
+  double alpha = 0.2;             ///< alpha when fixed (the tutorial's alpha=0.2 argument)
+  double initial_log_alpha = 0.0; ///< log_alpha at the start when tuned (tutorial: zeros, so alpha = 1)
+  std::optional<double> target_entropy;  ///< H_target; unset means -dim(A) (tutorial)
+  bool twin_critics = true;       ///< min of two critics; false is the single-Q ablation
+  PolicyOptions policy{};         ///< log_std bounds [-20, 2] and the log-prob form (tutorial)
+  double adam_beta1 = 0.9;        ///< Adam's beta1 for all three optimisers (PyTorch default)
+  double adam_beta2 = 0.999;      ///< Adam's beta2 (PyTorch default)
+  double adam_eps = 1e-8;         ///< Adam's eps (PyTorch default)
+
+  /// The first invalid field, as an Error whose detail names the field and the constraint.
+  [[nodiscard]] Expected<void> validate() const {
+    auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, what); };
+    auto positive = [](double x) { return x > 0.0 && std::isfinite(x); };
+    if (!positive(actor_lr)) return bad("actor_lr must be > 0 and finite");
+    if (!positive(critic_lr)) return bad("critic_lr must be > 0 and finite");
+    if (!positive(alpha_lr)) return bad("alpha_lr must be > 0 and finite");
+    if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
+    if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
+    if (batch_size < 1) return bad("batch_size must be >= 1");
+    if (!(alpha >= 0.0) || !std::isfinite(alpha)) return bad("alpha must be >= 0 and finite");
+    if (!std::isfinite(initial_log_alpha)) return bad("initial_log_alpha must be finite");
+    if (target_entropy && !std::isfinite(*target_entropy)) return bad("target_entropy must be finite");
+    if (!std::isfinite(policy.log_std_min) || !std::isfinite(policy.log_std_max)) {
+      return bad("policy.log_std_min and policy.log_std_max must be finite");
+    }
+    if (!(policy.log_std_min < policy.log_std_max)) return bad("policy.log_std_min must be < policy.log_std_max");
+    if (!(adam_beta1 >= 0.0 && adam_beta1 < 1.0)) return bad("adam_beta1 must be in [0, 1)");
+    if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
+    if (!(adam_eps >= 0.0) || !std::isfinite(adam_eps)) return bad("adam_eps must be >= 0 and finite");
+    return ok();
+  }
+};
+
+}  // namespace sac::rl

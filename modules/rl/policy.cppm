@@ -1,0 +1,186 @@
+// The squashed-Gaussian policy (the tutorial's GaussianActor): a trunk MLP whose last layer holds
+// both heads (rows [0, A) are the mean, rows [A, 2A) the log standard deviation; two separate heads
+// are the same maths), log_std clamped, a reparameterised sample a = tanh(mu + sigma eps) and
+// log pi(a|s) with the tanh correction summed over action dimensions.
+module;
+#include <Eigen/Core>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <numbers>
+#include <span>
+#include <string>
+#include <utility>
+
+export module sac.rl:policy;
+
+import sac.core;
+import sac.nn;
+
+export namespace sac::rl {
+
+/// How log pi(a|s) corrects for the tanh squashing, per action dimension.
+enum class LogProbForm : std::uint8_t {
+  tutorial,  ///< log N(z) - log(1 - a^2 + 1e-6): the tutorial's formula (SB3 and CleanRL use it too), so results compare
+  exact,     ///< log N(z) - 2 (log 2 - z - softplus(-2 z)): exact and finite at saturation (OpenAI Spinning Up's form)
+};
+
+/// log |d tanh(z)/dz| = log(1 - a^2) with a = tanh(z), in the given form: the tutorial's
+/// log(1 - a^2 + 1e-6), or the exact 2 (log 2 - z - softplus(-2 z)), finite for every z.
+template <class Scalar>
+[[nodiscard]] Scalar tanh_log_det_jacobian(Scalar z, Scalar a, LogProbForm form) {
+  if (form == LogProbForm::tutorial) return std::log(Scalar(1) - a * a + Scalar(1e-6));
+  const Scalar x = Scalar(-2) * z;  // softplus(x) = max(x, 0) + log1p(exp(-|x|)), overflow-free
+  const Scalar softplus = (x > 0 ? x : Scalar(0)) + std::log1p(std::exp(-std::abs(x)));
+  return Scalar(2) * (std::numbers::ln2_v<Scalar> - z - softplus);
+}
+
+/// The policy's options; defaults are the tutorial's.
+struct PolicyOptions {
+  double log_std_min = -20.0;              ///< lower clamp of log sigma (the tutorial's LOG_STD_MIN)
+  double log_std_max = 2.0;                ///< upper clamp of log sigma (the tutorial's LOG_STD_MAX)
+  LogProbForm log_prob = LogProbForm::tutorial;  ///< the tanh correction (see LogProbForm)
+};
+
+/// The squashed-Gaussian policy pi(a|s) for S-dimensional states and A-dimensional actions.
+template <int S, int A, class H = nn::Hidden<256, 256>, class Scalar = float>
+class SquashedGaussianPolicy {
+ public:
+  using Network = nn::Mlp<S, 2 * A, H, Scalar>;  ///< trunk and both heads
+  static constexpr int state_size = S;            ///< dim(S)
+  static constexpr int action_size = A;           ///< dim(A)
+
+  /// A policy initialised as PyTorch's layers, with workspaces for batches of up to max_batch.
+  SquashedGaussianPolicy(Rng& rng, nn::Index max_batch, PolicyOptions options = {})
+      : net_(rng, max_batch),
+        options_(options),
+        eps_(std::size_t(A) * std::size_t(max_batch)),
+        log_std_(std::size_t(A) * std::size_t(max_batch)),
+        action_(std::size_t(A) * std::size_t(max_batch)),
+        log_prob_(std::size_t(max_batch)),
+        grad_out_(std::size_t(2 * A) * std::size_t(max_batch)) {
+    expects(options.log_std_min < options.log_std_max, "SquashedGaussianPolicy: log_std_min must be < log_std_max");
+  }
+
+  /// Samples a~ = tanh(mu(s) + sigma(s) eps), eps ~ N(0, I) from `rng`, for every column of
+  /// `states`, and log pi(a~|s). Results: actions() and log_probs(); backward() follows them.
+  template <class X>
+  void sample(const Eigen::MatrixBase<X>& states, Rng& rng) {
+    const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
+    batch_ = states.cols();
+    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
+    const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
+    for (nn::Index i = 0; i < batch_; ++i) {
+      Scalar log_prob = 0;
+      for (int j = 0; j < A; ++j) {
+        const std::size_t k = std::size_t(i) * A + std::size_t(j);
+        const Scalar mean = out(j, i);
+        const Scalar raw = out(A + j, i);
+        const Scalar log_std = raw < lo ? lo : (raw > hi ? hi : raw);  // torch.clamp
+        const Scalar eps = draw_normal(rng);
+        const Scalar z = mean + std::exp(log_std) * eps;  // z = mu + sigma eps (reparameterisation)
+        const Scalar a = std::tanh(z);
+        eps_.data()[k] = eps;
+        log_std_.data()[k] = log_std;
+        action_.data()[k] = a;
+        // log N(z; mu, sigma) = -eps^2 / 2 - log sigma - log sqrt(2 pi)
+        log_prob += -Scalar(0.5) * eps * eps - log_std - half_log_2pi - log_det_jacobian(z, a);
+      }
+      log_prob_.data()[i] = log_prob;
+    }
+  }
+
+  /// The actions of the last sample(), A x B, in [-1, 1].
+  [[nodiscard]] nn::ConstBatchMap<A, Scalar> actions() const { return nn::batch_map<A>(action_.data(), batch_); }
+  /// log pi(a~|s) of the last sample(), 1 x B.
+  [[nodiscard]] nn::ConstBatchMap<1, Scalar> log_probs() const { return nn::batch_map<1>(log_prob_.data(), batch_); }
+
+  /// Given dL/da~ (A x B) and dL/dlog pi (1 x B) for the last sample(), stores dL/dparameters.
+  template <class GA, class GL>
+  void backward(const Eigen::MatrixBase<GA>& grad_action, const Eigen::MatrixBase<GL>& grad_log_prob) {
+    expects(grad_action.cols() == batch_ && grad_log_prob.cols() == batch_, "policy backward: batch differs from the last sample");
+    const nn::ConstBatchMap<2 * A, Scalar> out = net_.output();
+    nn::BatchMap<2 * A, Scalar> g = nn::batch_map<2 * A>(grad_out_.data(), batch_);
+    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
+    for (nn::Index i = 0; i < batch_; ++i) {
+      const Scalar gl = grad_log_prob(0, i);
+      for (int j = 0; j < A; ++j) {
+        const std::size_t k = std::size_t(i) * A + std::size_t(j);
+        const Scalar a = action_.data()[k];
+        const Scalar eps = eps_.data()[k];
+        const Scalar sigma = std::exp(log_std_.data()[k]);
+        const Scalar one_minus_a2 = Scalar(1) - a * a;
+        // dz = dL/da (1 - a^2) + dL/dlogpi d(-log|det J|)/dz
+        const Scalar dz = grad_action(j, i) * one_minus_a2 + gl * d_neg_log_det_dz(a, one_minus_a2);
+        g(j, i) = dz;  // dz/dmu = 1
+        // dz/dlog_sigma = sigma eps; dlog pi/dlog_sigma = -1 (from log N); zero outside the clamp
+        const Scalar raw = out(A + j, i);
+        g(A + j, i) = (raw >= lo && raw <= hi) ? dz * sigma * eps - gl : Scalar(0);
+      }
+    }
+    net_.backward(g);
+  }
+
+  /// log pi(a|s) of given actions in (-1, 1) (z = atanh(a)), 1 x B; for densities and tests
+  /// (training uses sample()).
+  template <class X, class U>
+  nn::ConstBatchMap<1, Scalar> log_prob(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
+    static_assert(U::RowsAtCompileTime == A, "SAC_POLICY_ACTION_ROWS_MISMATCH: actions must have A rows");
+    const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
+    batch_ = states.cols();
+    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
+    const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
+    for (nn::Index i = 0; i < batch_; ++i) {
+      Scalar log_prob = 0;
+      for (int j = 0; j < A; ++j) {
+        const Scalar raw = out(A + j, i);
+        const Scalar log_std = raw < lo ? lo : (raw > hi ? hi : raw);
+        const Scalar a = actions(j, i);
+        const Scalar z = std::atanh(a);
+        const Scalar eps = (z - out(j, i)) / std::exp(log_std);
+        log_prob += -Scalar(0.5) * eps * eps - log_std - half_log_2pi - log_det_jacobian(z, a);
+      }
+      log_prob_.data()[i] = log_prob;
+    }
+    return nn::batch_map<1>(std::as_const(log_prob_).data(), batch_);
+  }
+
+  /// The deterministic action tanh(mu(s)) for every column of `states` (A x B, a workspace view).
+  template <class X>
+  nn::ConstBatchMap<A, Scalar> deterministic(const Eigen::MatrixBase<X>& states) {
+    const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
+    batch_ = states.cols();
+    nn::BatchMap<A, Scalar> a = nn::batch_map<A>(action_.data(), batch_);
+    a = out.template topRows<A>().array().tanh().matrix();
+    return nn::batch_map<A>(std::as_const(action_).data(), batch_);
+  }
+
+  /// The network (trunk and heads).
+  [[nodiscard]] Network& network() noexcept { return net_; }
+  /// The network (trunk and heads).
+  [[nodiscard]] const Network& network() const noexcept { return net_; }
+  /// The options.
+  [[nodiscard]] const PolicyOptions& options() const noexcept { return options_; }
+
+ private:
+  static Scalar draw_normal(Rng& rng) {
+    if constexpr (sizeof(Scalar) == 4) {
+      return rng.normal_float();
+    } else {
+      return Scalar(rng.normal_double());
+    }
+  }
+  Scalar log_det_jacobian(Scalar z, Scalar a) const { return tanh_log_det_jacobian(z, a, options_.log_prob); }
+  // d(-log|det J|)/dz: tutorial 2a (1 - a^2) / (1 - a^2 + 1e-6); exact 2 tanh(z) = 2a.
+  Scalar d_neg_log_det_dz(Scalar a, Scalar one_minus_a2) const {
+    if (options_.log_prob == LogProbForm::tutorial) return Scalar(2) * a * one_minus_a2 / (one_minus_a2 + Scalar(1e-6));
+    return Scalar(2) * a;
+  }
+
+  Network net_;
+  PolicyOptions options_;
+  AlignedBuffer<Scalar> eps_, log_std_, action_, log_prob_, grad_out_;
+  nn::Index batch_ = 0;
+};
+
+}  // namespace sac::rl

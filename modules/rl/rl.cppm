@@ -1,0 +1,13 @@
+// sac.rl: the environment concept and wrappers, the replay buffer, the squashed-Gaussian policy,
+// the twin critics and the SAC agent.
+export module sac.rl;
+
+export import sac.core;
+export import sac.nn;
+export import :environment;
+export import :wrappers;
+export import :replay_buffer;
+export import :policy;
+export import :critic;
+export import :options;
+export import :agent;

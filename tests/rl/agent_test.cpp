@@ -1,0 +1,271 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <string>
+#include <vector>
+
+#include "../support/gradcheck.hpp"
+
+import sac.rl;
+
+namespace {
+using sac::nn::Hidden;
+using sac::rl::SacOptions;
+using SmallAgent = sac::rl::Agent<3, 2, Hidden<7, 5>, double>;
+
+SacOptions small_options() {
+  SacOptions o;
+  o.batch_size = 6;
+  o.policy.log_std_min = -5.0;
+  return o;
+}
+
+void fill_batch(SmallAgent::Batch& batch, std::uint64_t seed) {
+  sac::Rng rng(seed);
+  for (int i = 0; i < batch.size(); ++i) {
+    for (int j = 0; j < 3; ++j) {
+      batch.states()(j, i) = rng.normal_double();
+      batch.next_states()(j, i) = rng.normal_double();
+    }
+    for (int j = 0; j < 2; ++j) batch.actions()(j, i) = rng.uniform(-0.9, 0.9);
+    batch.rewards()(0, i) = rng.normal_double();
+    batch.dones()(0, i) = i % 3 == 0 ? 1.0 : 0.0;
+  }
+}
+
+}  // namespace
+
+TEST_CASE("every invalid option is refused with an error naming its field") {
+  CHECK(SacOptions{}.validate().has_value());
+  struct Case {
+    const char* field;
+    SacOptions options;
+  };
+  std::vector<Case> cases;
+  auto add = [&](const char* field, auto mutate) {
+    SacOptions o;
+    mutate(o);
+    cases.push_back({field, o});
+  };
+  add("actor_lr", [](SacOptions& o) { o.actor_lr = 0; });
+  add("critic_lr", [](SacOptions& o) { o.critic_lr = -1e-3; });
+  add("alpha_lr", [](SacOptions& o) { o.alpha_lr = std::nan(""); });
+  add("gamma", [](SacOptions& o) { o.gamma = 1.5; });
+  add("gamma", [](SacOptions& o) { o.gamma = -0.1; });
+  add("tau", [](SacOptions& o) { o.tau = 0.0; });
+  add("tau", [](SacOptions& o) { o.tau = 1.01; });
+  add("batch_size", [](SacOptions& o) { o.batch_size = 0; });
+  add("alpha must", [](SacOptions& o) { o.alpha = -0.2; });
+  add("initial_log_alpha", [](SacOptions& o) { o.initial_log_alpha = INFINITY; });
+  add("target_entropy", [](SacOptions& o) { o.target_entropy = NAN; });
+  add("log_std_min must be <", [](SacOptions& o) { o.policy.log_std_min = 2.0; });
+  add("adam_beta1", [](SacOptions& o) { o.adam_beta1 = 1.0; });
+  add("adam_beta2", [](SacOptions& o) { o.adam_beta2 = -0.5; });
+  add("adam_eps", [](SacOptions& o) { o.adam_eps = -1.0; });
+  for (const Case& c : cases) {
+    CAPTURE(c.field);
+    const auto agent = sac::rl::Agent<3, 1, Hidden<4>>::create(c.options, 0);
+    REQUIRE_FALSE(agent.has_value());
+    CHECK(agent.error().code == sac::ErrorCode::invalid_options);
+    CHECK(agent.error().detail.find(c.field) != std::string::npos);
+  }
+}
+
+TEST_CASE("the defaults are the tutorial's table") {
+  const SacOptions o;
+  CHECK(o.actor_lr == 3e-4);
+  CHECK(o.critic_lr == 3e-4);
+  CHECK(o.alpha_lr == 3e-4);
+  CHECK(o.gamma == 0.99);
+  CHECK(o.tau == 0.005);
+  CHECK(o.batch_size == 256);
+  CHECK(o.alpha_mode == sac::rl::AlphaMode::automatic);
+  CHECK(o.policy.log_std_min == -20.0);
+  CHECK(o.policy.log_std_max == 2.0);
+  auto agent = sac::rl::Agent<3, 1>::create(o, 0);
+  REQUIRE(agent.has_value());
+  CHECK(agent->target_entropy() == -1.0f);
+  CHECK(agent->log_alpha() == 0.0f);
+  CHECK(agent->alpha() == 1.0f);
+}
+
+TEST_CASE("the target is r + gamma (1 - d) (min Q' - alpha log pi')") {
+  auto agent = SmallAgent::create(small_options(), 1).value();
+  SmallAgent::Batch batch(6);
+  fill_batch(batch, 2);
+  const sac::Rng saved = agent.rng();
+  agent.compute_target(batch);
+  // Recompute by hand from the pieces with the same noise.
+  sac::Rng r = saved;
+  agent.policy().sample(batch.next_states(), r);
+  agent.target_critic().forward(batch.next_states(), agent.policy().actions());
+  for (int i = 0; i < 6; ++i) {
+    const double qmin = std::min(agent.target_critic().q1()(0, i), agent.target_critic().q2()(0, i));
+    const double y = batch.rewards()(0, i) +
+                     0.99 * (1.0 - batch.dones()(0, i)) * (qmin - agent.alpha() * agent.policy().log_probs()(0, i));
+    CHECK(agent.target_values()(0, i) == doctest::Approx(y).epsilon(1e-12));
+  }
+  CHECK(agent.target_values()(0, 0) == batch.rewards()(0, 0));  // done: no bootstrap
+}
+
+TEST_CASE("critic loss gradient w.r.t. both critics matches central differences") {
+  auto agent = SmallAgent::create(small_options(), 3).value();
+  SmallAgent::Batch batch(6);
+  fill_batch(batch, 4);
+  agent.compute_target(batch);
+  (void)agent.critic_loss_backward(batch);
+  const std::vector<double> g1(agent.critic().q1_network().gradients().begin(), agent.critic().q1_network().gradients().end());
+  const std::vector<double> g2(agent.critic().q2_network().gradients().begin(), agent.critic().q2_network().gradients().end());
+  auto loss = [&] { return agent.critic_loss_backward(batch); };
+  const auto r1 = sac::test::check_gradient(agent.critic().q1_network().parameters(), g1, loss);
+  const auto r2 = sac::test::check_gradient(agent.critic().q2_network().parameters(), g2, loss);
+  CHECK(r1.max_rel_error < 1e-6);
+  CHECK(r2.max_rel_error < 1e-6);
+  CHECK(r1.max_abs_numeric > 0.0);
+}
+
+TEST_CASE("actor loss gradient through the sample, the log-prob and the critics matches central differences") {
+  for (auto form : {sac::rl::LogProbForm::tutorial, sac::rl::LogProbForm::exact}) {
+    SacOptions o = small_options();
+    o.policy.log_prob = form;
+    o.alpha_mode = sac::rl::AlphaMode::fixed;
+    o.alpha = 0.3;
+    auto agent = SmallAgent::create(o, 5).value();
+    SmallAgent::Batch batch(6);
+    fill_batch(batch, 6);
+    const sac::Rng saved = agent.rng();
+    (void)agent.actor_loss_backward(batch);
+    const std::vector<double> analytic(agent.policy().network().gradients().begin(),
+                                       agent.policy().network().gradients().end());
+    // The critics' weight gradients are not computed in the actor step.
+    for (double g : agent.critic().q1_network().gradients()) REQUIRE(g == 0.0);
+    auto loss = [&] {
+      agent.rng() = saved;  // the same eps for every evaluation
+      return agent.actor_loss_backward(batch);
+    };
+    const auto r = sac::test::check_gradient(agent.policy().network().parameters(), analytic, loss);
+    CHECK(r.max_rel_error < 1e-5);
+    CHECK(r.max_abs_numeric > 0.0);
+  }
+}
+
+TEST_CASE("alpha loss gradient w.r.t. log_alpha matches central differences") {
+  SacOptions o = small_options();
+  o.alpha_lr = 0.1;
+  auto agent = SmallAgent::create(o, 7).value();
+  SmallAgent::Batch batch(6);
+  fill_batch(batch, 8);
+  (void)agent.actor_loss_backward(batch);  // sets log pi
+  const double h = 1e-6, la = 0.3;
+  auto loss_at = [&](double log_alpha) {
+    SmallAgent copy = agent;
+    copy.set_log_alpha(log_alpha);
+    return double(copy.temperature_step());
+  };
+  const double numeric = (loss_at(la + h) - loss_at(la - h)) / (2 * h);
+  const double analytic = -(agent.policy().log_probs().mean() + agent.target_entropy());
+  CHECK(numeric == doctest::Approx(analytic).epsilon(1e-7));
+  CHECK(std::abs(analytic) > 1e-3);
+  // Adam moves log_alpha against the gradient.
+  agent.set_log_alpha(la);
+  (void)agent.temperature_step();
+  CHECK((agent.log_alpha() - la) * analytic < 0.0);
+}
+
+TEST_CASE("temperature: alpha rises when entropy is below the target and falls when above") {
+  for (double target : {10.0, -10.0}) {
+    SacOptions o = small_options();
+    o.target_entropy = target;
+    auto agent = SmallAgent::create(o, 9).value();
+    SmallAgent::Batch batch(6);
+    fill_batch(batch, 10);
+    const double alpha0 = agent.alpha();
+    sac::rl::UpdateStats stats;
+    for (int i = 0; i < 20; ++i) stats = agent.update(batch);
+    CAPTURE(target);
+    CAPTURE(stats.entropy);
+    if (target > stats.entropy) {
+      CHECK(agent.alpha() > alpha0);
+    } else {
+      CHECK(agent.alpha() < alpha0);
+    }
+    CHECK(stats.alpha == agent.alpha());
+  }
+}
+
+TEST_CASE("fixed alpha stays fixed; alpha = 0 removes the entropy terms") {
+  SacOptions o = small_options();
+  o.alpha_mode = sac::rl::AlphaMode::fixed;
+  o.alpha = 0.0;
+  auto agent = SmallAgent::create(o, 11).value();
+  SmallAgent::Batch batch(6);
+  fill_batch(batch, 12);
+  const auto stats = agent.update(batch);
+  CHECK(agent.alpha() == 0.0);
+  CHECK(stats.alpha_loss == 0.0);
+  CHECK(stats.alpha == 0.0);
+}
+
+TEST_CASE("update moves every network, and the targets by tau only") {
+  auto agent = sac::rl::Agent<3, 2, Hidden<7, 5>>::create([] {
+    SacOptions o;
+    o.batch_size = 6;
+    return o;
+  }(), 13).value();
+  sac::rl::TransitionBatch<3, 2> batch(6);
+  batch.states().setRandom();
+  batch.next_states().setRandom();
+  batch.actions().setRandom();
+  batch.rewards().setRandom();
+  batch.dones().setZero();
+  const std::vector<float> p0(agent.policy().network().parameters().begin(), agent.policy().network().parameters().end());
+  const std::vector<float> q0(agent.critic().q1_network().parameters().begin(), agent.critic().q1_network().parameters().end());
+  const std::vector<float> t0(agent.target_critic().q1_network().parameters().begin(),
+                              agent.target_critic().q1_network().parameters().end());
+  const auto stats = agent.update(batch);
+  CHECK(std::isfinite(stats.critic_loss));
+  CHECK(std::isfinite(stats.actor_loss));
+  CHECK_FALSE(sac::nn::bitwise_equal(p0, agent.policy().network().parameters()));
+  CHECK_FALSE(sac::nn::bitwise_equal(q0, agent.critic().q1_network().parameters()));
+  // theta' = tau theta_new + (1 - tau) theta'_old, coordinate by coordinate
+  const auto q1 = agent.critic().q1_network().parameters();
+  const auto t1 = agent.target_critic().q1_network().parameters();
+  for (std::size_t i = 0; i < t1.size(); ++i) {
+    REQUIRE(t1[i] == doctest::Approx(0.005f * q1[i] + 0.995f * t0[i]).epsilon(1e-6));
+  }
+}
+
+TEST_CASE("determinism: twin agents from one seed stay bitwise equal; another seed differs") {
+  SacOptions o;
+  o.batch_size = 32;
+  using Agent = sac::rl::Agent<3, 1, Hidden<32, 32>>;
+  auto a = Agent::create(o, 21).value();
+  auto b = Agent::create(o, 21).value();
+  auto c = Agent::create(o, 22).value();
+  sac::rl::ReplayBuffer<3, 1> buffer(500);
+  sac::Rng data(1);
+  for (int k = 0; k < 500; ++k) {
+    const sac::rl::Observation<3> s(data.normal_float(), data.normal_float(), data.normal_float());
+    buffer.add(s, sac::rl::Action<1>(data.uniform(-1.0f, 1.0f)), data.normal_float(), s * 0.9f, k % 50 == 49);
+  }
+  sac::rl::TransitionBatch<3, 1> batch(32);
+  sac::Rng sample_a(3), sample_b(3);
+  for (int step = 0; step < 25; ++step) {
+    const sac::rl::Observation<3> s(data.normal_float(), 0.5f, -0.5f);
+    const auto act_a = a.act(s, sac::rl::ActMode::stochastic);
+    const auto act_b = b.act(s, sac::rl::ActMode::stochastic);
+    REQUIRE(sac::nn::bits_of(act_a[0]) == sac::nn::bits_of(act_b[0]));
+    (void)c.act(s, sac::rl::ActMode::stochastic);
+    buffer.sample(sample_a, batch);
+    (void)a.update(batch);
+    (void)c.update(batch);
+    buffer.sample(sample_b, batch);
+    (void)b.update(batch);
+  }
+  CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), b.policy().network().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.critic().q2_network().parameters(), b.critic().q2_network().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.target_critic().q1_network().parameters(), b.target_critic().q1_network().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.actor_optimizer().second_moments(), b.actor_optimizer().second_moments()));
+  CHECK(sac::nn::bits_of(a.log_alpha()) == sac::nn::bits_of(b.log_alpha()));
+  CHECK_FALSE(sac::nn::bitwise_equal(a.policy().network().parameters(), c.policy().network().parameters()));
+}

@@ -1,0 +1,70 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <set>
+#include <span>
+
+#include "../support/contract_throw.hpp"
+
+import sac.rl;
+
+namespace {
+using Buffer = sac::rl::ReplayBuffer<3, 1>;
+void add_numbered(Buffer& b, int k) {
+  const float f = float(k);
+  b.add(sac::rl::Observation<3>(f, f + 0.1f, f + 0.2f), sac::rl::Action<1>(f / 100.0f), -f,
+        sac::rl::Observation<3>(f + 1, f + 1.1f, f + 1.2f), k % 2 == 0);
+}
+}  // namespace
+
+TEST_CASE("bytes per transition are what the fields need") {
+  CHECK(Buffer::bytes_per_transition == 4 * (3 + 1 + 1 + 3) + 1);
+  CHECK(Buffer(1000).reserved_bytes() == 1000 * 33);
+}
+
+TEST_CASE("the ring overwrites the oldest transition when full") {
+  Buffer b(4);
+  for (int k = 0; k < 6; ++k) add_numbered(b, k);
+  CHECK(b.size() == 4);
+  CHECK(b.next_index() == 2);
+  sac::rl::TransitionBatch<3, 1> batch(1);
+  b.gather(0, batch, 0);  // slot 0 now holds transition 4
+  CHECK(batch.states()(0, 0) == 4.0f);
+  CHECK(batch.rewards()(0, 0) == -4.0f);
+  CHECK(batch.next_states()(2, 0) == doctest::Approx(5.2f));
+  CHECK(batch.dones()(0, 0) == 1.0f);
+  b.gather(3, batch, 0);  // slot 3 still holds transition 3
+  CHECK(batch.actions()(0, 0) == doctest::Approx(0.03f));
+  CHECK(batch.dones()(0, 0) == 0.0f);
+}
+
+TEST_CASE("sampling is uniform over what is stored, reproducible from the seed") {
+  Buffer b(100);
+  for (int k = 0; k < 10; ++k) add_numbered(b, k);
+  sac::rl::TransitionBatch<3, 1> batch(2000);
+  sac::Rng rng(5);
+  b.sample(rng, batch);
+  std::set<int> seen;
+  int counts[10] = {};
+  for (int i = 0; i < 2000; ++i) {
+    const int k = int(batch.states()(0, i));
+    REQUIRE(k >= 0);
+    REQUIRE(k < 10);
+    ++counts[k];
+    CHECK(batch.rewards()(0, i) == -float(k));  // a column is one whole transition
+  }
+  for (int c : counts) CHECK(c > 120);  // expected 200 each
+  sac::rl::TransitionBatch<3, 1> again(2000);
+  sac::Rng rng2(5);
+  b.sample(rng2, again);
+  CHECK(sac::nn::bitwise_equal(std::span<const float>(batch.states().data(), 6000),
+                               std::span<const float>(again.states().data(), 6000)));
+}
+
+TEST_CASE("sampling an empty buffer is a contract violation") {
+  sac::test::ThrowOnContract guard;
+  Buffer b(4);
+  sac::rl::TransitionBatch<3, 1> batch(1);
+  sac::Rng rng(0);
+  CHECK_THROWS_AS(b.sample(rng, batch), sac::test::ContractBroken);
+}

@@ -1,0 +1,40 @@
+// Test support: small environments that satisfy (or deliberately break) the Environment concept.
+#pragma once
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+
+import sac.rl;
+
+namespace sac::test {
+
+/// One-step episodes: observation s ~ U(-1, 1)^2, reward -(a - target(s))^2 with target(s) =
+/// 0.5 sin(2 s0) + 0.3 s1, terminated after every step. The optimum reward is 0.
+struct TargetBandit {
+  static constexpr int observation_size = 2;
+  static constexpr int action_size = 1;
+  using ObservationType = rl::Observation<2>;
+  using ActionType = rl::Action<1>;
+
+  ObservationType reset(std::uint64_t seed) {
+    rng = Rng(seed);
+    return draw();
+  }
+  Expected<rl::Step<2>> step(const ActionType& a) {
+    const double target = 0.5 * std::sin(2.0 * s[0]) + 0.3 * s[1];
+    const double err = double(a[0]) - target;
+    rl::Step<2> out{draw(), -err * err, true, false};
+    return out;
+  }
+  [[nodiscard]] ActionType action_low() const { return ActionType::Constant(-1.0f); }
+  [[nodiscard]] ActionType action_high() const { return ActionType::Constant(1.0f); }
+
+  ObservationType draw() {
+    s = ObservationType(rng.uniform(-1.0f, 1.0f), rng.uniform(-1.0f, 1.0f));
+    return s;
+  }
+  Rng rng{0};
+  ObservationType s = ObservationType::Zero();
+};
+
+}  // namespace sac::test
