@@ -54,3 +54,4 @@ sac_test(rl_tests LABELS unit
           rl/critic_test.cpp rl/agent_test.cpp
   LIBS sac::rl)
 sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)
+sac_test(rl_allocation_tests LABELS allocation SOURCES rl/allocation_test.cpp support/allocation_counter.cpp LIBS sac::rl)

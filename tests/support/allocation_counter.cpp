@@ -15,10 +15,19 @@
 
 namespace {
 std::atomic<std::size_t> g_allocations{0};
+std::atomic<bool> g_abort{false};
+void count_one() noexcept {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (g_abort.load(std::memory_order_relaxed)) std::abort();
 }
+}  // namespace
 
 namespace sac::test {
 std::size_t allocation_count() noexcept { return g_allocations.load(std::memory_order_relaxed); }
+void set_abort_on_allocation(bool armed) noexcept {
+  static const bool enabled = std::getenv("SAC_ABORT_ON_ALLOCATION") != nullptr;
+  g_abort.store(armed && enabled, std::memory_order_relaxed);
+}
 bool counts_malloc() noexcept {
 #ifdef SAC_TEST_UNDER_ASAN
   return false;
@@ -37,27 +46,27 @@ void* __libc_memalign(std::size_t, std::size_t);
 void __libc_free(void*);
 
 void* malloc(std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   return __libc_malloc(n);
 }
 void* calloc(std::size_t n, std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   return __libc_calloc(n, size);
 }
 void* realloc(void* p, std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   return __libc_realloc(p, n);
 }
 void* aligned_alloc(std::size_t alignment, std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   return __libc_memalign(alignment, n);
 }
 void* memalign(std::size_t alignment, std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   return __libc_memalign(alignment, n);
 }
 int posix_memalign(void** out, std::size_t alignment, std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   void* p = __libc_memalign(alignment, n);
   if (p == nullptr) return 12;  // ENOMEM
   *out = p;
@@ -71,7 +80,7 @@ void free(void* p) { __libc_free(p); }
 namespace {
 void* counted_new(std::size_t n, std::size_t alignment) {
 #ifdef SAC_TEST_UNDER_ASAN
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  count_one();
   void* p = alignment > alignof(std::max_align_t) ? std::aligned_alloc(alignment, (n + alignment - 1) / alignment * alignment)
                                                   : std::malloc(n == 0 ? 1 : n);
 #else

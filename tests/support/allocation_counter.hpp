@@ -10,10 +10,17 @@ std::size_t allocation_count() noexcept;
 /// True when malloc itself is counted (not under AddressSanitizer, which owns malloc).
 bool counts_malloc() noexcept;
 
+/// Arms (or disarms) an abort on the next allocation, when the environment variable
+/// SAC_ABORT_ON_ALLOCATION is set: run the test under gdb to see who allocates.
+void set_abort_on_allocation(bool armed) noexcept;
+
 /// Allocations made between construction and the call to count().
 class AllocationScope {
  public:
-  AllocationScope() : start_(allocation_count()) {}
+  AllocationScope() : start_(allocation_count()) { set_abort_on_allocation(true); }
+  ~AllocationScope() { set_abort_on_allocation(false); }
+  AllocationScope(const AllocationScope&) = delete;
+  AllocationScope& operator=(const AllocationScope&) = delete;
   [[nodiscard]] std::size_t count() const noexcept { return allocation_count() - start_; }
 
  private:

@@ -1,0 +1,34 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include "../support/allocation_counter.hpp"
+
+import sac.rl;
+
+TEST_CASE("act, replay sampling and update allocate nothing after construction") {
+  for (bool twin : {true, false}) {
+    sac::rl::SacOptions options;
+    options.twin_critics = twin;
+    auto agent = sac::rl::Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
+    sac::rl::ReplayBuffer<3, 1> buffer(1000);
+    sac::rl::TransitionBatch<3, 1> batch(256);
+    sac::Rng rng(2);
+    const sac::rl::Observation<3> s(0.1f, 0.2f, 0.3f);
+    for (int k = 0; k < 300; ++k) buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
+    (void)agent.update([&] {
+      buffer.sample(rng, batch);
+      return batch;
+    }());
+    sac::test::AllocationScope scope;
+    for (int i = 0; i < 3; ++i) {
+      (void)agent.act(s, sac::rl::ActMode::stochastic);
+      (void)agent.act(s, sac::rl::ActMode::deterministic);
+      buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
+      buffer.sample(rng, batch);
+      (void)agent.update(batch);
+    }
+    const std::size_t allocations = scope.count();  // read before doctest's CAPTURE, which allocates
+    CAPTURE(twin);
+    CHECK(allocations == 0);
+  }
+}
