@@ -21,7 +21,11 @@ class AllocationScope {
   ~AllocationScope() { set_abort_on_allocation(false); }
   AllocationScope(const AllocationScope&) = delete;
   AllocationScope& operator=(const AllocationScope&) = delete;
-  [[nodiscard]] std::size_t count() const noexcept { return allocation_count() - start_; }
+  /// Allocations so far; also disarms the abort switch (what follows is the test's own bookkeeping).
+  [[nodiscard]] std::size_t count() const noexcept {
+    set_abort_on_allocation(false);
+    return allocation_count() - start_;
+  }
 
  private:
   std::size_t start_;
