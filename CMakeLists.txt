@@ -49,9 +49,17 @@ sac_module(rl
         modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm
   DEPS sac_nn)
 
+sac_module(envs
+  FILES envs/envs.cppm envs/pendulum.cppm envs/point_reach.cppm
+  DEPS sac_rl)
+# Only this target sees Box2D.
+sac_module(box2d
+  FILES envs/box2d/box2d.cppm envs/box2d/world.cppm envs/box2d/pendulum.cppm envs/box2d/reacher.cppm
+  DEPS sac_envs box2d::box2d)
+
 add_library(sac INTERFACE)
 set_target_properties(sac PROPERTIES EXPORT_NAME sac)
-target_link_libraries(sac INTERFACE sac_core sac_nn sac_rl)
+target_link_libraries(sac INTERFACE sac_core sac_nn sac_rl sac_envs sac_box2d)
 add_library(sac::sac ALIAS sac)
 
 if(SAC_BUILD_TESTS)

@@ -55,3 +55,8 @@ sac_test(rl_tests LABELS unit
   LIBS sac::rl)
 sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)
 sac_test(rl_allocation_tests LABELS allocation SOURCES rl/allocation_test.cpp support/allocation_counter.cpp LIBS sac::rl)
+
+sac_test(envs_tests LABELS unit SOURCES envs/pendulum_test.cpp envs/point_reach_test.cpp LIBS sac::envs)
+sac_test(box2d_tests LABELS unit SOURCES envs/box2d_test.cpp LIBS sac::box2d)
+sac_test(golden_tests LABELS "determinism" SOURCES envs/golden_test.cpp LIBS sac::box2d)
+target_compile_definitions(golden_tests PRIVATE SAC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/envs/golden")

@@ -1,0 +1,78 @@
+// The tutorial's exercise 4, exactly as written there: a point at pos in [-1, 1]^2 moves by
+// 0.1 a for a in [-1, 1]^2, reward -|pos - target|, terminated within 0.05 of target (0.5, 0.5);
+// plus a time limit (the tutorial's env has none; an episode must end for training).
+module;
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+
+export module sac.envs:point_reach;
+
+import sac.core;
+import sac.rl;
+
+export namespace sac::envs {
+
+/// PointReach's settings; defaults are the tutorial's (the time limit is ours).
+struct PointReachDef {
+  double target_x = 0.5;       ///< the tutorial's target (0.5, 0.5)
+  double target_y = 0.5;       ///< the tutorial's target (0.5, 0.5)
+  double step_scale = 0.1;     ///< pos += action * 0.1
+  double success_radius = 0.05;  ///< done = dist < 0.05
+  int max_episode_steps = 100; ///< truncation (not in the tutorial)
+};
+
+/// Move a point to a fixed target: observation (pos x, pos y, target x, target y).
+class PointReach {
+ public:
+  static constexpr int observation_size = 4;    ///< position and target
+  static constexpr int action_size = 2;         ///< velocity
+  using ObservationType = rl::Observation<4>;  ///< float32
+  using ActionType = rl::Action<2>;            ///< float32
+
+  /// A task with the tutorial's settings (or others).
+  explicit PointReach(PointReachDef def = {}) : def_(def) {}
+  /// pos ~ U(-1, 1)^2 from Rng(seed).
+  ObservationType reset(std::uint64_t seed) {
+    Rng rng(seed);
+    x_ = rng.uniform(-1.0, 1.0);
+    y_ = rng.uniform(-1.0, 1.0);
+    steps_ = 0;
+    return observation();
+  }
+  /// pos = clip(pos + 0.1 a, -1, 1); reward -dist; terminated when dist < 0.05. The action is
+  /// clipped to [-1, 1] (the tutorial's Box bounds); NaN/Inf is an error.
+  Expected<rl::Step<4>> step(const ActionType& action) {
+    if (!std::isfinite(action[0]) || !std::isfinite(action[1])) {
+      return fail(ErrorCode::non_finite, "PointReach::step: the action is NaN or Inf");
+    }
+    auto clip = [](double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); };
+    x_ = clip(x_ + clip(double(action[0]), -1.0, 1.0) * def_.step_scale, -1.0, 1.0);
+    y_ = clip(y_ + clip(double(action[1]), -1.0, 1.0) * def_.step_scale, -1.0, 1.0);
+    const double dx = x_ - def_.target_x, dy = y_ - def_.target_y;
+    const double dist = std::sqrt(dx * dx + dy * dy);
+    ++steps_;
+    const bool reached = dist < def_.success_radius;
+    return rl::Step<4>{observation(), -dist, reached, !reached && steps_ >= def_.max_episode_steps};
+  }
+  /// [-1, -1].
+  [[nodiscard]] ActionType action_low() const { return ActionType::Constant(-1.0f); }
+  /// [1, 1].
+  [[nodiscard]] ActionType action_high() const { return ActionType::Constant(1.0f); }
+  /// Distance to the target now.
+  [[nodiscard]] double distance() const {
+    return std::hypot(x_ - def_.target_x, y_ - def_.target_y);
+  }
+  /// The settings.
+  [[nodiscard]] const PointReachDef& def() const noexcept { return def_; }
+
+ private:
+  [[nodiscard]] ObservationType observation() const {
+    return ObservationType(float(x_), float(y_), float(def_.target_x), float(def_.target_y));
+  }
+  PointReachDef def_;
+  double x_ = 0.0, y_ = 0.0;
+  int steps_ = 0;
+};
+
+}  // namespace sac::envs

@@ -1,0 +1,44 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+
+import sac.envs;
+
+TEST_CASE("PointReach: pos += 0.1 a, reward -distance, terminated within 0.05 of (0.5, 0.5)") {
+  sac::envs::PointReach env;
+  sac::rl::Observation<4> o = env.reset(1);
+  CHECK(o[2] == 0.5f);
+  CHECK(o[3] == 0.5f);
+  CHECK(std::abs(o[0]) <= 1.0f);
+  bool reached = false;
+  int steps = 0;
+  while (!reached && steps < 100) {
+    // Head straight for the target at full speed.
+    const float ax = std::clamp((0.5f - o[0]) / 0.1f, -1.0f, 1.0f);
+    const float ay = std::clamp((0.5f - o[1]) / 0.1f, -1.0f, 1.0f);
+    const auto s = env.step(sac::rl::Action<2>(ax, ay)).value();
+    CHECK(s.observation[0] == doctest::Approx(o[0] + 0.1f * ax).epsilon(1e-6));
+    const double d = std::hypot(double(s.observation[0]) - 0.5, double(s.observation[1]) - 0.5);
+    CHECK(s.reward == doctest::Approx(-d).epsilon(1e-6));
+    CHECK(s.terminated == (d < 0.05));
+    reached = s.terminated;
+    o = s.observation;
+    ++steps;
+  }
+  CHECK(reached);
+  CHECK(steps <= 16);  // at most sqrt(2) * 1.5 / 0.1 steps away, rounded up
+}
+
+TEST_CASE("PointReach clips the action and the position, and truncates at the time limit") {
+  sac::envs::PointReach env({.max_episode_steps = 30});
+  const sac::rl::Observation<4> o = env.reset(2);
+  sac::rl::Step<4> s;
+  for (int t = 0; t < 5; ++t) s = env.step(sac::rl::Action<2>(-7.0f, 0.0f)).value();  // -7 clips to -1
+  CHECK(s.observation[0] == doctest::Approx(std::max(o[0] - 0.5f, -1.0f)).epsilon(1e-6));
+  for (int t = 5; t < 30; ++t) s = env.step(sac::rl::Action<2>(-1.0f, 0.0f)).value();
+  CHECK(s.observation[0] == -1.0f);  // the position stays in [-1, 1]
+  CHECK(s.truncated);
+  CHECK_FALSE(s.terminated);
+}
