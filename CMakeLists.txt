@@ -46,7 +46,7 @@ sac_module(nn
 
 sac_module(rl
   FILES modules/rl/rl.cppm modules/rl/environment.cppm modules/rl/wrappers.cppm modules/rl/replay_buffer.cppm
-        modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm
+        modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm modules/rl/train.cppm
   DEPS sac_nn)
 
 sac_module(envs
@@ -57,10 +57,9 @@ sac_module(box2d
   FILES envs/box2d/box2d.cppm envs/box2d/world.cppm envs/box2d/pendulum.cppm envs/box2d/reacher.cppm
   DEPS sac_envs box2d::box2d)
 
-add_library(sac INTERFACE)
-set_target_properties(sac PROPERTIES EXPORT_NAME sac)
-target_link_libraries(sac INTERFACE sac_core sac_nn sac_rl sac_envs sac_box2d)
-add_library(sac::sac ALIAS sac)
+# The umbrella module `import sac;`.
+sac_module(all FILES modules/sac.cppm DEPS sac_box2d)
+set_target_properties(sac_all PROPERTIES EXPORT_NAME sac)
 
 if(SAC_BUILD_TESTS)
   enable_testing()

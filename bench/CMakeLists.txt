@@ -9,3 +9,4 @@ function(sac_bench name source)
 endfunction()
 
 sac_bench(nn_bench nn_bench.cpp sac::nn)
+sac_bench(sac_bench sac_bench.cpp sac::sac)

@@ -4,7 +4,7 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
 get_property(sac_module_targets GLOBAL PROPERTY SAC_MODULE_TARGETS)
-install(TARGETS sac sac_options ${sac_module_targets}
+install(TARGETS sac_options ${sac_module_targets}
   EXPORT sac-targets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -60,3 +60,4 @@ sac_test(envs_tests LABELS unit SOURCES envs/pendulum_test.cpp envs/point_reach_
 sac_test(box2d_tests LABELS unit SOURCES envs/box2d_test.cpp LIBS sac::box2d)
 sac_test(golden_tests LABELS "determinism" SOURCES envs/golden_test.cpp LIBS sac::box2d)
 target_compile_definitions(golden_tests PRIVATE SAC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/envs/golden")
+sac_test(point_reach_learning_tests LABELS learning SOURCES envs/point_reach_learning_test.cpp LIBS sac::envs)

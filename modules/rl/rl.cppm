@@ -11,3 +11,4 @@ export import :policy;
 export import :critic;
 export import :options;
 export import :agent;
+export import :train;

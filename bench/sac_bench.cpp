@@ -1,0 +1,85 @@
+// One full SAC update (the tutorial's six steps) at the sizes, act() at batch 1, and
+// environment steps per second. FLOPs per update are counted from the layer shapes (see
+// docs/benchmarks.md): forward/backward GEMMs only, 2 flops per multiply-add.
+#include <Eigen/Core>
+#include <benchmark/benchmark.h>
+
+import sac;
+
+namespace {
+
+// Multiply-adds of one update per sample, for Q nets of In = S + A inputs and a policy of S
+// inputs and 2A outputs, hidden (h, h):
+//   target: policy forward + 2 target-Q forwards
+//   critic: 2 Q forwards + 2 Q backwards (weight grads; input grads of layers 2 and 3)
+//   actor:  policy forward + 2 Q forwards + 2 Q input-backwards + policy backward
+template <int S, int A, int H>
+constexpr double update_macs_per_sample() {
+  const double q = double(S + A) * H + double(H) * H + H;   // one Q forward
+  const double q_dx = double(H) * H + H + double(S + A) * H;  // one Q input backward (all layers)
+  const double q_dw = q;                                       // one Q weight backward
+  const double q_dx_inner = double(H) * H + H;                 // input grads of the upper layers
+  const double pi = double(S) * H + double(H) * H + double(H) * 2 * A;
+  const double pi_dw = pi, pi_dx_inner = double(H) * H + double(H) * 2 * A;
+  return (pi + 2 * q) + (2 * q + 2 * q_dw + 2 * q_dx_inner) + (pi + 2 * q + 2 * q_dx + pi_dw + pi_dx_inner);
+}
+
+template <int S, int A, int H, int B>
+void BM_Update(benchmark::State& state) {
+  sac::rl::SacOptions options;
+  options.batch_size = B;
+  auto agent = sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
+  sac::rl::ReplayBuffer<S, A> buffer(10000);
+  sac::Rng rng(2);
+  for (int k = 0; k < 10000; ++k) {
+    sac::rl::Observation<S> s;
+    for (int j = 0; j < S; ++j) s[j] = rng.normal_float();
+    sac::rl::Action<A> a;
+    for (int j = 0; j < A; ++j) a[j] = rng.uniform(-1.0f, 1.0f);
+    buffer.add(s, a, rng.normal_float(), s, k % 200 == 199);
+  }
+  sac::rl::TransitionBatch<S, A> batch(B);
+  for (auto _ : state) {
+    buffer.sample(rng, batch);
+    benchmark::DoNotOptimize(agent.update(batch));
+  }
+  state.counters["updates/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * update_macs_per_sample<S, A, H>() * B,
+                                               benchmark::Counter::kIsIterationInvariantRate);
+}
+
+template <sac::rl::ActMode Mode>
+void BM_Act(benchmark::State& state) {
+  auto agent = sac::rl::Agent<3, 1>::create({}, 1).value();
+  const sac::rl::Observation<3> s(0.1f, -0.9f, 0.3f);
+  for (auto _ : state) benchmark::DoNotOptimize(agent.act(s, Mode));
+}
+
+template <class Env>
+void BM_EnvStep(benchmark::State& state) {
+  Env env;
+  (void)env.reset(0);
+  sac::Rng rng(1);
+  typename Env::ActionType a;
+  std::uint64_t episode = 1;
+  for (auto _ : state) {
+    for (int j = 0; j < Env::action_size; ++j) a[j] = rng.uniform(-1.0f, 1.0f);
+    const auto s = env.step(a);
+    benchmark::DoNotOptimize(s);
+    if (s->terminated || s->truncated) (void)env.reset(episode++);
+  }
+  state.counters["steps/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+}  // namespace
+
+BENCHMARK(BM_Update<3, 1, 256, 256>)->Name("Update/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Update<17, 6, 256, 256>)->Name("Update/halfcheetah/h256/b256")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
+BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
+BENCHMARK(BM_EnvStep<sac::envs::Pendulum>)->Name("EnvStep/Pendulum");
+BENCHMARK(BM_EnvStep<sac::envs::PointReach>)->Name("EnvStep/PointReach");
+BENCHMARK(BM_EnvStep<sac::envs::Box2dPendulum>)->Name("EnvStep/Box2dPendulum");
+BENCHMARK(BM_EnvStep<sac::envs::Box2dReacher>)->Name("EnvStep/Box2dReacher");
+BENCHMARK_MAIN();

@@ -1,0 +1,88 @@
+// The tutorial's exercise 1: SAC on Pendulum-v1 with its settings (hidden (256, 256), batch 256,
+// lr 3e-4, 5000 random start steps, one update per step). Prints one line per 10 episodes and
+// writes metrics.csv (per episode) and eval.csv to --out.
+// Usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]
+#include <Eigen/Core>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <string_view>
+
+import sac;
+
+namespace {
+int usage(const char* why) {
+  std::fprintf(stderr, "train_pendulum: %s\nusage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]\n", why);
+  return 2;
+}
+bool parse_int(const char* text, long long& out) {
+  char* end = nullptr;
+  out = std::strtoll(text, &end, 10);
+  return end != text && *end == '\0';
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  sac::rl::TrainOptions train;  // tutorial defaults: 20000 steps, 5000 start steps
+  train.eval_interval = 2000;
+  std::string out = "runs/pendulum";
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view flag = argv[i];
+    if (i + 1 >= argc) return usage(("missing value after " + std::string(flag)).c_str());
+    long long v = 0;
+    if (flag == "--out") {
+      out = argv[++i];
+    } else if (!parse_int(argv[++i], v) || v < 0) {
+      return usage(("bad value for " + std::string(flag)).c_str());
+    } else if (flag == "--steps") {
+      train.total_steps = v;
+    } else if (flag == "--start-steps") {
+      train.start_steps = v;
+    } else if (flag == "--seed") {
+      train.seed = std::uint64_t(v);
+    } else if (flag == "--eval-every") {
+      train.eval_interval = v;
+    } else {
+      return usage(("unknown flag " + std::string(flag)).c_str());
+    }
+  }
+  auto agent = sac::rl::Agent<3, 1>::create(sac::rl::SacOptions{}, train.seed);
+  if (!agent) return usage(agent.error().message().c_str());
+  sac::envs::Pendulum env, eval_env;
+  std::filesystem::create_directories(out);
+  std::ofstream metrics(out + "/metrics.csv"), evals(out + "/eval.csv");
+  metrics << "step,return,length\n";
+  evals << "step,mean_return,std_return\n";
+  int episodes = 0;
+  double recent = 0;
+  const auto start = std::chrono::steady_clock::now();
+  sac::rl::TrainCallbacks callbacks;
+  callbacks.on_episode = [&](const sac::rl::EpisodeRecord& e) {
+    metrics << e.step << ',' << e.episode_return << ',' << e.length << '\n';
+    recent += e.episode_return;
+    if (++episodes % 10 == 0) {
+      const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::printf("step %6lld  episode %4d  mean return (last 10) %8.1f  alpha %.3f  %.0f steps/s\n", e.step, episodes,
+                  recent / 10, double(agent->alpha()), double(e.step) / secs);
+      std::fflush(stdout);
+      recent = 0;
+    }
+  };
+  callbacks.on_eval = [&](const sac::rl::EvalRecord& e) {
+    evals << e.step << ',' << e.mean_return << ',' << e.std_return << '\n';
+  };
+  const auto result = sac::rl::train(*agent, env, eval_env, train, callbacks);
+  if (!result) {
+    std::fprintf(stderr, "train_pendulum: %s\n", result.error().message().c_str());
+    return 1;
+  }
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("done: %lld steps, %lld updates in %.1f s; final deterministic return %.1f +- %.1f over %d episodes\n",
+              result->steps, result->updates, secs, result->final_eval.mean_return, result->final_eval.std_return,
+              train.eval_episodes);
+  std::printf("wrote %s/metrics.csv and %s/eval.csv\n", out.c_str(), out.c_str());
+  return 0;
+}
