@@ -38,7 +38,7 @@ target_compile_options(sac_warnings INTERFACE -Wall -Wextra -Wpedantic -Werror)
 
 sac_module(core
   FILES modules/core/core.cppm modules/core/contract.cppm modules/core/expected.cppm
-        modules/core/rng.cppm modules/core/aligned_buffer.cppm)
+        modules/core/rng.cppm modules/core/aligned_buffer.cppm modules/core/safetensors.cppm)
 sac_module(nn
   FILES modules/nn/nn.cppm modules/nn/eigen.cppm modules/nn/linear.cppm modules/nn/activation.cppm
         modules/nn/sequential.cppm modules/nn/adam.cppm modules/nn/parameters.cppm
@@ -46,7 +46,7 @@ sac_module(nn
 
 sac_module(rl
   FILES modules/rl/rl.cppm modules/rl/environment.cppm modules/rl/wrappers.cppm modules/rl/replay_buffer.cppm
-        modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm modules/rl/train.cppm
+        modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm modules/rl/train.cppm modules/rl/checkpoint.cppm
   DEPS sac_nn)
 
 sac_module(envs

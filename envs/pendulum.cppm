@@ -6,6 +6,9 @@ module;
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <span>
+#include <string>
+#include <vector>
 
 export module sac.envs:pendulum;
 
@@ -91,6 +94,20 @@ class Pendulum {
   [[nodiscard]] double last_torque() const noexcept { return last_u_; }
   /// The constants.
   [[nodiscard]] const PendulumDef& def() const noexcept { return def_; }
+  /// The mid-episode state (th, thdot, last u, steps), for checkpoints.
+  [[nodiscard]] std::vector<double> save_state() const { return {th_, thdot_, last_u_, double(steps_)}; }
+  /// Restores a state from save_state(); a wrong length or a non-finite value is an Error.
+  Expected<void> load_state(std::span<const double> s) {
+    if (s.size() != 4) return fail(ErrorCode::mismatch, "Pendulum state has 4 values, got " + std::to_string(s.size()));
+    for (double v : s) {
+      if (!std::isfinite(v)) return fail(ErrorCode::non_finite, "Pendulum state holds NaN or Inf");
+    }
+    th_ = s[0];
+    thdot_ = s[1];
+    last_u_ = s[2];
+    steps_ = int(s[3]);
+    return ok();
+  }
 
  private:
   [[nodiscard]] ObservationType observation() const {

@@ -5,6 +5,9 @@ module;
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
 
 export module sac.envs:point_reach;
 
@@ -65,6 +68,19 @@ class PointReach {
   }
   /// The settings.
   [[nodiscard]] const PointReachDef& def() const noexcept { return def_; }
+  /// The mid-episode state (x, y, steps), for checkpoints.
+  [[nodiscard]] std::vector<double> save_state() const { return {x_, y_, double(steps_)}; }
+  /// Restores a state from save_state(); a wrong length or a non-finite value is an Error.
+  Expected<void> load_state(std::span<const double> s) {
+    if (s.size() != 3) return fail(ErrorCode::mismatch, "PointReach state has 3 values, got " + std::to_string(s.size()));
+    for (double v : s) {
+      if (!std::isfinite(v)) return fail(ErrorCode::non_finite, "PointReach state holds NaN or Inf");
+    }
+    x_ = s[0];
+    y_ = s[1];
+    steps_ = int(s[2]);
+    return ok();
+  }
 
  private:
   [[nodiscard]] ObservationType observation() const {

@@ -51,8 +51,8 @@ set_tests_properties(consumer PROPERTIES LABELS consumer RESOURCE_LOCK build_tre
 
 sac_test(rl_tests LABELS unit
   SOURCES rl/environment_static_test.cpp rl/wrappers_test.cpp rl/replay_buffer_test.cpp rl/policy_test.cpp
-          rl/critic_test.cpp rl/agent_test.cpp
-  LIBS sac::rl)
+          rl/critic_test.cpp rl/agent_test.cpp rl/checkpoint_test.cpp
+  LIBS sac::envs)
 sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)
 sac_test(rl_allocation_tests LABELS allocation SOURCES rl/allocation_test.cpp support/allocation_counter.cpp LIBS sac::rl)
 

@@ -6,3 +6,4 @@ export import :contract;
 export import :expected;
 export import :rng;
 export import :aligned_buffer;
+export import :safetensors;

@@ -49,6 +49,8 @@ class Sequential {
                 "SAC_LAYERS_DO_NOT_CHAIN: each Dense layer's input size must equal the previous layer's output size");
 
  public:
+  static constexpr std::array<int, L> layer_inputs = ins;    ///< input size of each layer
+  static constexpr std::array<int, L> layer_outputs = outs;  ///< output size of each layer
   static constexpr int in = ins[0];               ///< input features
   static constexpr int out = outs[L - 1];         ///< output features
   static constexpr std::size_t layer_count = L;   ///< number of Dense layers

@@ -195,8 +195,16 @@ class Agent {
   [[nodiscard]] nn::Adam<Scalar>& critic_optimizer() noexcept { return critic_adam_; }
   /// log_alpha's optimiser.
   [[nodiscard]] nn::Adam<Scalar>& alpha_optimizer() noexcept { return alpha_adam_; }
+  /// The policy's optimiser.
+  [[nodiscard]] const nn::Adam<Scalar>& actor_optimizer() const noexcept { return actor_adam_; }
+  /// The critics' optimiser.
+  [[nodiscard]] const nn::Adam<Scalar>& critic_optimizer() const noexcept { return critic_adam_; }
+  /// log_alpha's optimiser.
+  [[nodiscard]] const nn::Adam<Scalar>& alpha_optimizer() const noexcept { return alpha_adam_; }
   /// The generator behind every sample the agent draws (act and update).
   [[nodiscard]] Rng& rng() noexcept { return rng_; }
+  /// The generator behind every sample the agent draws.
+  [[nodiscard]] const Rng& rng() const noexcept { return rng_; }
   /// Sets log_alpha (and alpha = exp(log_alpha)), e.g. when loading a checkpoint.
   void set_log_alpha(Scalar value) {
     log_alpha_[0] = value;

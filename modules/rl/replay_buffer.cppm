@@ -120,6 +120,28 @@ class ReplayBuffer {
   /// Bytes reserved for the contents.
   [[nodiscard]] std::size_t reserved_bytes() const noexcept { return capacity_ * bytes_per_transition; }
 
+  /// Replaces the contents (from a checkpoint): `size` transitions in ring slots [0, size), the
+  /// next write at `next`. The arrays must hold size x S, size x A, size, size x S and size values.
+  [[nodiscard]] Expected<void> restore(std::span<const float> states, std::span<const float> actions,
+                                       std::span<const float> rewards, std::span<const float> next_states,
+                                       std::span<const std::uint8_t> terminated, std::size_t size, std::size_t next) {
+    if (size > capacity_ || next >= capacity_ || (size < capacity_ && next != size)) {
+      return fail(ErrorCode::mismatch, "replay buffer: stored size/next do not fit this capacity");
+    }
+    if (states.size() != size * S || actions.size() != size * A || rewards.size() != size ||
+        next_states.size() != size * S || terminated.size() != size) {
+      return fail(ErrorCode::mismatch, "replay buffer: array lengths do not match the stored size");
+    }
+    std::memcpy(states_.data(), states.data(), states.size_bytes());
+    std::memcpy(actions_.data(), actions.data(), actions.size_bytes());
+    std::memcpy(rewards_.data(), rewards.data(), rewards.size_bytes());
+    std::memcpy(next_states_.data(), next_states.data(), next_states.size_bytes());
+    std::memcpy(terminated_.data(), terminated.data(), terminated.size_bytes());
+    size_ = size;
+    next_ = next;
+    return ok();
+  }
+
   /// Raw column arrays, for checkpoints: states (S x capacity), actions, rewards, next states, flags.
   [[nodiscard]] std::span<const float> raw_states() const noexcept { return states_.span().first(size_ * S); }
   /// See raw_states().

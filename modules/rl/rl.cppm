@@ -12,3 +12,4 @@ export import :critic;
 export import :options;
 export import :agent;
 export import :train;
+export import :checkpoint;

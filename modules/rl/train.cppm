@@ -10,7 +10,9 @@ module;
 #include <cmath>
 #include <cstdint>
 #include <functional>
+#include <span>
 #include <string>
+#include <vector>
 
 export module sac.rl:train;
 
@@ -104,66 +106,169 @@ Expected<EvalRecord> evaluate(Agent<S, A, H>& agent, E& env, int episodes, Rng& 
   return r;
 }
 
-/// Trains `agent` on `env`, evaluating on `eval_env`. An environment error (NaN, bad action)
-/// stops training and is returned with the step at which it happened; the agent keeps what it
-/// learned up to there.
+/// A task whose mid-episode state can be saved and restored exactly (for exact resume).
+template <class E>
+concept StatefulEnvironment = Environment<E> && requires(E env, const E& cenv, std::span<const double> state) {
+  { cenv.save_state() } -> std::same_as<std::vector<double>>;
+  { env.load_state(state) } -> std::same_as<Expected<void>>;
+};
+
+/// The training loop as an object: every piece of its state (replay buffer, the four seed
+/// streams, counters, the episode in progress) lives here, so it can be checkpointed and resumed
+/// exactly. `train()` below is the one-call form.
+template <Environment E, int S, int A, class H>
+class Trainer {
+ public:
+  using AgentType = Agent<S, A, H>;  ///< the agent it trains
+
+  /// A trainer for `agent` on `env`, evaluating on `eval_env` (all three must outlive it);
+  /// precondition: options.validate() succeeds (use make_trainer for an Expected).
+  Trainer(AgentType& agent, E& env, E& eval_env, const TrainOptions& options)
+      : agent_(&agent),
+        env_(&env),
+        eval_env_(&eval_env),
+        options_(options),
+        // Independent streams of one seed: 0 resets, 1 random actions, 2 replay sampling, 3 evaluation.
+        reset_seeds_(options.seed, 0),
+        random_actions_(options.seed, 1),
+        sampling_(options.seed, 2),
+        eval_seeds_(options.seed, 3),
+        buffer_(options.buffer_capacity),
+        batch_(agent.options().batch_size) {
+    require_environment_fits<E, S, A>();
+    expects(options.validate().has_value(), "Trainer: invalid TrainOptions (validate them first)");
+  }
+
+  /// Runs environment steps until `until` steps are done in total (capped at total_steps).
+  /// An environment error stops the run and is returned with the step where it happened.
+  Expected<void> run(long long until, const TrainCallbacks& callbacks = {}) {
+    if (!started_) {
+      obs_ = env_->reset(reset_seeds_.next_u64());
+      started_ = true;
+    }
+    const Action<A> low = env_->action_low(), high = env_->action_high();
+    until = until < options_.total_steps ? until : options_.total_steps;
+    for (; step_ < until; ++step_) {
+      Action<A> a;  // policy space [-1, 1]
+      if (step_ < options_.start_steps) {
+        for (int j = 0; j < A; ++j) a[j] = random_actions_.uniform(-1.0f, 1.0f);
+      } else {
+        a = agent_->act(obs_, ActMode::stochastic);
+      }
+      Expected<Step<S>> s = env_->step(rescale_action<A>(a, low, high));
+      if (!s) return fail(s.error().code, "training step " + std::to_string(step_) + ": " + s.error().detail);
+      buffer_.add(obs_, a, static_cast<float>(s->reward), s->observation, s->terminated);  // done = terminated
+      obs_ = s->observation;
+      episode_.episode_return += s->reward;
+      ++episode_.length;
+      if (s->terminated || s->truncated) {
+        episode_.step = step_ + 1;
+        ++episodes_;
+        if (callbacks.on_episode) callbacks.on_episode(episode_);
+        episode_ = {};
+        obs_ = env_->reset(reset_seeds_.next_u64());
+      }
+      if (step_ >= options_.start_steps && buffer_.size() >= std::size_t(agent_->options().batch_size)) {
+        for (int u = 0; u < options_.updates_per_step; ++u) {
+          buffer_.sample(sampling_, batch_);
+          const UpdateStats stats = agent_->update(batch_);
+          ++updates_;
+          if (callbacks.on_update && updates_ % options_.log_interval == 0) callbacks.on_update(step_ + 1, stats);
+        }
+      }
+      if (options_.eval_interval > 0 && (step_ + 1) % options_.eval_interval == 0 && step_ + 1 < options_.total_steps) {
+        Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_);
+        if (!e) return Unexpected<Error>(e.error());
+        e->step = step_ + 1;
+        if (callbacks.on_eval) callbacks.on_eval(*e);
+      }
+    }
+    return ok();
+  }
+  /// Evaluates the deterministic policy now (options().eval_episodes episodes).
+  Expected<EvalRecord> evaluate_now() {
+    Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_);
+    if (e) e->step = step_;
+    return e;
+  }
+
+  /// The options.
+  [[nodiscard]] const TrainOptions& options() const noexcept { return options_; }
+  /// Environment steps done.
+  [[nodiscard]] long long steps() const noexcept { return step_; }
+  /// Gradient steps done.
+  [[nodiscard]] long long updates() const noexcept { return updates_; }
+  /// Training episodes finished.
+  [[nodiscard]] long long episodes() const noexcept { return episodes_; }
+  /// The agent.
+  [[nodiscard]] AgentType& agent() noexcept { return *agent_; }
+  /// The training task.
+  [[nodiscard]] E& env() noexcept { return *env_; }
+  /// The replay buffer.
+  [[nodiscard]] ReplayBuffer<S, A>& buffer() noexcept { return buffer_; }
+  /// The replay buffer.
+  [[nodiscard]] const ReplayBuffer<S, A>& buffer() const noexcept { return buffer_; }
+
+  /// Everything besides the agent, the buffer and the task that a resume needs.
+  struct LoopState {
+    long long step = 0, updates = 0, episodes = 0;  ///< counters
+    RngState reset_seeds{}, random_actions{}, sampling{}, eval_seeds{};  ///< the four streams
+    Observation<S> observation = Observation<S>::Zero();  ///< the current observation
+    double episode_return = 0;  ///< return of the episode in progress
+    int episode_length = 0;     ///< length of the episode in progress
+    bool started = false;       ///< whether the first reset happened
+  };
+  /// The loop's state, for checkpoints.
+  [[nodiscard]] LoopState loop_state() const {
+    return {step_, updates_, episodes_, reset_seeds_.state(), random_actions_.state(), sampling_.state(),
+            eval_seeds_.state(), obs_, episode_.episode_return, episode_.length, started_};
+  }
+  /// Restores a state taken with loop_state() (the buffer and the task are restored separately).
+  void set_loop_state(const LoopState& s) {
+    step_ = s.step;
+    updates_ = s.updates;
+    episodes_ = s.episodes;
+    reset_seeds_.set_state(s.reset_seeds);
+    random_actions_.set_state(s.random_actions);
+    sampling_.set_state(s.sampling);
+    eval_seeds_.set_state(s.eval_seeds);
+    obs_ = s.observation;
+    episode_.episode_return = s.episode_return;
+    episode_.length = s.episode_length;
+    started_ = s.started;
+  }
+
+ private:
+  AgentType* agent_;  // non-owning: the caller owns agent and tasks
+  E* env_;
+  E* eval_env_;
+  TrainOptions options_;
+  Rng reset_seeds_, random_actions_, sampling_, eval_seeds_;
+  ReplayBuffer<S, A> buffer_;
+  typename AgentType::Batch batch_;
+  Observation<S> obs_ = Observation<S>::Zero();
+  EpisodeRecord episode_;
+  long long step_ = 0, updates_ = 0, episodes_ = 0;
+  bool started_ = false;
+};
+
+/// Trains `agent` on `env` for options.total_steps steps, evaluating on `eval_env` every
+/// eval_interval steps and at the end. Invalid options and environment errors are Errors.
 template <Environment E, int S, int A, class H>
 Expected<TrainSummary> train(Agent<S, A, H>& agent, E& env, E& eval_env, const TrainOptions& options,
                              const TrainCallbacks& callbacks = {}) {
   require_environment_fits<E, S, A>();
   if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-  // Independent streams of one seed: 0 task resets, 1 random actions, 2 replay sampling, 3 evaluation.
-  Rng reset_seeds(options.seed, 0), random_actions(options.seed, 1), sampling(options.seed, 2), eval_seeds(options.seed, 3);
-  ReplayBuffer<S, A> buffer(options.buffer_capacity);
-  typename Agent<S, A, H>::Batch batch(agent.options().batch_size);
-  const Action<A> low = env.action_low(), high = env.action_high();
-
-  TrainSummary summary;
-  Observation<S> obs = env.reset(reset_seeds.next_u64());
-  EpisodeRecord episode;
-  for (long long step = 0; step < options.total_steps; ++step) {
-    Action<A> a;  // policy space [-1, 1]
-    if (step < options.start_steps) {
-      for (int j = 0; j < A; ++j) a[j] = random_actions.uniform(-1.0f, 1.0f);
-    } else {
-      a = agent.act(obs, ActMode::stochastic);
-    }
-    Expected<Step<S>> s = env.step(rescale_action<A>(a, low, high));
-    if (!s) {
-      return fail(s.error().code, "training step " + std::to_string(step) + ": " + s.error().detail);
-    }
-    buffer.add(obs, a, static_cast<float>(s->reward), s->observation, s->terminated);  // done = terminated
-    obs = s->observation;
-    episode.episode_return += s->reward;
-    ++episode.length;
-    if (s->terminated || s->truncated) {
-      episode.step = step + 1;
-      ++summary.episodes;
-      if (callbacks.on_episode) callbacks.on_episode(episode);
-      episode = {};
-      obs = env.reset(reset_seeds.next_u64());
-    }
-    if (step >= options.start_steps && buffer.size() >= std::size_t(agent.options().batch_size)) {
-      for (int u = 0; u < options.updates_per_step; ++u) {
-        buffer.sample(sampling, batch);
-        const UpdateStats stats = agent.update(batch);
-        ++summary.updates;
-        if (callbacks.on_update && summary.updates % options.log_interval == 0) callbacks.on_update(step + 1, stats);
-      }
-    }
-    if (options.eval_interval > 0 && (step + 1) % options.eval_interval == 0 && step + 1 < options.total_steps) {
-      Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds);
-      if (!e) return Unexpected<Error>(e.error());
-      e->step = step + 1;
-      if (callbacks.on_eval) callbacks.on_eval(*e);
-    }
-  }
-  summary.steps = options.total_steps;
-  Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds);
+  Trainer<E, S, A, H> trainer(agent, env, eval_env, options);
+  if (Expected<void> r = trainer.run(options.total_steps, callbacks); !r) return Unexpected<Error>(r.error());
+  Expected<EvalRecord> e = trainer.evaluate_now();
   if (!e) return Unexpected<Error>(e.error());
-  e->step = options.total_steps;
-  summary.final_eval = *e;
   if (callbacks.on_eval) callbacks.on_eval(*e);
+  TrainSummary summary;
+  summary.steps = trainer.steps();
+  summary.updates = trainer.updates();
+  summary.episodes = trainer.episodes();
+  summary.final_eval = *e;
   return summary;
 }
 

@@ -1,0 +1,412 @@
+// The safetensors file layout (8-byte little-endian header length, a JSON header naming each
+// tensor's dtype, shape and byte offsets, then the raw little-endian data), so files open in
+// NumPy and PyTorch. Writes are atomic (a temporary file, fsync, rename); reads check everything
+// (sizes, offsets, JSON, a checksum of the data) and report a clear Error.
+module;
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <bit>
+#include <iterator>
+#include <cerrno>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+export module sac.core:safetensors;
+
+import :expected;
+
+static_assert(std::endian::native == std::endian::little, "safetensors data is little-endian; this build assumes a little-endian host");
+
+export namespace sac {
+
+/// Element types the checkpoints use, with their safetensors names.
+enum class Dtype : std::uint8_t { f32, f64, i64, u64, u8 };
+
+/// The safetensors name of a dtype ("F32", ...).
+[[nodiscard]] constexpr std::string_view dtype_name(Dtype d) noexcept {
+  switch (d) {
+    case Dtype::f32: return "F32";
+    case Dtype::f64: return "F64";
+    case Dtype::i64: return "I64";
+    case Dtype::u64: return "U64";
+    case Dtype::u8: return "U8";
+  }
+  return "?";
+}
+/// Bytes per element of a dtype.
+[[nodiscard]] constexpr std::size_t dtype_size(Dtype d) noexcept {
+  switch (d) {
+    case Dtype::f32: return 4;
+    case Dtype::f64: case Dtype::i64: case Dtype::u64: return 8;
+    case Dtype::u8: return 1;
+  }
+  return 0;
+}
+
+/// FNV-1a (64-bit) of a byte range: the data checksum stored in the metadata.
+[[nodiscard]] inline std::uint64_t fnv1a(std::span<const std::byte> bytes, std::uint64_t h = 0xCBF29CE484222325ULL) noexcept {
+  for (std::byte b : bytes) {
+    h ^= static_cast<std::uint8_t>(b);
+    h *= 0x100000001B3ULL;
+  }
+  return h;
+}
+
+/// Collects named tensors and metadata, then writes one safetensors file atomically.
+class TensorWriter {
+ public:
+  /// Adds a tensor of `values` (copied) with the given shape; the product of the shape must equal values.size().
+  template <class T>
+  void add(std::string name, Dtype dtype, std::vector<std::int64_t> shape, std::span<const T> values) {
+    const auto* bytes = reinterpret_cast<const std::byte*>(values.data());
+    add_bytes(std::move(name), dtype, std::move(shape), std::span<const std::byte>(bytes, values.size_bytes()));
+  }
+  /// Adds a tensor from raw bytes.
+  void add_bytes(std::string name, Dtype dtype, std::vector<std::int64_t> shape, std::span<const std::byte> bytes) {
+    const std::size_t begin = data_.size();
+    data_.insert(data_.end(), bytes.begin(), bytes.end());
+    tensors_.push_back({std::move(name), dtype, std::move(shape), begin, data_.size()});
+  }
+  /// Sets a metadata entry (a string, as safetensors requires).
+  void metadata(std::string key, std::string value) { metadata_[std::move(key)] = std::move(value); }
+
+  /// Writes `path` atomically: a temporary file beside it, fsync, then rename over the old file,
+  /// so a crash mid-save leaves the previous file intact.
+  [[nodiscard]] Expected<void> write_atomic(const std::filesystem::path& path) const {
+    std::string header = "{\"__metadata__\":{";
+    bool first = true;
+    std::map<std::string, std::string> meta = metadata_;
+    meta["checksum_fnv1a64"] = hex(fnv1a(data_));
+    for (const auto& [k, v] : meta) {
+      header += first ? "" : ",";
+      first = false;
+      header += quote(k) + ":" + quote(v);
+    }
+    header += "}";
+    for (const Entry& t : tensors_) {
+      header += "," + quote(t.name) + ":{\"dtype\":\"" + std::string(dtype_name(t.dtype)) + "\",\"shape\":[";
+      for (std::size_t i = 0; i < t.shape.size(); ++i) header += (i ? "," : "") + std::to_string(t.shape[i]);
+      header += "],\"data_offsets\":[" + std::to_string(t.begin) + "," + std::to_string(t.end) + "]}";
+    }
+    header += "}";
+    while (header.size() % 8 != 0) header += ' ';  // safetensors pads the header with spaces
+    const std::uint64_t n = header.size();
+
+    const std::filesystem::path tmp = path.string() + ".tmp-" + std::to_string(::getpid());
+    const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) return fail(ErrorCode::io, "cannot create " + tmp.string() + ": " + std::strerror(errno));
+    auto write_all = [fd](const void* p, std::size_t size) {
+      const auto* c = static_cast<const char*>(p);
+      while (size > 0) {
+        const ::ssize_t w = ::write(fd, c, size);
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) return false;
+        c += w;
+        size -= std::size_t(w);
+      }
+      return true;
+    };
+    const bool written = write_all(&n, 8) && write_all(header.data(), header.size()) && write_all(data_.data(), data_.size()) &&
+                         ::fsync(fd) == 0;
+    const int saved_errno = errno;
+    ::close(fd);
+    if (!written) {
+      std::filesystem::remove(tmp);
+      return fail(ErrorCode::io, "cannot write " + tmp.string() + ": " + std::strerror(saved_errno));
+    }
+    std::error_code ec;
+    std::filesystem::rename(tmp, path, ec);
+    if (ec) {
+      std::filesystem::remove(tmp);
+      return fail(ErrorCode::io, "cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
+    }
+    return ok();
+  }
+
+ private:
+  struct Entry {
+    std::string name;
+    Dtype dtype;
+    std::vector<std::int64_t> shape;
+    std::size_t begin, end;
+  };
+  static std::string quote(const std::string& s) {
+    std::string q = "\"";
+    for (char c : s) {
+      if (c == '"' || c == '\\') {
+        q += '\\';
+        q += c;
+      } else if (static_cast<unsigned char>(c) < 0x20) {
+        static constexpr char digits[] = "0123456789abcdef";
+        q += "\\u00";
+        q += digits[(c >> 4) & 0xF];
+        q += digits[c & 0xF];
+      } else {
+        q += c;
+      }
+    }
+    return q + "\"";
+  }
+  static std::string hex(std::uint64_t v) {
+    static constexpr char digits[] = "0123456789abcdef";
+    std::string s(16, '0');
+    for (int i = 15; i >= 0; --i, v >>= 4) s[std::size_t(i)] = digits[v & 0xF];
+    return s;
+  }
+  std::vector<Entry> tensors_;
+  std::map<std::string, std::string> metadata_;
+  std::vector<std::byte> data_;
+};
+
+/// A safetensors file read and checked: its metadata and tensors (by name).
+class TensorFile {
+ public:
+  /// Reads and checks `path`: header size, JSON, dtypes, shapes against byte ranges, ranges inside
+  /// the data and not overlapping, and the data checksum. Any failure is an Error.
+  [[nodiscard]] static Expected<TensorFile> read(const std::filesystem::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return fail(ErrorCode::io, "cannot open " + path.string());
+    std::vector<char> file((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string where = path.string() + ": ";
+    if (file.size() < 8) return fail(ErrorCode::corrupt_data, where + "truncated (no header length)");
+    std::uint64_t n = 0;
+    std::memcpy(&n, file.data(), 8);
+    if (n > file.size() - 8) return fail(ErrorCode::corrupt_data, where + "truncated (header longer than the file)");
+    TensorFile t;
+    const std::string_view header(file.data() + 8, std::size_t(n));
+    if (Expected<void> parsed = t.parse(header); !parsed) {
+      return fail(ErrorCode::corrupt_data, where + "bad header: " + parsed.error().detail);
+    }
+    t.data_.assign(reinterpret_cast<const std::byte*>(file.data()) + 8 + n,
+                   reinterpret_cast<const std::byte*>(file.data()) + file.size());
+    std::vector<std::pair<std::size_t, std::size_t>> ranges;
+    for (const auto& [name, info] : t.tensors_) {
+      std::size_t count = 1;
+      for (std::int64_t d : info.shape) {
+        if (d < 0) return fail(ErrorCode::corrupt_data, where + name + ": negative dimension");
+        count *= std::size_t(d);
+      }
+      if (info.end < info.begin || info.end > t.data_.size()) {
+        return fail(ErrorCode::corrupt_data, where + name + ": data outside the file (truncated?)");
+      }
+      if (info.end - info.begin != count * dtype_size(info.dtype)) {
+        return fail(ErrorCode::corrupt_data, where + name + ": byte range does not match dtype and shape");
+      }
+      ranges.emplace_back(info.begin, info.end);
+    }
+    std::sort(ranges.begin(), ranges.end());
+    for (std::size_t i = 1; i < ranges.size(); ++i) {
+      if (ranges[i].first < ranges[i - 1].second) return fail(ErrorCode::corrupt_data, where + "overlapping tensors");
+    }
+    const std::string* sum = t.metadata("checksum_fnv1a64");
+    if (sum == nullptr) return fail(ErrorCode::corrupt_data, where + "no checksum in the metadata");
+    if (*sum != hex(fnv1a(t.data_))) return fail(ErrorCode::corrupt_data, where + "checksum mismatch (corrupt data)");
+    return t;
+  }
+
+  /// A metadata value, or null when absent.
+  [[nodiscard]] const std::string* metadata(const std::string& key) const {
+    auto it = metadata_.find(key);
+    return it == metadata_.end() ? nullptr : &it->second;
+  }
+  /// Whether a tensor of this name exists.
+  [[nodiscard]] bool contains(const std::string& name) const { return tensors_.count(name) != 0; }
+  /// The bytes of tensor `name`, checked to have `dtype` and `shape`; otherwise an Error naming what differs.
+  [[nodiscard]] Expected<std::span<const std::byte>> tensor(const std::string& name, Dtype dtype,
+                                                            const std::vector<std::int64_t>& shape) const {
+    auto it = tensors_.find(name);
+    if (it == tensors_.end()) return fail(ErrorCode::mismatch, "tensor " + name + " is missing");
+    if (it->second.dtype != dtype) {
+      return fail(ErrorCode::mismatch, "tensor " + name + " has dtype " + std::string(dtype_name(it->second.dtype)) +
+                                           ", expected " + std::string(dtype_name(dtype)));
+    }
+    if (it->second.shape != shape) {
+      return fail(ErrorCode::mismatch, "tensor " + name + " has shape " + shape_text(it->second.shape) + ", expected " +
+                                           shape_text(shape));
+    }
+    return std::span<const std::byte>(data_.data() + it->second.begin, it->second.end - it->second.begin);
+  }
+  /// The shape of tensor `name`, if present.
+  [[nodiscard]] std::optional<std::vector<std::int64_t>> shape(const std::string& name) const {
+    auto it = tensors_.find(name);
+    if (it == tensors_.end()) return std::nullopt;
+    return it->second.shape;
+  }
+
+ private:
+  struct Info {
+    Dtype dtype = Dtype::u8;
+    std::vector<std::int64_t> shape;
+    std::size_t begin = 0, end = 0;
+  };
+  static std::string shape_text(const std::vector<std::int64_t>& s) {
+    std::string t = "[";
+    for (std::size_t i = 0; i < s.size(); ++i) t += (i ? ", " : "") + std::to_string(s[i]);
+    return t + "]";
+  }
+  static std::string hex(std::uint64_t v) {
+    static constexpr char digits[] = "0123456789abcdef";
+    std::string s(16, '0');
+    for (int i = 15; i >= 0; --i, v >>= 4) s[std::size_t(i)] = digits[v & 0xF];
+    return s;
+  }
+
+  // A small JSON reader for the header: objects, strings, arrays of non-negative integers.
+  struct Parser {
+    std::string_view s;
+    std::size_t i = 0;
+    void ws() {
+      while (i < s.size() && (s[i] == ' ' || s[i] == '\n' || s[i] == '\r' || s[i] == '\t')) ++i;
+    }
+    bool eat(char c) {
+      ws();
+      if (i < s.size() && s[i] == c) {
+        ++i;
+        return true;
+      }
+      return false;
+    }
+    std::optional<std::string> string() {
+      if (!eat('"')) return std::nullopt;
+      std::string out;
+      while (i < s.size() && s[i] != '"') {
+        char c = s[i++];
+        if (c == '\\') {
+          if (i >= s.size()) return std::nullopt;
+          const char e = s[i++];
+          switch (e) {
+            case '"': case '\\': case '/': out += e; break;
+            case 'n': out += '\n'; break;
+            case 't': out += '\t'; break;
+            case 'r': out += '\r'; break;
+            case 'b': out += '\b'; break;
+            case 'f': out += '\f'; break;
+            case 'u': {
+              if (i + 4 > s.size()) return std::nullopt;
+              unsigned v = 0;
+              for (int k = 0; k < 4; ++k) {
+                const char h = s[i++];
+                v = v * 16 + unsigned(h >= '0' && h <= '9' ? h - '0' : (h >= 'a' && h <= 'f' ? h - 'a' + 10 : (h >= 'A' && h <= 'F' ? h - 'A' + 10 : 99)));
+                if (v > 0xFFFF) return std::nullopt;
+              }
+              if (v >= 0x80) return std::nullopt;  // our files write ASCII only
+              out += char(v);
+              break;
+            }
+            default: return std::nullopt;
+          }
+        } else {
+          out += c;
+        }
+      }
+      if (i >= s.size()) return std::nullopt;
+      ++i;
+      return out;
+    }
+    std::optional<std::uint64_t> integer() {
+      ws();
+      const std::size_t start = i;
+      std::uint64_t v = 0;
+      while (i < s.size() && s[i] >= '0' && s[i] <= '9') {
+        if (v > (UINT64_MAX - 9) / 10) return std::nullopt;
+        v = v * 10 + std::uint64_t(s[i++] - '0');
+      }
+      if (i == start) return std::nullopt;
+      return v;
+    }
+    std::optional<std::vector<std::uint64_t>> int_array() {
+      if (!eat('[')) return std::nullopt;
+      std::vector<std::uint64_t> v;
+      if (eat(']')) return v;
+      do {
+        auto x = integer();
+        if (!x) return std::nullopt;
+        v.push_back(*x);
+      } while (eat(','));
+      if (!eat(']')) return std::nullopt;
+      return v;
+    }
+  };
+
+  Expected<void> parse(std::string_view header) {
+    Parser p{header};
+    auto bad = [&](const std::string& what) { return fail(ErrorCode::corrupt_data, what + " at byte " + std::to_string(p.i)); };
+    if (!p.eat('{')) return bad("expected '{'");
+    if (p.eat('}')) return ok();
+    do {
+      auto key = p.string();
+      if (!key) return bad("expected a name");
+      if (!p.eat(':') || !p.eat('{')) return bad("expected ': {'");
+      if (*key == "__metadata__") {
+        if (!p.eat('}')) {
+          do {
+            auto k = p.string();
+            if (!k || !p.eat(':')) return bad("expected a metadata key");
+            auto v = p.string();
+            if (!v) return bad("metadata values must be strings");
+            metadata_[*k] = *v;
+          } while (p.eat(','));
+          if (!p.eat('}')) return bad("expected '}'");
+        }
+        continue;
+      }
+      Info info;
+      bool has_dtype = false, has_shape = false, has_offsets = false;
+      do {
+        auto field = p.string();
+        if (!field || !p.eat(':')) return bad("expected a tensor field");
+        if (*field == "dtype") {
+          auto d = p.string();
+          if (!d) return bad("expected a dtype string");
+          bool known = false;
+          for (Dtype t : {Dtype::f32, Dtype::f64, Dtype::i64, Dtype::u64, Dtype::u8}) {
+            if (*d == dtype_name(t)) {
+              info.dtype = t;
+              known = true;
+            }
+          }
+          if (!known) return fail(ErrorCode::mismatch, "tensor " + *key + " has unsupported dtype " + *d);
+          has_dtype = true;
+        } else if (*field == "shape") {
+          auto a = p.int_array();
+          if (!a) return bad("expected a shape array");
+          for (std::uint64_t d : *a) info.shape.push_back(std::int64_t(d));
+          has_shape = true;
+        } else if (*field == "data_offsets") {
+          auto a = p.int_array();
+          if (!a || a->size() != 2) return bad("expected two data offsets");
+          info.begin = std::size_t((*a)[0]);
+          info.end = std::size_t((*a)[1]);
+          has_offsets = true;
+        } else {
+          return bad("unknown tensor field " + *field);
+        }
+      } while (p.eat(','));
+      if (!p.eat('}')) return bad("expected '}'");
+      if (!has_dtype || !has_shape || !has_offsets) return bad("tensor " + *key + " lacks dtype, shape or data_offsets");
+      if (!tensors_.emplace(*key, std::move(info)).second) return bad("duplicate tensor " + *key);
+    } while (p.eat(','));
+    if (!p.eat('}')) return bad("expected '}' at the end");
+    p.ws();
+    if (p.i != header.size()) return bad("trailing bytes after the header");
+    return ok();
+  }
+
+  std::map<std::string, Info> tensors_;
+  std::map<std::string, std::string> metadata_;
+  std::vector<std::byte> data_;
+};
+
+}  // namespace sac

@@ -1,0 +1,357 @@
+// Checkpoints in the safetensors layout: everything an agent (and, optionally, its training loop)
+// needs to continue exactly. Tensors are named like a PyTorch state dict ("policy.l0.weight" is
+// [out, in]); the metadata holds the format version, the sizes, the options and a checksum.
+// Loading checks every name, dtype and shape before it changes anything: a failed load leaves the
+// agent and the trainer as they were.
+module;
+#include <Eigen/Core>
+#include <cstddef>
+#include <array>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <type_traits>
+#include <filesystem>
+#include <span>
+#include <string>
+#include <vector>
+
+export module sac.rl:checkpoint;
+
+import sac.core;
+import sac.nn;
+import :environment;
+import :options;
+import :replay_buffer;
+import :agent;
+import :train;
+
+export namespace sac::rl {
+
+/// The checkpoint format version this build writes and reads.
+inline constexpr int checkpoint_version = 1;
+
+namespace detail {
+template <class H>
+struct HiddenText;
+template <int... H>
+struct HiddenText<nn::Hidden<H...>> {
+  static std::string text() {
+    std::string s;
+    ((s += (s.empty() ? "" : ",") + std::to_string(H)), ...);
+    return s;
+  }
+};
+
+template <class T>
+constexpr Dtype dtype_of() {
+  if constexpr (std::is_same_v<std::remove_const_t<T>, float>) return Dtype::f32;
+  else if constexpr (std::is_same_v<std::remove_const_t<T>, double>) return Dtype::f64;
+  else if constexpr (std::is_same_v<std::remove_const_t<T>, std::int64_t>) return Dtype::i64;
+  else if constexpr (std::is_same_v<std::remove_const_t<T>, std::uint64_t>) return Dtype::u64;
+  else return Dtype::u8;
+}
+
+// Calls f(name, shape, span) for each layer's weight [out, in] and bias [out] of a network.
+template <class Net, class Params, class F>
+void for_each_layer(const std::string& prefix, Params params, F&& f) {
+  for (std::size_t l = 0; l < Net::layer_count; ++l) {
+    const auto in = std::size_t(Net::layer_inputs[l]), out = std::size_t(Net::layer_outputs[l]);
+    const std::string name = prefix + ".l" + std::to_string(l);
+    f(name + ".weight", std::vector<std::int64_t>{std::int64_t(out), std::int64_t(in)}, params.subspan(Net::offsets[l], out * in));
+    f(name + ".bias", std::vector<std::int64_t>{std::int64_t(out)}, params.subspan(Net::offsets[l] + out * in, out));
+  }
+}
+
+// Every tensor of an agent, for saving (const agent) and loading (mutable agent) alike.
+template <class AgentT, class F>
+void for_each_agent_tensor(AgentT& agent, F&& f) {
+  using PolicyNet = typename std::remove_const_t<AgentT>::Policy::Network;
+  using QNet = typename std::remove_const_t<AgentT>::Critic::Network;
+  const auto vec = [](std::size_t n) { return std::vector<std::int64_t>{std::int64_t(n)}; };
+  for_each_layer<PolicyNet>("policy", agent.policy().network().parameters(), f);
+  for_each_layer<QNet>("critic.q1", agent.critic().q1_network().parameters(), f);
+  for_each_layer<QNet>("critic.q2", agent.critic().q2_network().parameters(), f);
+  for_each_layer<QNet>("target.q1", agent.target_critic().q1_network().parameters(), f);
+  for_each_layer<QNet>("target.q2", agent.target_critic().q2_network().parameters(), f);
+  f("optim.actor.exp_avg", vec(agent.actor_optimizer().size()), agent.actor_optimizer().first_moments());
+  f("optim.actor.exp_avg_sq", vec(agent.actor_optimizer().size()), agent.actor_optimizer().second_moments());
+  f("optim.critic.exp_avg", vec(agent.critic_optimizer().size()), agent.critic_optimizer().first_moments());
+  f("optim.critic.exp_avg_sq", vec(agent.critic_optimizer().size()), agent.critic_optimizer().second_moments());
+  f("optim.alpha.exp_avg", vec(1), agent.alpha_optimizer().first_moments());
+  f("optim.alpha.exp_avg_sq", vec(1), agent.alpha_optimizer().second_moments());
+}
+
+inline std::string options_text(const SacOptions& o) {
+  auto d = [](double x) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", x);
+    return std::string(buf);
+  };
+  return "actor_lr=" + d(o.actor_lr) + " critic_lr=" + d(o.critic_lr) + " alpha_lr=" + d(o.alpha_lr) + " gamma=" + d(o.gamma) +
+         " tau=" + d(o.tau) + " batch_size=" + std::to_string(o.batch_size) +
+         " alpha_mode=" + (o.alpha_mode == AlphaMode::automatic ? "automatic" : "fixed") + " alpha=" + d(o.alpha) +
+         " initial_log_alpha=" + d(o.initial_log_alpha) +
+         " target_entropy=" + (o.target_entropy ? d(*o.target_entropy) : std::string("auto")) +
+         " twin_critics=" + (o.twin_critics ? "true" : "false") + " log_std_min=" + d(o.policy.log_std_min) +
+         " log_std_max=" + d(o.policy.log_std_max) +
+         " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact");
+}
+
+template <int S, int A, class H>
+void write_agent(TensorWriter& w, const Agent<S, A, H>& agent) {
+  w.metadata("format", "sac.checkpoint");
+  w.metadata("format_version", std::to_string(checkpoint_version));
+  w.metadata("state_size", std::to_string(S));
+  w.metadata("action_size", std::to_string(A));
+  w.metadata("hidden", HiddenText<H>::text());
+  w.metadata("scalar", "F32");
+  w.metadata("options", options_text(agent.options()));
+  for_each_agent_tensor(agent, [&](const std::string& name, std::vector<std::int64_t> shape, auto span) {
+    w.add(name, dtype_of<typename decltype(span)::element_type>(), std::move(shape),
+          std::span<const typename decltype(span)::element_type>(span));
+  });
+  const float log_alpha[1] = {agent.log_alpha()};
+  w.add("log_alpha", Dtype::f32, {1}, std::span<const float>(log_alpha));
+  const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
+  w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
+  w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
+}
+
+inline Expected<void> check_header(const TensorFile& f, int s, int a, const std::string& hidden) {
+  const std::string* format = f.metadata("format");
+  if (format == nullptr || *format != "sac.checkpoint") return fail(ErrorCode::mismatch, "not a sac checkpoint");
+  const std::string* version = f.metadata("format_version");
+  if (version == nullptr || *version != std::to_string(checkpoint_version)) {
+    return fail(ErrorCode::unsupported, "checkpoint format version " + (version ? *version : std::string("?")) +
+                                            " is not supported (this build reads version " + std::to_string(checkpoint_version) + ")");
+  }
+  const std::string *fs = f.metadata("state_size"), *fa = f.metadata("action_size"), *fh = f.metadata("hidden");
+  const std::string* scalar = f.metadata("scalar");
+  if (!fs || !fa || !fh || !scalar) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks sizes");
+  if (*scalar != "F32") return fail(ErrorCode::mismatch, "checkpoint holds " + *scalar + " parameters, this agent F32");
+  if (*fs != std::to_string(s) || *fa != std::to_string(a) || *fh != hidden) {
+    return fail(ErrorCode::mismatch, "checkpoint is for state size " + *fs + ", action size " + *fa + ", hidden (" + *fh +
+                                         "); this agent has " + std::to_string(s) + ", " + std::to_string(a) + ", (" + hidden + ")");
+  }
+  return ok();
+}
+
+// A pending copy from the file into the agent; made only once every tensor has been checked.
+struct Copy {
+  std::span<const std::byte> from;
+  std::span<std::byte> to;
+};
+
+template <int S, int A, class H>
+Expected<void> stage_agent(const TensorFile& f, Agent<S, A, H>& agent, std::vector<Copy>& copies) {
+  if (Expected<void> h = check_header(f, S, A, HiddenText<H>::text()); !h) return h;
+  Expected<void> result = ok();
+  for_each_agent_tensor(agent, [&](const std::string& name, const std::vector<std::int64_t>& shape, auto span) {
+    if (!result) return;
+    Expected<std::span<const std::byte>> t = f.tensor(name, dtype_of<typename decltype(span)::element_type>(), shape);
+    if (!t) {
+      result = Unexpected<Error>(t.error());
+      return;
+    }
+    copies.push_back({*t, std::as_writable_bytes(span)});
+  });
+  return result;
+}
+
+inline void apply(const std::vector<Copy>& copies) {
+  for (const Copy& c : copies) std::memcpy(c.to.data(), c.from.data(), c.to.size());
+}
+
+template <class T, std::size_t N>
+Expected<std::array<T, N>> read_array(const TensorFile& f, const std::string& name) {
+  Expected<std::span<const std::byte>> t = f.tensor(name, dtype_of<T>(), {std::int64_t(N)});
+  if (!t) return Unexpected<Error>(t.error());
+  std::array<T, N> out{};
+  std::memcpy(out.data(), t->data(), sizeof(T) * N);
+  return out;
+}
+}  // namespace detail
+
+/// Saves the agent: parameters, target critics, Adam moments and step counts, log_alpha and its
+/// random-number state. The write is atomic.
+template <int S, int A, class H>
+Expected<void> save_agent(const std::filesystem::path& path, const Agent<S, A, H>& agent) {
+  TensorWriter w;
+  detail::write_agent(w, agent);
+  return w.write_atomic(path);
+}
+
+namespace detail {
+// Checks every agent tensor of an already-read file, then applies them all (or nothing).
+template <int S, int A, class H>
+Expected<void> load_agent_from(const TensorFile& f, Agent<S, A, H>& agent) {
+  std::vector<Copy> copies;
+  if (Expected<void> s = stage_agent(f, agent, copies); !s) return s;
+  Expected<std::array<float, 1>> log_alpha = read_array<float, 1>(f, "log_alpha");
+  Expected<std::array<std::int64_t, 3>> steps = read_array<std::int64_t, 3>(f, "optim.steps");
+  Expected<std::array<std::uint64_t, 4>> rng = read_array<std::uint64_t, 4>(f, "rng.agent");
+  if (!log_alpha) return Unexpected<Error>(log_alpha.error());
+  if (!steps) return Unexpected<Error>(steps.error());
+  if (!rng) return Unexpected<Error>(rng.error());
+  if ((*steps)[0] < 0 || (*steps)[1] < 0 || (*steps)[2] < 0) return fail(ErrorCode::corrupt_data, "negative optimiser step count");
+  if (((*rng)[0] | (*rng)[1] | (*rng)[2] | (*rng)[3]) == 0) return fail(ErrorCode::corrupt_data, "all-zero random state");
+  apply(copies);
+  agent.set_log_alpha((*log_alpha)[0]);
+  agent.actor_optimizer().set_steps((*steps)[0]);
+  agent.critic_optimizer().set_steps((*steps)[1]);
+  agent.alpha_optimizer().set_steps((*steps)[2]);
+  agent.rng().set_state(*rng);
+  return ok();
+}
+}  // namespace detail
+
+/// Loads what save_agent (or save_checkpoint) wrote into `agent`; on any error (wrong sizes,
+/// dtype, truncated file, bad checksum, unknown version) the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& agent) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  return detail::load_agent_from(*f, agent);
+}
+
+/// Saves the agent and the training loop: counters, the four seed streams, the episode in
+/// progress, the task's state (when it is a StatefulEnvironment) and, if `with_buffer`, the
+/// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
+template <Environment E, int S, int A, class H>
+Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer, bool with_buffer = true) {
+  TensorWriter w;
+  detail::write_agent(w, trainer.agent());
+  using Loop = typename Trainer<E, S, A, H>::LoopState;
+  const Loop loop = trainer.loop_state();
+  const std::int64_t counters[4] = {loop.step, loop.updates, loop.episodes, loop.started ? 1 : 0};
+  w.add("loop.counters", Dtype::i64, {4}, std::span<const std::int64_t>(counters));
+  w.add("rng.resets", Dtype::u64, {4}, std::span<const std::uint64_t>(loop.reset_seeds));
+  w.add("rng.random_actions", Dtype::u64, {4}, std::span<const std::uint64_t>(loop.random_actions));
+  w.add("rng.sampling", Dtype::u64, {4}, std::span<const std::uint64_t>(loop.sampling));
+  w.add("rng.evaluation", Dtype::u64, {4}, std::span<const std::uint64_t>(loop.eval_seeds));
+  w.add("loop.observation", Dtype::f32, {S}, std::span<const float>(loop.observation.data(), S));
+  const double episode[2] = {loop.episode_return, double(loop.episode_length)};
+  w.add("loop.episode", Dtype::f64, {2}, std::span<const double>(episode));
+  if constexpr (StatefulEnvironment<E>) {
+    const std::vector<double> env_state = trainer.env().save_state();
+    w.add("env.state", Dtype::f64, {std::int64_t(env_state.size())}, std::span<const double>(env_state));
+    w.metadata("resume", "exact");
+  } else {
+    w.metadata("resume", "episode-restart");  // the task's state cannot be saved: a new episode starts
+  }
+  const auto& b = trainer.buffer();
+  if (with_buffer) {
+    const std::uint64_t info[3] = {b.capacity(), b.size(), b.next_index()};
+    const auto n = std::int64_t(b.size());
+    w.add("replay.info", Dtype::u64, {3}, std::span<const std::uint64_t>(info));
+    w.add("replay.states", Dtype::f32, {n, S}, b.raw_states());
+    w.add("replay.actions", Dtype::f32, {n, A}, b.raw_actions());
+    w.add("replay.rewards", Dtype::f32, {n}, b.raw_rewards());
+    w.add("replay.next_states", Dtype::f32, {n, S}, b.raw_next_states());
+    w.add("replay.terminated", Dtype::u8, {n}, b.raw_terminated());
+  }
+  return w.write_atomic(path);
+}
+
+/// Loads a save_checkpoint file into `trainer` (and its agent and task). Checks everything first;
+/// on error nothing changes. A file without the replay buffer resumes with an empty buffer.
+template <Environment E, int S, int A, class H>
+Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  if (Expected<void> h = detail::check_header(*f, S, A, detail::HiddenText<H>::text()); !h) return h;
+  auto counters = detail::read_array<std::int64_t, 4>(*f, "loop.counters");
+  auto resets = detail::read_array<std::uint64_t, 4>(*f, "rng.resets");
+  auto actions = detail::read_array<std::uint64_t, 4>(*f, "rng.random_actions");
+  auto sampling = detail::read_array<std::uint64_t, 4>(*f, "rng.sampling");
+  auto evaluation = detail::read_array<std::uint64_t, 4>(*f, "rng.evaluation");
+  auto observation = detail::read_array<float, std::size_t(S)>(*f, "loop.observation");
+  auto episode = detail::read_array<double, 2>(*f, "loop.episode");
+  for (const Error* e : {counters ? nullptr : &counters.error(), resets ? nullptr : &resets.error(),
+                         actions ? nullptr : &actions.error(), sampling ? nullptr : &sampling.error(),
+                         evaluation ? nullptr : &evaluation.error(), observation ? nullptr : &observation.error(),
+                         episode ? nullptr : &episode.error()}) {
+    if (e != nullptr) return Unexpected<Error>(*e);
+  }
+  if ((*counters)[0] < 0 || (*counters)[1] < 0 || (*counters)[2] < 0) return fail(ErrorCode::corrupt_data, "negative loop counters");
+  std::vector<double> env_state;
+  if constexpr (StatefulEnvironment<E>) {
+    const auto shape = f->shape("env.state");
+    if (!shape || shape->size() != 1) return fail(ErrorCode::mismatch, "checkpoint has no task state (saved from another task?)");
+    Expected<std::span<const std::byte>> t = f->tensor("env.state", Dtype::f64, *shape);
+    if (!t) return Unexpected<Error>(t.error());
+    env_state.resize(std::size_t((*shape)[0]));
+    std::memcpy(env_state.data(), t->data(), t->size());
+    // Validate on a copy of the task so that a bad state changes nothing.
+    E probe = trainer.env();
+    if (Expected<void> ok_state = probe.load_state(env_state); !ok_state) return ok_state;
+  }
+  // The replay buffer, if saved: check it before touching anything.
+  const bool has_buffer = f->contains("replay.info");
+  std::array<std::uint64_t, 3> info{};
+  std::span<const std::byte> rs, ra, rr, rn, rt;
+  if (has_buffer) {
+    auto i = detail::read_array<std::uint64_t, 3>(*f, "replay.info");
+    if (!i) return Unexpected<Error>(i.error());
+    info = *i;
+    if (info[0] != trainer.buffer().capacity()) {
+      return fail(ErrorCode::mismatch, "checkpoint's replay capacity " + std::to_string(info[0]) + " differs from " +
+                                           std::to_string(trainer.buffer().capacity()));
+    }
+    if (info[1] > info[0] || info[2] >= info[0] || (info[1] < info[0] && info[2] != info[1])) {
+      return fail(ErrorCode::corrupt_data, "checkpoint's replay size and next index are inconsistent");
+    }
+    const auto n = std::int64_t(info[1]);
+    auto get = [&](const char* name, Dtype d, std::vector<std::int64_t> shape, std::span<const std::byte>& out) -> Expected<void> {
+      Expected<std::span<const std::byte>> t = f->tensor(name, d, shape);
+      if (!t) return Unexpected<Error>(t.error());
+      out = *t;
+      return ok();
+    };
+    for (Expected<void> r : {get("replay.states", Dtype::f32, {n, S}, rs), get("replay.actions", Dtype::f32, {n, A}, ra),
+                             get("replay.rewards", Dtype::f32, {n}, rr), get("replay.next_states", Dtype::f32, {n, S}, rn),
+                             get("replay.terminated", Dtype::u8, {n}, rt)}) {
+      if (!r) return r;
+    }
+  }
+  // Everything else is checked: the agent's tensors are checked and applied last but one.
+  if (Expected<void> a = detail::load_agent_from(*f, trainer.agent()); !a) return a;
+  if (has_buffer) {
+    auto floats = [](std::span<const std::byte> b) {
+      return std::span<const float>(reinterpret_cast<const float*>(b.data()), b.size() / sizeof(float));
+    };
+    Expected<void> r = trainer.buffer().restore(floats(rs), floats(ra), floats(rr), floats(rn),
+                                                std::span<const std::uint8_t>(reinterpret_cast<const std::uint8_t*>(rt.data()), rt.size()),
+                                                std::size_t(info[1]), std::size_t(info[2]));
+    if (!r) return r;
+  }
+  typename Trainer<E, S, A, H>::LoopState loop;
+  loop.step = (*counters)[0];
+  loop.updates = (*counters)[1];
+  loop.episodes = (*counters)[2];
+  loop.started = (*counters)[3] != 0;
+  loop.reset_seeds = *resets;
+  loop.random_actions = *actions;
+  loop.sampling = *sampling;
+  loop.eval_seeds = *evaluation;
+  for (int j = 0; j < S; ++j) loop.observation[j] = (*observation)[std::size_t(j)];
+  loop.episode_return = (*episode)[0];
+  loop.episode_length = int((*episode)[1]);
+  if constexpr (StatefulEnvironment<E>) {
+    (void)trainer.env().load_state(env_state);  // checked above
+  } else {
+    // The task's state is not in the file: start a new episode from the next seed.
+    Rng resets_rng;
+    resets_rng.set_state(loop.reset_seeds);
+    loop.observation = trainer.env().reset(resets_rng.next_u64());
+    loop.reset_seeds = resets_rng.state();
+    loop.episode_return = 0;
+    loop.episode_length = 0;
+    loop.started = true;
+  }
+  trainer.set_loop_state(loop);
+  return ok();
+}
+
+}  // namespace sac::rl

@@ -1,0 +1,238 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <cstring>
+#include <fstream>
+#include <span>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+import sac.envs;
+
+namespace {
+namespace fs = std::filesystem;
+using sac::nn::Hidden;
+using SmallAgent = sac::rl::Agent<3, 1, Hidden<16, 16>>;
+using SmallTrainer = sac::rl::Trainer<sac::envs::Pendulum, 3, 1, Hidden<16, 16>>;
+
+fs::path temp_dir() {
+  const fs::path d = fs::temp_directory_path() / ("sac-ckpt-test-" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+sac::rl::SacOptions small_options() {
+  sac::rl::SacOptions o;
+  o.batch_size = 16;
+  return o;
+}
+
+sac::rl::TrainOptions small_train() {
+  sac::rl::TrainOptions t;
+  t.total_steps = 700;
+  t.start_steps = 100;
+  t.buffer_capacity = 500;  // the ring wraps before the end
+  t.eval_episodes = 1;
+  t.seed = 3;
+  return t;
+}
+
+// A fingerprint of everything an agent holds.
+std::uint64_t agent_hash(const SmallAgent& a) {
+  std::uint64_t h = sac::nn::hash_bits(a.policy().network().parameters());
+  h = sac::nn::hash_bits(a.critic().q1_network().parameters(), h);
+  h = sac::nn::hash_bits(a.critic().q2_network().parameters(), h);
+  h = sac::nn::hash_bits(a.target_critic().q1_network().parameters(), h);
+  h = sac::nn::hash_bits(a.target_critic().q2_network().parameters(), h);
+  h = sac::nn::hash_bits(a.actor_optimizer().second_moments(), h);
+  h = sac::nn::hash_bits(a.critic_optimizer().first_moments(), h);
+  h = sac::nn::hash_bits(std::vector<float>{a.log_alpha()}, h);
+  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
+  return h + std::uint64_t(a.actor_optimizer().steps());
+}
+
+SmallAgent trained_agent(std::uint64_t seed) {
+  auto agent = SmallAgent::create(small_options(), seed).value();
+  sac::envs::Pendulum env, eval;
+  auto t = small_train();
+  t.total_steps = 200;
+  REQUIRE(sac::rl::train(agent, env, eval, t).has_value());
+  return agent;
+}
+
+std::vector<char> read_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+void write_bytes(const fs::path& p, const std::vector<char>& b) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out.write(b.data(), std::streamsize(b.size()));
+}
+}  // namespace
+
+TEST_CASE("an agent round-trips through a checkpoint bit for bit") {
+  const fs::path dir = temp_dir();
+  SmallAgent a = trained_agent(1);
+  REQUIRE(sac::rl::save_agent(dir / "agent.safetensors", a).has_value());
+  SmallAgent b = SmallAgent::create(small_options(), 99).value();
+  CHECK(agent_hash(a) != agent_hash(b));
+  REQUIRE(sac::rl::load_agent(dir / "agent.safetensors", b).has_value());
+  CHECK(agent_hash(a) == agent_hash(b));
+  CHECK(sac::nn::bitwise_equal(a.target_critic().q2_network().parameters(), b.target_critic().q2_network().parameters()));
+  CHECK(a.critic_optimizer().steps() == b.critic_optimizer().steps());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the file is safetensors: header length, JSON header, PyTorch-layout tensors") {
+  const fs::path dir = temp_dir();
+  SmallAgent a = trained_agent(2);
+  REQUIRE(sac::rl::save_agent(dir / "a.safetensors", a).has_value());
+  const std::vector<char> bytes = read_bytes(dir / "a.safetensors");
+  std::uint64_t n = 0;
+  std::memcpy(&n, bytes.data(), 8);
+  REQUIRE(n % 8 == 0);
+  const std::string header(bytes.data() + 8, n);
+  CHECK(header.find("\"policy.l0.weight\":{\"dtype\":\"F32\",\"shape\":[16,3]") != std::string::npos);
+  CHECK(header.find("\"format_version\":\"1\"") != std::string::npos);
+  auto f = sac::TensorFile::read(dir / "a.safetensors").value();
+  auto w = f.tensor("policy.l0.weight", sac::Dtype::f32, {16, 3}).value();
+  float first = 0;
+  std::memcpy(&first, w.data(), 4);
+  CHECK(first == a.policy().network().weight<0>()(0, 0));  // row-major [out, in], as torch.nn.Linear.weight
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
+  const fs::path dir = temp_dir();
+  SmallAgent a = trained_agent(3);
+  const fs::path good = dir / "good.safetensors";
+  REQUIRE(sac::rl::save_agent(good, a).has_value());
+  const std::vector<char> bytes = read_bytes(good);
+
+  SmallAgent target = SmallAgent::create(small_options(), 7).value();
+  const std::uint64_t before = agent_hash(target);
+  auto expect_error = [&](const fs::path& p, sac::ErrorCode code, const std::string& words) {
+    const auto r = sac::rl::load_agent(p, target);
+    REQUIRE_FALSE(r.has_value());
+    CAPTURE(r.error().message());
+    CHECK(r.error().code == code);
+    CHECK(r.error().detail.find(words) != std::string::npos);
+    CHECK(agent_hash(target) == before);
+  };
+
+  SUBCASE("missing file") { expect_error(dir / "nope", sac::ErrorCode::io, "cannot open"); }
+  SUBCASE("truncated") {
+    for (std::size_t keep : {std::size_t(3), std::size_t(100), bytes.size() - 10}) {
+      write_bytes(dir / "t", std::vector<char>(bytes.begin(), bytes.begin() + std::ptrdiff_t(keep)));
+      expect_error(dir / "t", sac::ErrorCode::corrupt_data, "truncated");
+    }
+  }
+  SUBCASE("bad checksum") {
+    std::vector<char> flipped = bytes;
+    flipped[flipped.size() - 5] ^= 0x40;
+    write_bytes(dir / "c", flipped);
+    expect_error(dir / "c", sac::ErrorCode::corrupt_data, "checksum");
+  }
+  SUBCASE("wrong sizes: a Pendulum agent into a Reacher-sized agent") {
+    auto reacher = sac::rl::Agent<10, 2, Hidden<16, 16>>::create(small_options(), 0).value();
+    const std::uint64_t h = sac::nn::hash_bits(reacher.policy().network().parameters());
+    const auto r = sac::rl::load_agent(good, reacher);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::mismatch);
+    CHECK(r.error().detail.find("state size 3") != std::string::npos);
+    CHECK(sac::nn::hash_bits(reacher.policy().network().parameters()) == h);
+  }
+  SUBCASE("wrong hidden sizes") {
+    auto wide = sac::rl::Agent<3, 1, Hidden<32, 32>>::create(small_options(), 0).value();
+    CHECK_FALSE(sac::rl::load_agent(good, wide).has_value());
+  }
+  SUBCASE("wrong dtype") {
+    sac::TensorWriter w;
+    w.metadata("format", "sac.checkpoint");
+    w.metadata("format_version", "1");
+    w.metadata("state_size", "3");
+    w.metadata("action_size", "1");
+    w.metadata("hidden", "16,16");
+    w.metadata("scalar", "F32");
+    const std::vector<double> weights(48, 0.5);
+    w.add("policy.l0.weight", sac::Dtype::f64, {16, 3}, std::span<const double>(weights));
+    REQUIRE(w.write_atomic(dir / "d").has_value());
+    expect_error(dir / "d", sac::ErrorCode::mismatch, "dtype F64, expected F32");
+  }
+  SUBCASE("unknown version") {
+    sac::TensorWriter w;
+    w.metadata("format", "sac.checkpoint");
+    w.metadata("format_version", "99");
+    REQUIRE(w.write_atomic(dir / "v").has_value());
+    expect_error(dir / "v", sac::ErrorCode::unsupported, "version 99");
+  }
+  SUBCASE("not JSON") {
+    std::vector<char> junk = bytes;
+    junk[8] = 'x';  // the header's opening brace
+    write_bytes(dir / "j", junk);
+    expect_error(dir / "j", sac::ErrorCode::corrupt_data, "bad header");
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a failed save leaves the previous checkpoint intact") {
+  const fs::path dir = temp_dir();
+  SmallAgent a = trained_agent(4);
+  const fs::path path = dir / "last.safetensors";
+  REQUIRE(sac::rl::save_agent(path, a).has_value());
+  const std::vector<char> good = read_bytes(path);
+  // Make the temporary file impossible to create: a directory stands where it would go.
+  fs::create_directories(path.string() + ".tmp-" + std::to_string(::getpid()));
+  SmallAgent b = trained_agent(5);
+  const auto r = sac::rl::save_agent(path, b);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().code == sac::ErrorCode::io);
+  CHECK(read_bytes(path) == good);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("resume is exact: N steps, save, load into fresh objects, M more == N + M without stopping") {
+  const fs::path dir = temp_dir();
+  for (bool with_buffer : {true, false}) {
+    // Uninterrupted run.
+    auto agent_a = SmallAgent::create(small_options(), 11).value();
+    sac::envs::Pendulum env_a, eval_a;
+    SmallTrainer ta(agent_a, env_a, eval_a, small_train());
+    std::vector<double> returns_a;
+    sac::rl::TrainCallbacks rec_a;
+    rec_a.on_episode = [&](const sac::rl::EpisodeRecord& e) { returns_a.push_back(e.episode_return); };
+    REQUIRE(ta.run(700, rec_a).has_value());
+
+    // Interrupted at step 350 (mid-episode, after the ring wrapped? capacity 500: not yet).
+    std::vector<double> returns_b;
+    sac::rl::TrainCallbacks rec_b;
+    rec_b.on_episode = [&](const sac::rl::EpisodeRecord& e) { returns_b.push_back(e.episode_return); };
+    {
+      auto agent_b = SmallAgent::create(small_options(), 11).value();
+      sac::envs::Pendulum env_b, eval_b;
+      SmallTrainer tb(agent_b, env_b, eval_b, small_train());
+      REQUIRE(tb.run(350, rec_b).has_value());
+      REQUIRE(sac::rl::save_checkpoint(dir / "mid.safetensors", tb, with_buffer).has_value());
+    }
+    auto agent_c = SmallAgent::create(small_options(), 12345).value();  // another seed: everything must come from the file
+    sac::envs::Pendulum env_c, eval_c;
+    SmallTrainer tc(agent_c, env_c, eval_c, small_train());
+    REQUIRE(sac::rl::load_checkpoint(dir / "mid.safetensors", tc).has_value());
+    CHECK(tc.steps() == 350);
+    REQUIRE(tc.run(700, rec_b).has_value());
+    CAPTURE(with_buffer);
+    if (with_buffer) {
+      CHECK(agent_hash(agent_a) == agent_hash(agent_c));
+      CHECK(sac::nn::bitwise_equal(ta.buffer().raw_states(), tc.buffer().raw_states()));
+      CHECK(returns_a == returns_b);  // the learning curve too
+      CHECK(ta.updates() == tc.updates());
+    } else {
+      CHECK(agent_hash(agent_a) != agent_hash(agent_c));  // an empty buffer changes what follows
+      CHECK(tc.buffer().size() > 0);
+    }
+  }
+  fs::remove_all(dir);
+}
