@@ -7,6 +7,12 @@ endfunction()
 sac_example(fit_sine sac::nn)
 sac_example(train_pendulum sac::sac)
 sac_example(custom_env sac::sac)
+
+# The command-line application.
+find_package(CLI11 REQUIRED)
+add_executable(sac_cli sac/main.cpp sac/train.cpp sac/plot.cpp)
+set_target_properties(sac_cli PROPERTIES OUTPUT_NAME sac)
+target_link_libraries(sac_cli PRIVATE sac::sac CLI11::CLI11 Threads::Threads sac_warnings)
 if(SAC_BUILD_TESTS)
   add_test(NAME example_fit_sine COMMAND fit_sine 300)
   add_test(NAME example_train_pendulum
@@ -16,4 +22,21 @@ if(SAC_BUILD_TESTS)
   # A bad flag is a usage error with exit code 2.
   add_test(NAME example_train_pendulum_bad_flag COMMAND train_pendulum --stepz 10)
   set_tests_properties(example_train_pendulum_bad_flag PROPERTIES LABELS example WILL_FAIL TRUE)
+endif()
+
+if(SAC_BUILD_TESTS)
+  add_test(NAME cli_resume_exact
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_check.cmake)
+  add_test(NAME cli_list_envs COMMAND sac_cli list-envs)
+  add_test(NAME cli_eval_missing_checkpoint COMMAND sac_cli eval --checkpoint ${CMAKE_BINARY_DIR}/no-such-file)
+  set_tests_properties(cli_eval_missing_checkpoint PROPERTIES WILL_FAIL TRUE)
+  # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
+  foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "eval" "frobnicate")
+    string(REPLACE ";" "_" id "${bad}")
+    add_test(NAME cli_usage_error_${id}
+      COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${bad}" -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
+    set_tests_properties(cli_usage_error_${id} PROPERTIES LABELS cli)
+  endforeach()
+  set_tests_properties(cli_resume_exact cli_list_envs cli_eval_missing_checkpoint PROPERTIES LABELS cli)
 endif()

@@ -12,6 +12,7 @@ module;
 #include <cstring>
 #include <type_traits>
 #include <filesystem>
+#include <map>
 #include <span>
 #include <string>
 #include <vector>
@@ -218,9 +219,12 @@ Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& age
 /// Saves the agent and the training loop: counters, the four seed streams, the episode in
 /// progress, the task's state (when it is a StatefulEnvironment) and, if `with_buffer`, the
 /// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
+/// `extra` adds metadata entries (the command line records the task's name).
 template <Environment E, int S, int A, class H>
-Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer, bool with_buffer = true) {
+Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer, bool with_buffer = true,
+                               const std::map<std::string, std::string>& extra = {}) {
   TensorWriter w;
+  for (const auto& [k, v] : extra) w.metadata(k, v);
   detail::write_agent(w, trainer.agent());
   using Loop = typename Trainer<E, S, A, H>::LoopState;
   const Loop loop = trainer.loop_state();

@@ -1,0 +1,195 @@
+// The `sac` command line: train, eval, plot, ablate, list-envs. Every option of the tutorial's
+// hyperparameter table is a flag and can come from a config file (--config, INI/TOML key = value).
+// Unknown flags and bad values are usage errors with exit code 2.
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "config.hpp"
+
+import sac;
+
+namespace {
+
+void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mode, std::string& log_prob, bool& single_q,
+                     double& target_entropy) {
+  auto& s = c.sac;
+  auto& t = c.train;
+  cmd.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // a flag after --config wins
+  std::vector<std::string> names;
+  for (const auto& task : sac_cli::tasks()) names.push_back(task.name);
+  cmd.add_option("--env", c.env, "task (sac list-envs)")->check(CLI::IsMember(names))->capture_default_str();
+  cmd.add_option("--hidden", c.hidden, "hidden width of both layers: 256 (tutorial) or 64")->check(CLI::IsMember({64, 256}))->capture_default_str();
+  cmd.add_option("--steps", t.total_steps, "environment steps")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--seed", t.seed, "seed of everything random")->capture_default_str();
+  cmd.add_option("--out", c.out, "run folder")->capture_default_str();
+  cmd.add_option("--start-steps", t.start_steps, "uniform random actions first")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd.add_option("--updates-per-step", t.updates_per_step, "gradient steps per environment step")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--buffer-size", t.buffer_capacity, "replay capacity")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--eval-every", t.eval_interval, "evaluate every N steps (0: at the end only)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd.add_option("--eval-episodes", t.eval_episodes, "episodes per evaluation")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--log-every", t.log_interval, "log losses every N updates")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--batch-size", s.batch_size, "transitions per update")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--actor-lr", s.actor_lr, "policy learning rate")->capture_default_str();
+  cmd.add_option("--critic-lr", s.critic_lr, "critic learning rate")->capture_default_str();
+  cmd.add_option("--alpha-lr", s.alpha_lr, "temperature learning rate")->capture_default_str();
+  cmd.add_option("--gamma", s.gamma, "discount")->capture_default_str();
+  cmd.add_option("--tau", s.tau, "Polyak coefficient of the target critics")->capture_default_str();
+  cmd.add_option("--alpha-mode", alpha_mode, "auto (tuned) or fixed")->check(CLI::IsMember({"auto", "fixed"}))->capture_default_str();
+  cmd.add_option("--alpha", s.alpha, "alpha when fixed")->capture_default_str();
+  cmd.add_option("--initial-log-alpha", s.initial_log_alpha, "log alpha at the start when tuned")->capture_default_str();
+  cmd.add_option("--target-entropy", target_entropy, "H_target (default -dim(A))");
+  cmd.add_flag("--single-q", single_q, "one critic instead of two (ablation)");
+  cmd.add_option("--twin-critics", s.twin_critics, "two critics (true) or one (false)")->capture_default_str();
+  cmd.add_option("--log-std-min", s.policy.log_std_min, "lower clamp of log sigma")->capture_default_str();
+  cmd.add_option("--log-std-max", s.policy.log_std_max, "upper clamp of log sigma")->capture_default_str();
+  cmd.add_option("--log-prob", log_prob, "tanh correction: tutorial or exact")->check(CLI::IsMember({"tutorial", "exact"}))->capture_default_str();
+  cmd.add_flag("--quiet,-q", c.quiet, "print nothing but errors");
+  cmd.add_flag("!--no-plot", c.plot, "do not render the learning curve");
+  cmd.add_option("--config", c.config_file, "read options from this file (key = value lines, as the options.ini a run writes)");
+}
+
+// Expands `--config FILE` into `--key value` arguments placed before the rest of the command
+// line, so flags given explicitly override the file. Returns false (with a message) on a bad file.
+bool expand_config(std::vector<std::string>& args) {
+  for (std::size_t i = 2; i < args.size(); ++i) {
+    std::string path;
+    std::size_t consumed = 0;
+    if (args[i] == "--config" && i + 1 < args.size()) {
+      path = args[i + 1];
+      consumed = 2;
+    } else if (args[i].rfind("--config=", 0) == 0) {
+      path = args[i].substr(9);
+      consumed = 1;
+    } else {
+      continue;
+    }
+    std::ifstream in(path);
+    if (!in) {
+      std::fprintf(stderr, "sac: cannot read config file %s\n", path.c_str());
+      return false;
+    }
+    std::vector<std::string> from_file;
+    std::string line;
+    for (int number = 1; std::getline(in, line); ++number) {
+      const auto first = line.find_first_not_of(" \t");
+      if (first == std::string::npos || line[first] == '#' || line[first] == ';' || line[first] == '[') continue;
+      const auto eq = line.find('=');
+      if (eq == std::string::npos) {
+        std::fprintf(stderr, "sac: %s:%d: expected key = value\n", path.c_str(), number);
+        return false;
+      }
+      auto trim = [](std::string t) {
+        const auto b = t.find_first_not_of(" \t\r"), e = t.find_last_not_of(" \t\r");
+        return b == std::string::npos ? std::string() : t.substr(b, e - b + 1);
+      };
+      from_file.push_back("--" + trim(line.substr(0, eq)));
+      from_file.push_back(trim(line.substr(eq + 1)));
+    }
+    args.erase(args.begin() + std::ptrdiff_t(i), args.begin() + std::ptrdiff_t(i + consumed));
+    args.insert(args.begin() + 2, from_file.begin(), from_file.end());
+    return true;
+  }
+  return true;
+}
+
+bool finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, const std::string& log_prob, bool single_q,
+                        CLI::App& cmd, double target_entropy) {
+  c.sac.alpha_mode = alpha_mode == "fixed" ? sac::rl::AlphaMode::fixed : sac::rl::AlphaMode::automatic;
+  c.sac.policy.log_prob = log_prob == "exact" ? sac::rl::LogProbForm::exact : sac::rl::LogProbForm::tutorial;
+  if (single_q) c.sac.twin_critics = false;
+  if (cmd.count("--target-entropy") > 0) c.sac.target_entropy = target_entropy;
+  for (auto valid : {c.sac.validate(), c.train.validate()}) {
+    if (!valid) {
+      std::fprintf(stderr, "sac %s: bad value: %s\n", cmd.get_name().c_str(), valid.error().detail.c_str());
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"sac: Soft Actor-Critic on continuous-control tasks (the tutorial's algorithm)"};
+  app.require_subcommand(1);
+
+  sac_cli::RunConfig run;
+  std::string alpha_mode = "auto", log_prob = "tutorial";
+  bool single_q = false;
+  double target_entropy = 0;
+  CLI::App* train = app.add_subcommand("train", "train a policy; writes metrics.csv, eval.csv, options.ini, a checkpoint and the plot");
+  add_run_options(*train, run, alpha_mode, log_prob, single_q, target_entropy);
+  train->add_option("--resume", run.resume, "continue from this checkpoint (exact with its replay buffer)");
+  train->add_option("--checkpoint-every", run.checkpoint_every, "also save every N steps")->check(CLI::NonNegativeNumber);
+  train->add_flag("!--no-buffer", run.save_buffer, "leave the replay buffer out of the checkpoint (smaller; resume not exact)");
+
+  std::string checkpoint;
+  int episodes = 10;
+  std::uint64_t eval_seed = 0;
+  bool eval_quiet = false;
+  CLI::App* eval = app.add_subcommand("eval", "evaluate a checkpoint's deterministic policy");
+  eval->add_option("--checkpoint", checkpoint, "checkpoint written by sac train")->required();
+  eval->add_option("--episodes", episodes, "episodes")->check(CLI::PositiveNumber)->capture_default_str();
+  eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->capture_default_str();
+  eval->add_flag("--quiet,-q", eval_quiet, "print nothing but errors");
+
+  std::vector<std::string> plot_runs;
+  std::string plot_out = "learning_curve", plot_title = "SAC learning curve";
+  int smooth = 10;
+  CLI::App* plot = app.add_subcommand("plot", "plot learning curves of run folders (runs named x-seedK are averaged)");
+  plot->add_option("runs", plot_runs, "run folders")->required()->check(CLI::ExistingDirectory);
+  plot->add_option("--out", plot_out, "output path without extension (.png, .svg, .dat, .gp)")->capture_default_str();
+  plot->add_option("--smooth", smooth, "episodes in the moving average")->check(CLI::PositiveNumber)->capture_default_str();
+  plot->add_option("--title", plot_title, "figure title");
+
+  sac_cli::RunConfig ablate_run;
+  ablate_run.out = "runs/ablation";
+  std::string ab_alpha_mode = "auto", ab_log_prob = "tutorial";
+  bool ab_single_q = false;
+  double ab_target_entropy = 0;
+  int seeds = 3, jobs = 2;
+  CLI::App* ablate = app.add_subcommand("ablate", "the tutorial's exercise 3: auto alpha, fixed 0.2, alpha 0, single Q over seeds");
+  add_run_options(*ablate, ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, ab_target_entropy);
+  ablate->add_option("--seeds", seeds, "seeds per mode")->check(CLI::PositiveNumber)->capture_default_str();
+  ablate->add_option("--jobs", jobs, "runs in parallel")->check(CLI::PositiveNumber)->capture_default_str();
+
+  CLI::App* list = app.add_subcommand("list-envs", "list the tasks");
+
+  std::vector<std::string> args(argv, argv + argc);
+  if (!expand_config(args)) return 2;
+  std::vector<const char*> expanded;
+  for (const std::string& a : args) expanded.push_back(a.c_str());
+  try {
+    app.parse(int(expanded.size()), expanded.data());
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "sac: %s\nRun with --help for usage.\n", e.what());
+    return 2;
+  }
+
+  if (train->parsed()) {
+    if (!finish_run_options(run, alpha_mode, log_prob, single_q, *train, target_entropy)) return 2;
+    return sac_cli::run_train(run);
+  }
+  if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet);
+  if (plot->parsed()) return sac_cli::run_plot(plot_runs, plot_out, smooth, plot_title);
+  if (ablate->parsed()) {
+    if (!finish_run_options(ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, *ablate, ab_target_entropy)) return 2;
+    return sac_cli::run_ablate(ablate_run, seeds, jobs);
+  }
+  if (list->parsed()) {
+    for (const auto& t : sac_cli::tasks()) {
+      std::printf("%-15s %s\n  observation %s\n  action      %s\n  episode     %s\n", t.name.c_str(), t.what.c_str(), t.observation.c_str(),
+                  t.action.c_str(), t.episode.c_str());
+    }
+    return 0;
+  }
+  return 2;
+}

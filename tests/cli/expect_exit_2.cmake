@@ -1,0 +1,8 @@
+# Run by CTest: CMD with ARGS must exit with code 2 (a usage error) and print a message.
+execute_process(COMMAND ${CMD} ${ARGS} RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL 2)
+  message(FATAL_ERROR "expected exit code 2, got ${rc}")
+endif()
+if(err STREQUAL "")
+  message(FATAL_ERROR "no message on stderr")
+endif()
