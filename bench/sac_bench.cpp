@@ -24,10 +24,11 @@ constexpr double update_macs_per_sample() {
   return (pi + 2 * q) + (2 * q + 2 * q_dw + 2 * q_dx_inner) + (pi + 2 * q + 2 * q_dx + pi_dw + pi_dx_inner);
 }
 
-template <int S, int A, int H, int B>
+template <int S, int A, int H, int B, int Threads = 1>
 void BM_Update(benchmark::State& state) {
   sac::rl::SacOptions options;
   options.batch_size = B;
+  options.threads = Threads;
   auto agent = sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
   sac::rl::ReplayBuffer<S, A> buffer(10000);
   sac::Rng rng(2);
@@ -76,6 +77,9 @@ void BM_EnvStep(benchmark::State& state) {
 BENCHMARK(BM_Update<3, 1, 256, 256>)->Name("Update/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Update<17, 6, 256, 256>)->Name("Update/halfcheetah/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Update<17, 6, 256, 256, 2>)->Name("Update/halfcheetah/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 64, 100, 2>)->Name("Update/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
 BENCHMARK(BM_EnvStep<sac::envs::Pendulum>)->Name("EnvStep/Pendulum");

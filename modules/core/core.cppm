@@ -7,3 +7,4 @@ export import :expected;
 export import :rng;
 export import :aligned_buffer;
 export import :safetensors;
+export import :pair_runner;

@@ -127,6 +127,8 @@ class Sequential {
     backward_impl<true, true>(dy);
     return batch_map<in>(std::as_const(grad_x_).data(), batch_);
   }
+  /// dL/dx from the last backward_with_input or backward_input.
+  [[nodiscard]] ConstBatchMap<in, Scalar> input_gradient() const { return batch_map<in>(grad_x_.data(), batch_); }
   /// Given dL/dy, returns dL/dx only: gradients() is left untouched and no weight gradient is
   /// computed (the actor's gradient through the critic).
   template <class DY>

@@ -96,7 +96,7 @@ class Agent {
   /// Step 1: y = r + gamma (1 - d) (min(Q1'(s', a'), Q2'(s', a')) - alpha log pi(a'|s')), a' ~ pi(.|s').
   void compute_target(const Batch& batch) {
     policy_.sample(batch.next_states(), rng_);
-    target_.forward(batch.next_states(), policy_.actions());
+    target_.forward(batch.next_states(), policy_.actions(), &runner_);
     nn::BatchMap<1, Scalar> y = target_y();
     const Scalar gamma = Scalar(options_.gamma);
     for (nn::Index i = 0; i < batch.size(); ++i) {
@@ -108,7 +108,7 @@ class Agent {
   /// Step 2 without the optimiser: returns L_Q = mean((Q1 - y)^2) + mean((Q2 - y)^2) and stores
   /// dL_Q/dtheta in the critics (dL/dQ_i = 2 (Q_i - y) / B). Writes mean(Q1) to `mean_q` if given.
   Scalar critic_loss_backward(const Batch& batch, double* mean_q = nullptr) {
-    critic_.forward(batch.states(), batch.actions());
+    critic_.forward(batch.states(), batch.actions(), &runner_);
     const nn::Index b = batch.size();
     nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b);
     const nn::ConstBatchMap<1, Scalar> y = target_values();
@@ -121,7 +121,7 @@ class Agent {
     if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
     g1 *= Scalar(2) / Scalar(b);
     g2 *= Scalar(2) / Scalar(b);
-    critic_.backward(g1, g2);
+    critic_.backward(g1, g2, &runner_);
     return loss;
   }
   /// Step 2's optimiser: one Adam step on the critics' parameters.
@@ -137,7 +137,7 @@ class Agent {
   /// min Q(s, a~)) and stores dL_pi/dphi in the policy. The critics' weight gradients are not touched.
   Scalar actor_loss_backward(const Batch& batch) {
     policy_.sample(batch.states(), rng_);
-    critic_.forward(batch.states(), policy_.actions());
+    critic_.forward(batch.states(), policy_.actions(), &runner_);
     const nn::Index b = batch.size();
     nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b), g_log_prob = work3(b);
     const Scalar inv_b = Scalar(1) / Scalar(b);
@@ -151,7 +151,7 @@ class Agent {
       g_log_prob(0, i) = alpha_ * inv_b;      // dL/dlog pi
     }
     nn::BatchMap<A, Scalar> g_action = nn::batch_map<A>(grad_action_.data(), b);
-    critic_.backward_actions(g1, g2, g_action);  // dL/da~ = -d min Q/da~
+    critic_.backward_actions(g1, g2, g_action, &runner_);  // dL/da~ = -d min Q/da~
     policy_.backward(g_action, g_log_prob);
     return loss * inv_b;
   }
@@ -231,7 +231,8 @@ class Agent {
         work1_(std::size_t(options.batch_size)),
         work2_(std::size_t(options.batch_size)),
         work3_(std::size_t(options.batch_size)),
-        grad_action_(std::size_t(A) * std::size_t(options.batch_size)) {
+        grad_action_(std::size_t(A) * std::size_t(options.batch_size)),
+        runner_(options.threads) {
     target_entropy_ = Scalar(options.target_entropy.value_or(-double(A)));  // H_target = -dim(A)
     log_alpha_[0] = Scalar(options.initial_log_alpha);
     alpha_ = options.alpha_mode == AlphaMode::automatic ? std::exp(log_alpha_[0]) : Scalar(options.alpha);
@@ -258,6 +259,7 @@ class Agent {
   Scalar alpha_ = 1;
   Scalar target_entropy_ = -Scalar(A);
   AlignedBuffer<Scalar> y_, work1_, work2_, work3_, grad_action_;
+  PairRunner runner_;  // Q1 and Q2 at once when options.threads == 2
 };
 
 }  // namespace sac::rl

@@ -25,9 +25,10 @@ class TwinCritic {
   TwinCritic(Rng& rng, nn::Index max_batch, bool twin = true)
       : q1_(rng, max_batch), q2_(rng, max_batch), input_(std::size_t(S + A) * std::size_t(max_batch)), twin_(twin) {}
 
-  /// Evaluates Q1 (and Q2 when twin) on the columns of concat(states, actions).
+  /// Evaluates Q1 (and Q2 when twin) on the columns of concat(states, actions); with a two-thread
+  /// runner Q1 and Q2 run at once (the same bits: they share no data).
   template <class X, class U>
-  void forward(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
+  void forward(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions, PairRunner* runner = nullptr) {
     static_assert(X::RowsAtCompileTime == S, "SAC_CRITIC_STATE_ROWS_MISMATCH: states must have S rows");
     static_assert(U::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: actions must have A rows");
     expects(states.cols() == actions.cols(), "TwinCritic::forward: states and actions differ in batch size");
@@ -35,8 +36,7 @@ class TwinCritic {
     nn::BatchMap<S + A, Scalar> x = nn::batch_map<S + A>(input_.data(), batch_);
     x.template topRows<S>() = states;
     x.template bottomRows<A>() = actions;
-    (void)q1_.forward(x);
-    if (twin_) (void)q2_.forward(x);
+    both([&] { (void)q1_.forward(x); }, [&] { (void)q2_.forward(x); }, runner);
   }
   /// Q1 of the last forward, 1 x B.
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> q1() const { return q1_.output(); }
@@ -45,18 +45,18 @@ class TwinCritic {
 
   /// Stores dL/dparameters given dL/dQ1 and dL/dQ2 (the latter ignored in single-Q mode).
   template <class G1, class G2>
-  void backward(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2) {
-    q1_.backward(grad_q1);
-    if (twin_) q2_.backward(grad_q2);
+  void backward(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2, PairRunner* runner = nullptr) {
+    both([&] { q1_.backward(grad_q1); }, [&] { q2_.backward(grad_q2); }, runner);
   }
   /// dL/da (A x B, written to `grad_actions`) given dL/dQ1 and dL/dQ2, without computing any
   /// weight gradient: the actor's gradient flows through the critic, which stays untouched.
   template <class G1, class G2, class GA>
   void backward_actions(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2,
-                        const Eigen::MatrixBase<GA>& grad_actions) {
+                        const Eigen::MatrixBase<GA>& grad_actions, PairRunner* runner = nullptr) {
     auto& out = const_cast<Eigen::MatrixBase<GA>&>(grad_actions);
-    out = q1_.backward_input(grad_q1).template bottomRows<A>();
-    if (twin_) out += q2_.backward_input(grad_q2).template bottomRows<A>();
+    both([&] { (void)q1_.backward_input(grad_q1); }, [&] { (void)q2_.backward_input(grad_q2); }, runner);
+    out = q1_.input_gradient().template bottomRows<A>();
+    if (twin_) out += q2_.input_gradient().template bottomRows<A>();
   }
 
   /// Whether Q2 is in use.
@@ -75,6 +75,19 @@ class TwinCritic {
   }
 
  private:
+  // Q1's work and, when twin, Q2's: at once on a two-thread runner, else one after the other.
+  template <class F1, class F2>
+  void both(F1&& f1, F2&& f2, PairRunner* runner) {
+    if (!twin_) {
+      f1();
+    } else if (runner != nullptr) {
+      runner->run(f1, f2);
+    } else {
+      f1();
+      f2();
+    }
+  }
+
   Network q1_, q2_;
   AlignedBuffer<Scalar> input_;
   nn::Index batch_ = 0;

@@ -36,6 +36,7 @@ struct SacOptions {
   double adam_beta1 = 0.9;        ///< Adam's beta1 for all three optimisers (PyTorch default)
   double adam_beta2 = 0.999;      ///< Adam's beta2 (PyTorch default)
   double adam_eps = 1e-8;         ///< Adam's eps (PyTorch default)
+  int threads = 1;                ///< 1, or 2 to run Q1 and Q2 on two cores (the same bits either way)
 
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {
@@ -57,6 +58,7 @@ struct SacOptions {
     if (!(adam_beta1 >= 0.0 && adam_beta1 < 1.0)) return bad("adam_beta1 must be in [0, 1)");
     if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
     if (!(adam_eps >= 0.0) || !std::isfinite(adam_eps)) return bad("adam_eps must be >= 0 and finite");
+    if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
     return ok();
   }
 };

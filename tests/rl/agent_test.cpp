@@ -269,3 +269,38 @@ TEST_CASE("determinism: twin agents from one seed stay bitwise equal; another se
   CHECK(sac::nn::bits_of(a.log_alpha()) == sac::nn::bits_of(b.log_alpha()));
   CHECK_FALSE(sac::nn::bitwise_equal(a.policy().network().parameters(), c.policy().network().parameters()));
 }
+
+TEST_CASE("two threads give the same bits as one (Q1 and Q2 share no data)") {
+  using Agent = sac::rl::Agent<3, 1, Hidden<64, 64>>;
+  SacOptions one;
+  one.batch_size = 64;
+  SacOptions two = one;
+  two.threads = 2;
+  auto a = Agent::create(one, 5).value();
+  auto b = Agent::create(two, 5).value();
+  sac::rl::TransitionBatch<3, 1> batch(64);
+  sac::Rng data(2);
+  for (int step = 0; step < 20; ++step) {
+    for (int i = 0; i < 64; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        batch.states()(j, i) = data.normal_float();
+        batch.next_states()(j, i) = data.normal_float();
+      }
+      batch.actions()(0, i) = data.uniform(-1.0f, 1.0f);
+      batch.rewards()(0, i) = data.normal_float();
+      batch.dones()(0, i) = 0.0f;
+    }
+    (void)a.update(batch);
+    (void)b.update(batch);
+  }
+  CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), b.policy().network().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.critic().q2_network().parameters(), b.critic().q2_network().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.target_critic().q1_network().parameters(), b.target_critic().q1_network().parameters()));
+  Agent copy = b;  // a copy gets its own helper thread and carries on identically
+  (void)copy.update(batch);
+  (void)b.update(batch);
+  CHECK(sac::nn::bitwise_equal(copy.critic().q1_network().parameters(), b.critic().q1_network().parameters()));
+  SacOptions bad = one;
+  bad.threads = 3;
+  CHECK_FALSE(Agent::create(bad, 0).has_value());
+}
