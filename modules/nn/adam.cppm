@@ -1,6 +1,7 @@
 // Adam (Kingma and Ba 2015) with PyTorch's arithmetic (torch.optim.Adam, no weight decay, no
 // amsgrad): bias-corrected step size, eps added to sqrt(v_hat).
 module;
+#include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -68,18 +69,17 @@ class Adam {
     for (const ParameterGroup<Scalar>& group : groups) {
       expects(group.parameters.size() == group.gradients.size(), "Adam::step: parameters and gradients differ in size");
       expects(offset + group.parameters.size() <= m_.size(), "Adam::step: more parameters than the optimiser holds");
-      Scalar* __restrict p = group.parameters.data();
-      const Scalar* __restrict g = group.gradients.data();
-      Scalar* __restrict m = m_.data() + offset;
-      Scalar* __restrict v = v_.data() + offset;
-      const std::size_t n = group.parameters.size();
-      for (std::size_t i = 0; i < n; ++i) {
-        m[i] = m[i] * b1 + g[i] * one_minus_b1;         // m = beta1 m + (1 - beta1) g
-        v[i] = v[i] * b2 + g[i] * g[i] * one_minus_b2;  // v = beta2 v + (1 - beta2) g^2
-        const Scalar denom = std::sqrt(v[i]) / bc2_sqrt + eps;
-        p[i] = p[i] + neg_step * m[i] / denom;  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
-      }
-      offset += n;
+      const auto n = static_cast<Eigen::Index>(group.parameters.size());
+      // Eigen array expressions: vectorised (std::sqrt in a plain loop is not, for errno's sake),
+      // and IEEE sqrt and division give the same bits as the scalar formulas.
+      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> p(group.parameters.data(), n);
+      Eigen::Map<const Eigen::Array<Scalar, Eigen::Dynamic, 1>> g(group.gradients.data(), n);
+      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> m(m_.data() + offset, n);
+      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> v(v_.data() + offset, n);
+      m = m * b1 + g * one_minus_b1;          // m = beta1 m + (1 - beta1) g
+      v = v * b2 + g * g * one_minus_b2;      // v = beta2 v + (1 - beta2) g^2
+      p = p + neg_step * m / (v.sqrt() / bc2_sqrt + eps);  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
+      offset += std::size_t(n);
     }
     expects(offset == m_.size(), "Adam::step: the groups must cover exactly the optimiser's parameters");
   }
