@@ -6,6 +6,8 @@
 
 #include <cstddef>
 
+#include "gemm_roofline.hpp"
+
 import sac.nn;
 
 namespace {
@@ -38,22 +40,6 @@ void BM_LinearForwardBackward(benchmark::State& state) {
     layer.forward(x, y);
     layer.backward(x, dy, dx);
     benchmark::DoNotOptimize(dx.data());
-  }
-  state.counters["FLOPS"] = benchmark::Counter(3 * 2.0 * In * Out * double(batch), benchmark::Counter::kIsIterationInvariantRate);
-}
-
-// The same three products with plain dynamic-size Eigen matrices: the GEMM roofline of the shape.
-template <int In, int Out>
-void BM_GemmForwardBackward(benchmark::State& state) {
-  const auto batch = static_cast<Eigen::Index>(state.range(0));
-  Eigen::MatrixXf w = Eigen::MatrixXf::Random(Out, In), x = Eigen::MatrixXf::Random(In, batch);
-  Eigen::MatrixXf y(Out, batch), dy = Eigen::MatrixXf::Random(Out, batch), dw(Out, In), dx(In, batch);
-  for (auto _ : state) {
-    y.noalias() = w * x;
-    dw.noalias() = dy * x.transpose();
-    dx.noalias() = w.transpose() * dy;
-    benchmark::DoNotOptimize(dx.data());
-    benchmark::DoNotOptimize(dw.data());
   }
   state.counters["FLOPS"] = benchmark::Counter(3 * 2.0 * In * Out * double(batch), benchmark::Counter::kIsIterationInvariantRate);
 }
@@ -125,11 +111,11 @@ BENCHMARK(BM_FmaPeak);
 BENCHMARK(BM_LinearForward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_GemmForward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_LinearForwardBackward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
-BENCHMARK(BM_GemmForwardBackward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
+BENCHMARK(sac_bench::BM_GemmForwardBackward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_LinearForward<64, 64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_GemmForward<64, 64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_LinearForwardBackward<64, 64>)->Arg(1)->Arg(100)->Arg(256);
-BENCHMARK(BM_GemmForwardBackward<64, 64>)->Arg(1)->Arg(100)->Arg(256);
+BENCHMARK(sac_bench::BM_GemmForwardBackward<64, 64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<64>)->Arg(1)->Arg(100)->Arg(256);

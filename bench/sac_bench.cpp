@@ -4,6 +4,8 @@
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
 
+#include "gemm_roofline.hpp"
+
 import sac;
 
 namespace {
@@ -74,6 +76,9 @@ void BM_EnvStep(benchmark::State& state) {
 
 }  // namespace
 
+// The roofline of the update's dominant shape (256 x 256 layers at batch 256 and 100, 64 x 64 at 100).
+BENCHMARK(sac_bench::BM_GemmForwardBackward<256, 256>)->Name("GemmRoofline/h256/b256")->Arg(256);
+BENCHMARK(sac_bench::BM_GemmForwardBackward<64, 64>)->Name("GemmRoofline/h64/b100")->Arg(100);
 BENCHMARK(BM_Update<3, 1, 256, 256>)->Name("Update/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Update<17, 6, 256, 256>)->Name("Update/halfcheetah/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);

@@ -38,5 +38,17 @@ if(SAC_BUILD_TESTS)
       COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${bad}" -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
     set_tests_properties(cli_usage_error_${id} PROPERTIES LABELS cli)
   endforeach()
-  set_tests_properties(cli_resume_exact cli_list_envs cli_eval_missing_checkpoint PROPERTIES LABELS cli)
+  # sac ablate end to end with tiny budgets: four modes x two seeds, the table and the figure.
+  add_test(NAME cli_ablate
+    COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2
+            --eval-episodes 2 --out ${CMAKE_BINARY_DIR}/cli-ablate)
+  # The checkpoint opens with Python's standard library alone (the safetensors layout).
+  find_package(Python3 COMPONENTS Interpreter)
+  if(Python3_Interpreter_FOUND)
+    add_test(NAME cli_checkpoint_opens_in_python
+      COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/read_checkpoint.py
+              ${CMAKE_BINARY_DIR}/cli-ablate/auto-alpha-seed0/checkpoint.safetensors)
+    set_tests_properties(cli_checkpoint_opens_in_python PROPERTIES DEPENDS cli_ablate LABELS cli)
+  endif()
+  set_tests_properties(cli_resume_exact cli_list_envs cli_eval_missing_checkpoint cli_ablate PROPERTIES LABELS cli)
 endif()
