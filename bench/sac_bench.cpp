@@ -85,6 +85,13 @@ BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benc
 BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<17, 6, 256, 256, 2>)->Name("Update/halfcheetah/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<3, 1, 64, 100, 2>)->Name("Update/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+// How the cost grows: hidden 64..512 at batch 256, batch 64..1024 at hidden 256 (one thread).
+BENCHMARK(BM_Update<3, 1, 64, 256>)->Name("Scaling/h64/b256")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 128, 256>)->Name("Scaling/h128/b256")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 256>)->Name("Scaling/h256/b256")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 512, 256>)->Name("Scaling/h512/b256")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 64>)->Name("Scaling/h256/b64")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 1024>)->Name("Scaling/h256/b1024")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
 BENCHMARK(BM_EnvStep<sac::envs::Pendulum>)->Name("EnvStep/Pendulum");

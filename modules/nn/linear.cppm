@@ -49,7 +49,10 @@ struct LinearKernel {
   }
   /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array).
   static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy) {
-    weight(g).noalias() = dy * x.transpose();
+    // dW is written through a runtime-sized view of the same memory: with a fixed 512 x 512
+    // destination, Eigen 3.4's compile-time unrolling cost overflows an int and fails to compile.
+    Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(g, Out, In);
+    dw.noalias() = dy * x.transpose();
     bias(g).noalias() = dy.rowwise().sum();
   }
   /// dx = W^T dy.
@@ -123,7 +126,8 @@ class Linear {
     require_rows<In, X>();
     static_assert(DY::RowsAtCompileTime == Out, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: dy must have Out rows");
     expects(x.cols() == dy.cols(), "Linear::backward: x and dy differ in batch size");
-    Kernel::weight(grads_.data()).noalias() = dy * x.transpose();
+    Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(grads_.data(), Out, In);  // see LinearKernel
+    dw.noalias() = dy * x.transpose();
     Kernel::bias(grads_.data()).noalias() = dy.rowwise().sum();
   }
   /// Writes dL/dx = W^T dy only: the parameters' gradients are left untouched.

@@ -1,6 +1,7 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <vector>
 
 #include "../support/contract_throw.hpp"
@@ -99,4 +100,33 @@ TEST_CASE("a copy is deep and a batch above max_batch is a contract violation") 
   sac::test::ThrowOnContract guard;
   Batch<2> too_big = Batch<2>::Zero(2, 4);
   CHECK_THROWS_AS((void)a.forward(too_big), sac::test::ContractBroken);
+}
+
+TEST_CASE("512-wide layers compile, and their weight gradients match central differences") {
+  sac::Rng rng(9);
+  sac::nn::Mlp<3, 1, Hidden<512, 512>, double> net(rng, 4);
+  Batch<3, double> x = Batch<3, double>::Random(3, 4);
+  Batch<1, double> c = Batch<1, double>::Random(1, 4);
+  (void)net.forward(x);
+  net.backward(c);
+  auto loss = [&] { return (c.array() * net.forward(x).array()).sum(); };
+  // A spread of entries in the 512 x 512 layer (the one whose dW is written through a runtime-sized
+  // view) and in the output layer.
+  double worst = 0;
+  int nonzero = 0;
+  for (std::size_t k = 0; k < 40; ++k) {
+    const std::size_t i = k < 30 ? net.offsets[1] + k * 8731 % (512 * 512) : net.offsets[2] + k * 37 % 512;
+    const double analytic = net.gradients()[i];
+    const double saved = net.parameters()[i];
+    net.parameters()[i] = saved + 1e-6;
+    const double up = loss();
+    net.parameters()[i] = saved - 1e-6;
+    const double down = loss();
+    net.parameters()[i] = saved;
+    const double numeric = (up - down) / 2e-6;
+    worst = std::max(worst, std::abs(analytic - numeric) / std::max(1e-4, std::abs(analytic) + std::abs(numeric)));
+    nonzero += analytic != 0.0 ? 1 : 0;
+  }
+  CHECK(worst < 1e-5);
+  CHECK(nonzero > 10);  // the sampled entries are not all dead ReLUs
 }
