@@ -239,7 +239,7 @@ std::string config_text(const RunConfig& c) {
     << "\neval-every = " << t.eval_interval << "\neval-episodes = " << t.eval_episodes << "\nbatch-size = " << s.batch_size
     << "\nactor-lr = " << g17(s.actor_lr) << "\ncritic-lr = " << g17(s.critic_lr) << "\nalpha-lr = " << g17(s.alpha_lr)
     << "\ngamma = " << g17(s.gamma) << "\ntau = " << g17(s.tau)
-    << "\nalpha-mode = " << (s.alpha_mode == sac::rl::AlphaMode::automatic ? "auto" : "fixed") << "\nalpha = " << g17(s.alpha)
+    << "\nthreads = " << s.threads << "\nalpha-mode = " << (s.alpha_mode == sac::rl::AlphaMode::automatic ? "auto" : "fixed") << "\nalpha = " << g17(s.alpha)
     << "\ninitial-log-alpha = " << g17(s.initial_log_alpha) << "\n";
   if (s.target_entropy) o << "target-entropy = " << g17(*s.target_entropy) << "\n";
   o << "twin-critics = " << (s.twin_critics ? "true" : "false") << "\nlog-std-min = " << g17(s.policy.log_std_min)
