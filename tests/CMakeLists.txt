@@ -38,6 +38,9 @@ endfunction()
 sac_compile_fail(cf_linear_wrong_rows compile_fail/linear_wrong_rows.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
 sac_compile_fail(cf_layers_do_not_chain compile_fail/layers_do_not_chain.cpp SAC_LAYERS_DO_NOT_CHAIN sac::nn)
 sac_compile_fail(cf_mlp_wrong_input compile_fail/mlp_wrong_input.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
+sac_compile_fail(cf_agent_env_mismatch compile_fail/agent_env_mismatch.cpp SAC_OBSERVATION_SIZE_MISMATCH sac::envs)
+# The concept check fails first, naming the unmet requirement (the template is constrained).
+sac_compile_fail(cf_not_an_environment compile_fail/not_an_environment.cpp "constraints not satisfied|Environment" sac::rl)
 
 # The installed package works from a separate project: install, configure tests/consumer against
 # the install tree, build it and run it.
