@@ -68,23 +68,19 @@ class SquashedGaussianPolicy {
   void sample(const Eigen::MatrixBase<X>& states, Rng& rng) {
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
     batch_ = states.cols();
-    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
-    const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
     for (nn::Index i = 0; i < batch_; ++i) {
       Scalar log_prob = 0;
       for (int j = 0; j < A; ++j) {
         const std::size_t k = std::size_t(i) * A + std::size_t(j);
         const Scalar mean = out(j, i);
-        const Scalar raw = out(A + j, i);
-        const Scalar log_std = raw < lo ? lo : (raw > hi ? hi : raw);  // torch.clamp
+        const Scalar log_std = clamp_log_std(out(A + j, i));
         const Scalar eps = draw_normal(rng);
         const Scalar z = mean + std::exp(log_std) * eps;  // z = mu + sigma eps (reparameterisation)
         const Scalar a = std::tanh(z);
         eps_.data()[k] = eps;
         log_std_.data()[k] = log_std;
         action_.data()[k] = a;
-        // log N(z; mu, sigma) = -eps^2 / 2 - log sigma - log sqrt(2 pi)
-        log_prob += -Scalar(0.5) * eps * eps - log_std - half_log_2pi - log_det_jacobian(z, a);
+        log_prob += log_prob_term(eps, log_std, z, a);
       }
       log_prob_.data()[i] = log_prob;
     }
@@ -128,17 +124,14 @@ class SquashedGaussianPolicy {
     static_assert(U::RowsAtCompileTime == A, "SAC_POLICY_ACTION_ROWS_MISMATCH: actions must have A rows");
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
     batch_ = states.cols();
-    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
-    const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
     for (nn::Index i = 0; i < batch_; ++i) {
       Scalar log_prob = 0;
       for (int j = 0; j < A; ++j) {
-        const Scalar raw = out(A + j, i);
-        const Scalar log_std = raw < lo ? lo : (raw > hi ? hi : raw);
+        const Scalar log_std = clamp_log_std(out(A + j, i));
         const Scalar a = actions(j, i);
         const Scalar z = std::atanh(a);
         const Scalar eps = (z - out(j, i)) / std::exp(log_std);
-        log_prob += -Scalar(0.5) * eps * eps - log_std - half_log_2pi - log_det_jacobian(z, a);
+        log_prob += log_prob_term(eps, log_std, z, a);
       }
       log_prob_.data()[i] = log_prob;
     }
@@ -170,7 +163,17 @@ class SquashedGaussianPolicy {
       return Scalar(rng.normal_double());
     }
   }
-  Scalar log_det_jacobian(Scalar z, Scalar a) const { return tanh_log_det_jacobian(z, a, options_.log_prob); }
+  // log_std = clamp(raw, log_std_min, log_std_max), as torch.clamp.
+  Scalar clamp_log_std(Scalar raw) const {
+    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
+    return raw < lo ? lo : (raw > hi ? hi : raw);
+  }
+  // One dimension of log pi: log N(z; mu, sigma) - log|d tanh(z)/dz|, with
+  // log N(z; mu, sigma) = -eps^2 / 2 - log sigma - log sqrt(2 pi).
+  Scalar log_prob_term(Scalar eps, Scalar log_std, Scalar z, Scalar a) const {
+    const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
+    return -Scalar(0.5) * eps * eps - log_std - half_log_2pi - tanh_log_det_jacobian(z, a, options_.log_prob);
+  }
   // d(-log|det J|)/dz: tutorial 2a (1 - a^2) / (1 - a^2 + 1e-6); exact 2 tanh(z) = 2a.
   Scalar d_neg_log_det_dz(Scalar a, Scalar one_minus_a2) const {
     if (options_.log_prob == LogProbForm::tutorial) return Scalar(2) * a * one_minus_a2 / (one_minus_a2 + Scalar(1e-6));
