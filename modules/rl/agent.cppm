@@ -82,8 +82,7 @@ class Agent {
     stats.critic_loss = critic_loss_backward(batch, &stats.mean_q);     // step 2
     critic_step();
     stats.actor_loss = actor_loss_backward(batch);                      // step 3
-    nn::Adam<Scalar>& adam = actor_adam_;
-    adam.step(policy_.network().parameters(), policy_.network().gradients());
+    actor_step();
     stats.entropy = -double(policy_.log_probs().mean());
     stats.alpha_loss = temperature_step();                              // step 4
     polyak_update(target_, critic_, Scalar(options_.tau));              // step 5
@@ -155,6 +154,8 @@ class Agent {
     policy_.backward(g_action, g_log_prob);
     return loss * inv_b;
   }
+  /// Step 3's optimiser: one Adam step on the policy's parameters.
+  void actor_step() { actor_adam_.step(policy_.network().parameters(), policy_.network().gradients()); }
   /// Step 4: with alpha tuned, L_alpha = -mean(log_alpha (log pi + H_target)), so
   /// dL/dlog_alpha = -mean(log pi + H_target); one Adam step, then alpha = exp(log_alpha). Returns L_alpha.
   Scalar temperature_step() {
