@@ -15,8 +15,9 @@ function(sac_test name)
 endfunction()
 
 sac_test(core_tests LABELS unit
-  SOURCES core/expected_test.cpp core/contract_test.cpp core/rng_test.cpp core/aligned_buffer_test.cpp
+  SOURCES core/expected_test.cpp core/contract_test.cpp core/rng_test.cpp core/aligned_buffer_test.cpp core/pair_runner_test.cpp
   LIBS sac::core)
+set_tests_properties(core_tests PROPERTIES TIMEOUT 120)  # a lost wake-up in PairRunner would hang
 sac_test(nn_tests LABELS unit
   SOURCES nn/linear_test.cpp nn/activation_test.cpp nn/sequential_test.cpp nn/adam_test.cpp nn/parameters_test.cpp
   LIBS sac::nn)

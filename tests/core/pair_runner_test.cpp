@@ -1,0 +1,90 @@
+#include <doctest/doctest.h>
+
+#include <chrono>
+#include <cstdint>
+#include <thread>
+#include <vector>
+
+#include "../support/contract_throw.hpp"
+
+import sac.core;
+
+TEST_CASE("one thread runs both tasks on the caller, first then second") {
+  sac::PairRunner runner(1);
+  CHECK(runner.threads() == 1);
+  std::vector<int> order;
+  runner.run([&] { order.push_back(1); }, [&] { order.push_back(2); });
+  CHECK(order == std::vector<int>{1, 2});
+}
+
+TEST_CASE("two threads: the second task runs on another thread, and run() returns after both") {
+  sac::PairRunner runner(2);
+  CHECK(runner.threads() == 2);
+  std::thread::id first, second;
+  int a = 0, b = 0;
+  runner.run([&] { first = std::this_thread::get_id(); a = 1; }, [&] { second = std::this_thread::get_id(); b = 2; });
+  CHECK(first == std::this_thread::get_id());
+  CHECK(second != first);
+  CHECK(a + b == 3);
+}
+
+// The hand-over spins for a while and then sleeps: mix quick calls with pauses longer than the
+// spin budget on either side, so both the spinning and the sleeping paths of both threads run.
+// A lost wake-up hangs this test (ctest's timeout then fails it).
+TEST_CASE("many hand-overs, with pauses past the spin budget on either side, all complete") {
+  sac::PairRunner runner(2);
+  std::uint64_t sum_first = 0, sum_second = 0;
+  constexpr int n = 3000;
+  for (int i = 0; i < n; ++i) {
+    const bool pause_first = i % 97 == 3, pause_second = i % 89 == 5, pause_between = i % 83 == 7;
+    runner.run(
+        [&] {
+          if (pause_first) std::this_thread::sleep_for(std::chrono::microseconds(400));
+          sum_first += std::uint64_t(i);
+        },
+        [&] {
+          if (pause_second) std::this_thread::sleep_for(std::chrono::microseconds(400));
+          sum_second += std::uint64_t(i);
+        });
+    if (pause_between) std::this_thread::sleep_for(std::chrono::microseconds(400));
+  }
+  const std::uint64_t expected = std::uint64_t(n) * (n - 1) / 2;
+  CHECK(sum_first == expected);
+  CHECK(sum_second == expected);
+}
+
+// Busy work of a few microseconds on either side, uneven, so that each side often waits for the
+// other just past where spinning turns into sleeping (where a lost wake-up shows up).
+TEST_CASE("uneven busy tasks of a few microseconds hand over without loss") {
+  sac::PairRunner runner(2);
+  sac::Rng rng(7);
+  volatile double sink = 0;
+  auto busy = [&](std::uint64_t iterations) {
+    double x = 1.0;
+    for (std::uint64_t k = 0; k < iterations; ++k) x = x * 1.0000001 + 1e-9;
+    sink = sink + x;
+  };
+  std::uint64_t done_first = 0, done_second = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const std::uint64_t a = rng.below(20000), b = rng.below(20000);
+    runner.run([&] { busy(a); ++done_first; }, [&] { busy(b); ++done_second; });
+  }
+  CHECK(done_first == 20000);
+  CHECK(done_second == 20000);
+}
+
+TEST_CASE("copies and moves keep a working helper; threads must be 1 or 2") {
+  sac::PairRunner a(2);
+  sac::PairRunner b = a;
+  sac::PairRunner c = std::move(a);
+  int x = 0, y = 0;
+  b.run([&] { x += 1; }, [&] { y += 1; });
+  c.run([&] { x += 1; }, [&] { y += 1; });
+  CHECK(x == 2);
+  CHECK(y == 2);
+  CHECK(b.threads() == 2);
+  CHECK(c.threads() == 2);
+  const sac::test::ThrowOnContract throwing;
+  CHECK_THROWS_AS(sac::PairRunner(3), sac::test::ContractBroken);
+  CHECK_THROWS_AS(sac::PairRunner(0), sac::test::ContractBroken);
+}
