@@ -8,6 +8,16 @@ export module sac.nn:activation;
 
 export namespace sac::nn {
 
+/// No activation (a linear output): f(x) = x.
+struct Identity {
+  /// Leaves y as it is.
+  template <class M>
+  static void forward(M&&) {}
+  /// Leaves g as it is (f' = 1).
+  template <class G, class Y>
+  static void backward(G&&, const Y&) {}
+};
+
 /// ReLU: y = max(x, 0); dy/dx = 1 where y > 0, else 0 (PyTorch's choice at 0).
 struct Relu {
   /// Applies the activation in place.

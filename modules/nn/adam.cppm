@@ -2,6 +2,7 @@
 // amsgrad): bias-corrected step size, eps added to sqrt(v_hat).
 module;
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -54,34 +55,58 @@ class Adam {
   }
   /// One step over several arrays, whose sizes add up to size().
   void step(std::initializer_list<ParameterGroup<Scalar>> groups) {
-    ++t_;
-    // PyTorch: step_size = lr / (1 - beta1^t); denom = sqrt(v) / sqrt(1 - beta2^t) + eps
-    const double bias_correction1 = 1.0 - std::pow(options_.beta1, static_cast<double>(t_));
-    const double bias_correction2 = 1.0 - std::pow(options_.beta2, static_cast<double>(t_));
-    const auto neg_step = static_cast<Scalar>(-(options_.lr / bias_correction1));
-    const auto bc2_sqrt = static_cast<Scalar>(std::sqrt(bias_correction2));
-    const auto b1 = static_cast<Scalar>(options_.beta1);
-    const auto b2 = static_cast<Scalar>(options_.beta2);
-    const auto one_minus_b1 = static_cast<Scalar>(1.0 - options_.beta1);
-    const auto one_minus_b2 = static_cast<Scalar>(1.0 - options_.beta2);
-    const auto eps = static_cast<Scalar>(options_.eps);
+    const StepCoefficients c = begin_step();
     std::size_t offset = 0;
     for (const ParameterGroup<Scalar>& group : groups) {
-      expects(group.parameters.size() == group.gradients.size(), "Adam::step: parameters and gradients differ in size");
-      expects(offset + group.parameters.size() <= m_.size(), "Adam::step: more parameters than the optimiser holds");
-      const auto n = static_cast<Eigen::Index>(group.parameters.size());
-      // Eigen array expressions: vectorised (std::sqrt in a plain loop is not, for errno's sake),
-      // and IEEE sqrt and division give the same bits as the scalar formulas.
-      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> p(group.parameters.data(), n);
-      Eigen::Map<const Eigen::Array<Scalar, Eigen::Dynamic, 1>> g(group.gradients.data(), n);
-      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> m(m_.data() + offset, n);
-      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> v(v_.data() + offset, n);
-      m = m * b1 + g * one_minus_b1;          // m = beta1 m + (1 - beta1) g
-      v = v * b2 + g * g * one_minus_b2;      // v = beta2 v + (1 - beta2) g^2
-      p = p + neg_step * m / (v.sqrt() / bc2_sqrt + eps);  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
-      offset += std::size_t(n);
+      apply(c, offset, group.parameters, group.gradients);
+      offset += group.parameters.size();
     }
     expects(offset == m_.size(), "Adam::step: the groups must cover exactly the optimiser's parameters");
+  }
+
+  /// The scalars of one step t (PyTorch: step_size = lr / (1 - beta1^t), and the denominator
+  /// sqrt(v) / sqrt(1 - beta2^t) + eps), in the parameters' type.
+  struct StepCoefficients {
+    Scalar neg_step;      ///< -lr / (1 - beta1^t)
+    Scalar bc2_sqrt;      ///< sqrt(1 - beta2^t)
+    Scalar b1, b2;        ///< beta1, beta2
+    Scalar one_minus_b1;  ///< 1 - beta1
+    Scalar one_minus_b2;  ///< 1 - beta2
+    Scalar eps;           ///< eps
+  };
+  /// Starts step t + 1 and returns its scalars; then apply() updates the parameters piece by
+  /// piece (pieces may go to different threads: each element's update reads only its own state).
+  StepCoefficients begin_step() {
+    ++t_;
+    const double bias_correction1 = 1.0 - std::pow(options_.beta1, static_cast<double>(t_));
+    const double bias_correction2 = 1.0 - std::pow(options_.beta2, static_cast<double>(t_));
+    return {.neg_step = static_cast<Scalar>(-(options_.lr / bias_correction1)),
+            .bc2_sqrt = static_cast<Scalar>(std::sqrt(bias_correction2)),
+            .b1 = static_cast<Scalar>(options_.beta1),
+            .b2 = static_cast<Scalar>(options_.beta2),
+            .one_minus_b1 = static_cast<Scalar>(1.0 - options_.beta1),
+            .one_minus_b2 = static_cast<Scalar>(1.0 - options_.beta2),
+            .eps = static_cast<Scalar>(options_.eps)};
+  }
+  /// The step begun by begin_step() for the parameters [offset, offset + size) of the optimiser.
+  void apply(const StepCoefficients& c, std::size_t offset, std::span<Scalar> parameters, std::span<const Scalar> gradients) {
+    expects(parameters.size() == gradients.size(), "Adam::step: parameters and gradients differ in size");
+    expects(offset + parameters.size() <= m_.size(), "Adam::step: more parameters than the optimiser holds");
+    const auto n = static_cast<Eigen::Index>(parameters.size());
+    // Eigen array expressions: vectorised (std::sqrt in a plain loop is not, for errno's sake),
+    // and IEEE sqrt and division give the same bits as the scalar formulas. The three lines run
+    // chunk by chunk so that m, v, p and g come from memory once, not three times.
+    for (Eigen::Index i = 0; i < n; i += kChunk) {
+      const Eigen::Index k = std::min(kChunk, n - i);
+      const std::size_t at = offset + std::size_t(i);
+      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> p(parameters.data() + i, k);
+      Eigen::Map<const Eigen::Array<Scalar, Eigen::Dynamic, 1>> g(gradients.data() + i, k);
+      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> m(m_.data() + at, k);
+      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> v(v_.data() + at, k);
+      m = m * c.b1 + g * c.one_minus_b1;      // m = beta1 m + (1 - beta1) g
+      v = v * c.b2 + g * g * c.one_minus_b2;  // v = beta2 v + (1 - beta2) g^2
+      p = p + c.neg_step * m / (v.sqrt() / c.bc2_sqrt + c.eps);  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
+    }
   }
 
   /// Number of parameters.
@@ -105,6 +130,7 @@ class Adam {
   }
 
  private:
+  static constexpr Eigen::Index kChunk = 1024;  // 4 arrays x 4 KiB: stays in L1 between the lines
   AdamOptions options_;
   AlignedBuffer<Scalar> m_;
   AlignedBuffer<Scalar> v_;

@@ -12,6 +12,7 @@ export module sac.nn:linear;
 
 import sac.core;
 import :eigen;
+import :activation;
 
 export namespace sac::nn {
 
@@ -42,10 +43,25 @@ struct LinearKernel {
     }
   }
 
-  /// y = W x + b for every column.
+  /// y = f(W x + b) for every column, with f an activation (Identity: none).
+  template <class Activation = Identity>
   static void forward(const Scalar* p, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
-    y.colwise() = bias(p);
-    y.noalias() += weight(p) * x;
+    y.noalias() = weight(p) * x;
+    add_bias<Activation>(bias(p), y);
+  }
+  /// y <- f(y + b) column by column: one pass over y while each column sits in L1 (Eigen's
+  /// `colwise() = b` broadcast runs scalar). The sum rounds as b + W x did, so the bits are the same.
+  template <class Activation = Identity>
+  static void add_bias(ConstBiasMap<Out, Scalar> b, BatchMap<Out, Scalar> y) {
+    if constexpr (Out == 1) {
+      y.array() += b(0);  // one row: add along it (vectorised over the batch)
+      Activation::forward(y);
+    } else {
+      for (Index j = 0; j < y.cols(); ++j) {
+        y.col(j) += b;
+        Activation::forward(y.col(j));
+      }
+    }
   }
   /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array).
   static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy) {
@@ -111,8 +127,8 @@ class Linear {
                   "SAC_OUTPUT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: the output batch must have Out rows");
     auto& out = const_cast<Eigen::MatrixBase<Y>&>(y);  // Eigen's idiom for output parameters
     expects(out.cols() == x.cols(), "Linear::forward: input and output batches differ in size");
-    out.colwise() = bias();
-    out.noalias() += weight() * x;
+    out.noalias() = weight() * x;
+    for (Index j = 0; j < out.cols(); ++j) out.col(j) += bias();  // see LinearKernel::add_bias
   }
   /// Given x and dL/dy, stores dL/dW and dL/db and writes dL/dx = W^T dy.
   template <class X, class DY, class DX>

@@ -8,6 +8,7 @@ module;
 #include <array>
 #include <cstddef>
 #include <span>
+#include <type_traits>
 #include <utility>
 
 export module sac.nn:sequential;
@@ -105,14 +106,29 @@ class Sequential {
   /// (out x B), a view into a workspace valid until the next forward.
   template <class X>
   ConstBatchMap<out, Scalar> forward(const Eigen::MatrixBase<X>& x) {
+    load(x);
+    forward_columns(0, batch_);
+    return output();
+  }
+  /// Copies the batch x (in x B, B <= max_batch) into the input workspace, for forward_columns().
+  template <class X>
+  void load(const Eigen::MatrixBase<X>& x) {
     require_rows<in, X>();
     const Index batch = x.cols();
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
     batch_map<in>(input_.data(), batch) = x;
     batch_ = batch;
-    forward_layers(std::make_index_sequence<L>{});
-    return output();
   }
+  /// Runs columns [begin, begin + count) of the loaded batch through the network. Column ranges
+  /// are independent (two threads may run two of them at once) and give the bits of forward();
+  /// `begin` must be a multiple of column_alignment so that every workspace view stays aligned.
+  void forward_columns(Index begin, Index count) {
+    expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= batch_,
+            "Sequential::forward_columns: the range must lie in the batch and start at a multiple of column_alignment");
+    if (count > 0) forward_layers(begin, count, std::make_index_sequence<L>{});
+  }
+  /// Column ranges start at multiples of this: 16 columns of any row count are whole cache lines.
+  static constexpr Index column_alignment = 16;
   /// The output of the last forward.
   [[nodiscard]] ConstBatchMap<out, Scalar> output() const { return batch_map<out>(acts_[L - 1].data(), batch_); }
 
@@ -120,6 +136,14 @@ class Sequential {
   template <class DY>
   void backward(const Eigen::MatrixBase<DY>& dy) {
     backward_impl<true, false>(dy);
+  }
+  /// backward() on two threads with the same bits: layer l's weight gradient dW_l = g_l x_l^T on
+  /// the helper while this thread computes g_(l-1) = f'(x_l) * W_l^T g_l for the layer below.
+  template <class DY>
+  void backward(const Eigen::MatrixBase<DY>& dy, PairRunner& runner) {
+    if (runner.threads() == 1) return backward(dy);
+    start_backward(dy);
+    backward_pipelined(runner, std::make_index_sequence<L>{});
   }
   /// Given dL/dy, stores dL/dparameters and returns dL/dx (a workspace view).
   template <class DY>
@@ -157,14 +181,14 @@ class Sequential {
     }
   }
   template <std::size_t... I>
-  void forward_layers(std::index_sequence<I...>) {
-    (forward_layer<I>(), ...);
+  void forward_layers(Index begin, Index count, std::index_sequence<I...>) {
+    (forward_layer<I>(begin, count), ...);
   }
   template <std::size_t l>
-  void forward_layer() {
-    BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data(), batch_);
-    Kernel<l>::forward(params_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), y);
-    if constexpr (l + 1 < L) Activation::forward(y);
+  void forward_layer(Index begin, Index count) {
+    BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
+    using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
+    Kernel<l>::template forward<F>(params_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
   }
 
   // Layer l reads dL/d(its output) from one ping-pong buffer and writes dL/d(its input) into the other.
@@ -172,24 +196,49 @@ class Sequential {
   Scalar* grad_buffer() {
     return (L - 1 - l) % 2 == 0 ? grad_a_.data() : grad_b_.data();
   }
-  template <bool Params, bool Input, class DY>
-  void backward_impl(const Eigen::MatrixBase<DY>& dy) {
+  template <class DY>
+  void start_backward(const Eigen::MatrixBase<DY>& dy) {
     static_assert(DY::RowsAtCompileTime == out,
                   "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
     expects(dy.cols() == batch_, "Sequential::backward: dy must match the batch of the last forward");
     batch_map<out>(grad_buffer<L - 1>(), batch_) = dy;
+  }
+  template <bool Params, bool Input, class DY>
+  void backward_impl(const Eigen::MatrixBase<DY>& dy) {
+    start_backward(dy);
     backward_layers<Params, Input>(std::make_index_sequence<L>{});
   }
   template <bool Params, bool Input, std::size_t... I>
   void backward_layers(std::index_sequence<I...>) {
     (backward_layer<L - 1 - I, Params, Input>(), ...);
   }
+  template <std::size_t... I>
+  void backward_pipelined(PairRunner& runner, std::index_sequence<I...>) {
+    (pipelined_layer<L - 1 - I>(runner), ...);
+  }
+  template <std::size_t l>
+  void pipelined_layer(PairRunner& runner) {
+    if constexpr (l > 0) {
+      runner.run([this] { backward_input_step<l, false>(); }, [this] { backward_weight_step<l>(); });
+    } else {
+      backward_weight_step<0>();  // nothing left to overlap with
+    }
+  }
   template <std::size_t l, bool Params, bool Input>
   void backward_layer() {
+    if constexpr (Params) backward_weight_step<l>();
+    backward_input_step<l, Input>();
+  }
+  // dW_l = g_l x_l^T and db_l = sum of g_l's columns.
+  template <std::size_t l>
+  void backward_weight_step() {
     ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), batch_);
-    if constexpr (Params) {
-      Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
-    }
+    Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
+  }
+  // g_(l-1) = f'(x_l) * W_l^T g_l into the other ping-pong buffer (for l = 0: dL/dx when Input).
+  template <std::size_t l, bool Input>
+  void backward_input_step() {
+    ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), batch_);
     if constexpr (l > 0) {
       BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), batch_);
       Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);

@@ -5,6 +5,10 @@
 //      the gradient flows through the (just updated) critics without computing their weight gradients
 //   4. L_alpha = -mean(log_alpha (log pi(a~|s) + H_target));  Adam step on log_alpha
 //   5. theta'_i <- tau theta_i + (1 - tau) theta'_i
+// update() runs step 5 for each critic right after its Adam step in step 2 (critic_update()): the
+// targets are read only in step 1, so the bits are those of the order above (a test checks
+// update() against the steps called one by one). That lets Q1's and Q2's whole step 2 and 5 run
+// on two cores at once with threads = 2.
 // Where the well-known implementations differ, we follow the tutorial:
 // - the alpha loss multiplies log_alpha (tutorial, SB3); the SAC paper and CleanRL write it with
 //   alpha (CleanRL: -(log_alpha.exp() * (log_pi + H)).mean()), which rescales its gradient by alpha.
@@ -79,22 +83,44 @@ class Agent {
     expects(batch.size() == options_.batch_size, "Agent::update: the batch size differs from options.batch_size");
     UpdateStats stats;
     compute_target(batch);                                              // step 1
-    stats.critic_loss = critic_loss_backward(batch, &stats.mean_q);     // step 2
-    critic_step();
+    stats.critic_loss = critic_update(batch, &stats.mean_q);            // steps 2 and 5
     stats.actor_loss = actor_loss_backward(batch);                      // step 3
     actor_step();
     stats.entropy = -double(policy_.log_probs().mean());
     stats.alpha_loss = temperature_step();                              // step 4
-    polyak_update(target_, critic_, Scalar(options_.tau));              // step 5
     stats.alpha = double(alpha_);
     return stats;
+  }
+
+  /// Steps 2 and 5 for each critic in turn (at once with two threads): Q_i(s, a), L_i =
+  /// mean((Q_i - y)^2), dL_i/dQ_i = 2 (Q_i - y) / B, backward, Adam step, then
+  /// theta'_i <- tau theta_i + (1 - tau) theta'_i. The same bits as critic_loss_backward(),
+  /// critic_step() and polyak_update(). Returns L_Q = L_1 + L_2; writes mean(Q1) to `mean_q` if given.
+  Scalar critic_update(const Batch& batch, double* mean_q = nullptr) {
+    const nn::ConstBatchMap<S + A, Scalar> x = critic_.load_input(batch.states(), batch.actions());
+    const nn::Index b = batch.size();
+    const nn::ConstBatchMap<1, Scalar> y = target_values();
+    const typename nn::Adam<Scalar>::StepCoefficients c = critic_adam_.begin_step();
+    const Scalar tau = Scalar(options_.tau);
+    Scalar loss[2] = {0, 0};
+    critic_.each([&](typename Critic::Network& q, int i) {
+      nn::BatchMap<1, Scalar> g = i == 0 ? work1(b) : work2(b);
+      g = q.forward(x) - y;
+      loss[i] = g.squaredNorm() / Scalar(b);  // L_i = mean((Q_i - y)^2)
+      g *= Scalar(2) / Scalar(b);             // dL_i/dQ_i
+      q.backward(g);
+      critic_adam_.apply(c, std::size_t(i) * Critic::Network::parameter_count, q.parameters(), q.gradients());
+      nn::polyak_update(target_.network(i).parameters(), std::as_const(q).parameters(), tau);  // step 5
+    }, &runner_);
+    if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
+    return loss[0] + loss[1];
   }
 
   // --- The update's pieces, public so that tests can check each gradient. -----------------
 
   /// Step 1: y = r + gamma (1 - d) (min(Q1'(s', a'), Q2'(s', a')) - alpha log pi(a'|s')), a' ~ pi(.|s').
   void compute_target(const Batch& batch) {
-    policy_.sample(batch.next_states(), rng_);
+    policy_.sample(batch.next_states(), rng_, &runner_);
     target_.forward(batch.next_states(), policy_.actions(), &runner_);
     nn::BatchMap<1, Scalar> y = target_y();
     const Scalar gamma = Scalar(options_.gamma);
@@ -135,7 +161,7 @@ class Agent {
   /// Step 3 without the optimiser: samples a~ ~ pi(.|s), returns L_pi = mean(alpha log pi(a~|s) -
   /// min Q(s, a~)) and stores dL_pi/dphi in the policy. The critics' weight gradients are not touched.
   Scalar actor_loss_backward(const Batch& batch) {
-    policy_.sample(batch.states(), rng_);
+    policy_.sample(batch.states(), rng_, &runner_);
     critic_.forward(batch.states(), policy_.actions(), &runner_);
     const nn::Index b = batch.size();
     nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b), g_log_prob = work3(b);
@@ -151,11 +177,19 @@ class Agent {
     }
     nn::BatchMap<A, Scalar> g_action = nn::batch_map<A>(grad_action_.data(), b);
     critic_.backward_actions(g1, g2, g_action, &runner_);  // dL/da~ = -d min Q/da~
-    policy_.backward(g_action, g_log_prob);
+    policy_.backward(g_action, g_log_prob, &runner_);
     return loss * inv_b;
   }
   /// Step 3's optimiser: one Adam step on the policy's parameters.
-  void actor_step() { actor_adam_.step(policy_.network().parameters(), policy_.network().gradients()); }
+  void actor_step() {
+    // Two halves of the parameters, at once with two threads (each element's step is its own).
+    const typename nn::Adam<Scalar>::StepCoefficients c = actor_adam_.begin_step();
+    const std::span<Scalar> p = policy_.network().parameters();
+    const std::span<const Scalar> g = policy_.network().gradients();
+    const std::size_t half = p.size() / 2;
+    runner_.run([&] { actor_adam_.apply(c, 0, p.first(half), g.first(half)); },
+                [&] { actor_adam_.apply(c, half, p.subspan(half), g.subspan(half)); });
+  }
   /// Step 4: with alpha tuned, L_alpha = -mean(log_alpha (log pi + H_target)), so
   /// dL/dlog_alpha = -mean(log pi + H_target); one Adam step, then alpha = exp(log_alpha). Returns L_alpha.
   Scalar temperature_step() {

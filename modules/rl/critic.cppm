@@ -5,6 +5,7 @@ module;
 #include <Eigen/Core>
 #include <cstddef>
 #include <span>
+#include <utility>
 
 export module sac.rl:critic;
 
@@ -29,6 +30,13 @@ class TwinCritic {
   /// runner Q1 and Q2 run at once (the same bits: they share no data).
   template <class X, class U>
   void forward(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions, PairRunner* runner = nullptr) {
+    const nn::ConstBatchMap<S + A, Scalar> x = load_input(states, actions);
+    both([&] { (void)q1_.forward(x); }, [&] { (void)q2_.forward(x); }, runner);
+  }
+  /// Writes concat(states, actions) into the critic's input workspace and returns it (S + A x B),
+  /// for callers that run each network's forward themselves (see each()).
+  template <class X, class U>
+  nn::ConstBatchMap<S + A, Scalar> load_input(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
     static_assert(X::RowsAtCompileTime == S, "SAC_CRITIC_STATE_ROWS_MISMATCH: states must have S rows");
     static_assert(U::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: actions must have A rows");
     expects(states.cols() == actions.cols(), "TwinCritic::forward: states and actions differ in batch size");
@@ -36,8 +44,16 @@ class TwinCritic {
     nn::BatchMap<S + A, Scalar> x = nn::batch_map<S + A>(input_.data(), batch_);
     x.template topRows<S>() = states;
     x.template bottomRows<A>() = actions;
-    both([&] { (void)q1_.forward(x); }, [&] { (void)q2_.forward(x); }, runner);
+    return nn::batch_map<S + A>(std::as_const(input_).data(), batch_);
   }
+  /// Calls f(Q1's network, 0) and, when twin, f(Q2's network, 1): at once on a two-thread runner,
+  /// so f must touch only what belongs to its network index.
+  template <class F>
+  void each(F&& f, PairRunner* runner = nullptr) {
+    both([&] { f(q1_, 0); }, [&] { f(q2_, 1); }, runner);
+  }
+  /// Q_i's network, i = 0 (Q1) or 1 (Q2).
+  [[nodiscard]] Network& network(int i) noexcept { return i == 0 ? q1_ : q2_; }
   /// Q1 of the last forward, 1 x B.
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> q1() const { return q1_.output(); }
   /// Q2 of the last forward, 1 x B (Q1 again in single-Q mode).

@@ -55,7 +55,7 @@ class SquashedGaussianPolicy {
       : net_(rng, max_batch),
         options_(options),
         eps_(std::size_t(A) * std::size_t(max_batch)),
-        log_std_(std::size_t(A) * std::size_t(max_batch)),
+        sigma_(std::size_t(A) * std::size_t(max_batch)),
         action_(std::size_t(A) * std::size_t(max_batch)),
         log_prob_(std::size_t(max_batch)),
         grad_out_(std::size_t(2 * A) * std::size_t(max_batch)) {
@@ -64,36 +64,24 @@ class SquashedGaussianPolicy {
 
   /// Samples a~ = tanh(mu(s) + sigma(s) eps), eps ~ N(0, I) from `rng`, for every column of
   /// `states`, and log pi(a~|s). Results: actions() and log_probs(); backward() follows them.
+  /// With a two-thread runner each thread takes half of the columns (the same bits).
   template <class X>
-  void sample(const Eigen::MatrixBase<X>& states, Rng& rng) {
-    const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
+  void sample(const Eigen::MatrixBase<X>& states, Rng& rng, PairRunner* runner = nullptr) {
+    net_.load(states);
     batch_ = states.cols();
-    for (nn::Index i = 0; i < batch_; ++i) {
-      Scalar log_prob = 0;
-      for (int j = 0; j < A; ++j) {
-        const std::size_t k = std::size_t(i) * A + std::size_t(j);
-        const Scalar mean = out(j, i);
-        const Scalar log_std = clamp_log_std(out(A + j, i));
-        const Scalar eps = draw_normal(rng);
-        const Scalar z = mean + std::exp(log_std) * eps;  // z = mu + sigma eps (reparameterisation)
-        const Scalar a = std::tanh(z);
-        eps_.data()[k] = eps;
-        log_std_.data()[k] = log_std;
-        action_.data()[k] = a;
-        log_prob += log_prob_term(eps, log_std, z, a);
-      }
-      log_prob_.data()[i] = log_prob;
-    }
-  }
-
-  /// The actions of the last sample(), A x B, in [-1, 1].
+    // eps in the order of the samples, then each sample's maths: draws do not depend on the split.
+    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = draw_normal(rng);
+    split_columns(runner, [this](nn::Index begin, nn::Index count) { sample_columns(begin, count); });
+  }  /// The actions of the last sample(), A x B, in [-1, 1].
   [[nodiscard]] nn::ConstBatchMap<A, Scalar> actions() const { return nn::batch_map<A>(action_.data(), batch_); }
   /// log pi(a~|s) of the last sample(), 1 x B.
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> log_probs() const { return nn::batch_map<1>(log_prob_.data(), batch_); }
 
-  /// Given dL/da~ (A x B) and dL/dlog pi (1 x B) for the last sample(), stores dL/dparameters.
+  /// Given dL/da~ (A x B) and dL/dlog pi (1 x B) for the last sample(), stores dL/dparameters
+  /// (on two threads with a two-thread runner, with the same bits).
   template <class GA, class GL>
-  void backward(const Eigen::MatrixBase<GA>& grad_action, const Eigen::MatrixBase<GL>& grad_log_prob) {
+  void backward(const Eigen::MatrixBase<GA>& grad_action, const Eigen::MatrixBase<GL>& grad_log_prob,
+                PairRunner* runner = nullptr) {
     expects(grad_action.cols() == batch_ && grad_log_prob.cols() == batch_, "policy backward: batch differs from the last sample");
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.output();
     nn::BatchMap<2 * A, Scalar> g = nn::batch_map<2 * A>(grad_out_.data(), batch_);
@@ -104,7 +92,7 @@ class SquashedGaussianPolicy {
         const std::size_t k = std::size_t(i) * A + std::size_t(j);
         const Scalar a = action_.data()[k];
         const Scalar eps = eps_.data()[k];
-        const Scalar sigma = std::exp(log_std_.data()[k]);
+        const Scalar sigma = sigma_.data()[k];
         const Scalar one_minus_a2 = Scalar(1) - a * a;
         // dz = dL/da (1 - a^2) + dL/dlogpi d(-log|det J|)/dz
         const Scalar dz = grad_action(j, i) * one_minus_a2 + gl * d_neg_log_det_dz(a, one_minus_a2);
@@ -114,7 +102,11 @@ class SquashedGaussianPolicy {
         g(A + j, i) = (raw >= lo && raw <= hi) ? dz * sigma * eps - gl : Scalar(0);
       }
     }
-    net_.backward(g);
+    if (runner != nullptr) {
+      net_.backward(g, *runner);
+    } else {
+      net_.backward(g);
+    }
   }
 
   /// log pi(a|s) of given actions in (-1, 1) (z = atanh(a)), 1 x B; for densities and tests
@@ -180,9 +172,42 @@ class SquashedGaussianPolicy {
     return Scalar(2) * a;
   }
 
+  // f(begin, count) over all columns, or over two halves at once with a two-thread runner.
+  template <class F>
+  void split_columns(PairRunner* runner, F&& f) {
+    constexpr nn::Index align = Network::column_alignment;
+    const nn::Index half = batch_ / 2 / align * align;
+    if (runner == nullptr || runner->threads() == 1 || half == 0) {
+      f(nn::Index(0), batch_);
+    } else {
+      runner->run([&] { f(nn::Index(0), half); }, [&] { f(half, batch_ - half); });
+    }
+  }
+  // The network and the sampling maths for columns [begin, begin + count) of the loaded batch.
+  void sample_columns(nn::Index begin, nn::Index count) {
+    net_.forward_columns(begin, count);
+    const nn::ConstBatchMap<2 * A, Scalar> out = net_.output();
+    for (nn::Index i = begin; i < begin + count; ++i) {
+      Scalar log_prob = 0;
+      for (int j = 0; j < A; ++j) {
+        const std::size_t k = std::size_t(i) * A + std::size_t(j);
+        const Scalar mean = out(j, i);
+        const Scalar log_std = clamp_log_std(out(A + j, i));
+        const Scalar eps = eps_.data()[k];
+        const Scalar sigma = std::exp(log_std);
+        const Scalar z = mean + sigma * eps;  // z = mu + sigma eps (reparameterisation)
+        const Scalar a = std::tanh(z);
+        sigma_.data()[k] = sigma;
+        action_.data()[k] = a;
+        log_prob += log_prob_term(eps, log_std, z, a);
+      }
+      log_prob_.data()[i] = log_prob;
+    }
+  }
+
   Network net_;
   PolicyOptions options_;
-  AlignedBuffer<Scalar> eps_, log_std_, action_, log_prob_, grad_out_;
+  AlignedBuffer<Scalar> eps_, sigma_, action_, log_prob_, grad_out_;
   nn::Index batch_ = 0;
 };
 

@@ -304,3 +304,51 @@ TEST_CASE("two threads give the same bits as one (Q1 and Q2 share no data)") {
   bad.threads = 3;
   CHECK_FALSE(Agent::create(bad, 0).has_value());
 }
+
+TEST_CASE("update() gives the bits of the tutorial's steps called one by one, in order") {
+  using Agent = sac::rl::Agent<3, 2, Hidden<32, 16>>;
+  for (bool twin : {true, false}) {
+    for (int threads : {1, 2}) {
+      SacOptions o;
+      o.batch_size = 24;
+      o.twin_critics = twin;
+      o.threads = threads;
+      auto fused = Agent::create(o, 31).value();
+      auto steps = Agent::create(o, 31).value();
+      sac::rl::TransitionBatch<3, 2> batch(24);
+      sac::Rng data(4);
+      for (int update = 0; update < 5; ++update) {
+        for (int i = 0; i < 24; ++i) {
+          for (int j = 0; j < 3; ++j) {
+            batch.states()(j, i) = data.normal_float();
+            batch.next_states()(j, i) = data.normal_float();
+          }
+          for (int j = 0; j < 2; ++j) batch.actions()(j, i) = data.uniform(-1.0f, 1.0f);
+          batch.rewards()(0, i) = data.normal_float();
+          batch.dones()(0, i) = i % 5 == 0 ? 1.0f : 0.0f;
+        }
+        const sac::rl::UpdateStats stats = fused.update(batch);
+        steps.compute_target(batch);                            // 1
+        const float critic_loss = steps.critic_loss_backward(batch);  // 2
+        steps.critic_step();
+        const float actor_loss = steps.actor_loss_backward(batch);    // 3
+        steps.actor_step();
+        (void)steps.temperature_step();                         // 4
+        sac::rl::polyak_update(steps.target_critic(), steps.critic(), float(o.tau));  // 5
+        CAPTURE(twin);
+        CAPTURE(threads);
+        CHECK(sac::nn::bits_of(float(stats.critic_loss)) == sac::nn::bits_of(critic_loss));
+        CHECK(sac::nn::bits_of(float(stats.actor_loss)) == sac::nn::bits_of(actor_loss));
+      }
+      CHECK(sac::nn::bitwise_equal(fused.policy().network().parameters(), steps.policy().network().parameters()));
+      CHECK(sac::nn::bitwise_equal(fused.critic().q1_network().parameters(), steps.critic().q1_network().parameters()));
+      CHECK(sac::nn::bitwise_equal(fused.critic().q2_network().parameters(), steps.critic().q2_network().parameters()));
+      CHECK(sac::nn::bitwise_equal(fused.target_critic().q1_network().parameters(),
+                                   steps.target_critic().q1_network().parameters()));
+      CHECK(sac::nn::bitwise_equal(fused.target_critic().q2_network().parameters(),
+                                   steps.target_critic().q2_network().parameters()));
+      CHECK(sac::nn::bitwise_equal(fused.critic_optimizer().second_moments(), steps.critic_optimizer().second_moments()));
+      CHECK(sac::nn::bits_of(fused.log_alpha()) == sac::nn::bits_of(steps.log_alpha()));
+    }
+  }
+}
