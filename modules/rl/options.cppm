@@ -36,7 +36,7 @@ struct SacOptions {
   double adam_beta1 = 0.9;        ///< Adam's beta1 for all three optimisers (PyTorch default)
   double adam_beta2 = 0.999;      ///< Adam's beta2 (PyTorch default)
   double adam_eps = 1e-8;         ///< Adam's eps (PyTorch default)
-  int threads = 1;                ///< 1, or 2 to run Q1 and Q2 on two cores (the same bits either way)
+  int threads = 1;                ///< 1, or 2 to split each update over two cores (the same bits either way)
 
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {

@@ -183,25 +183,35 @@ class SquashedGaussianPolicy {
       runner->run([&] { f(nn::Index(0), half); }, [&] { f(half, batch_ - half); });
     }
   }
-  // The network and the sampling maths for columns [begin, begin + count) of the loaded batch.
+  // The network and the sampling maths for columns [begin, begin + count) of the loaded batch,
+  // as array expressions over the columns (Eigen vectorises exp, tanh and log; std:: does not):
+  //   log_std = clamp(raw, min, max), sigma = exp(log_std), z = mu + sigma eps, a = tanh(z),
+  //   log pi = sum_j (log N(z_j; mu_j, sigma_j) - log|d tanh(z_j)/dz_j|).
   void sample_columns(nn::Index begin, nn::Index count) {
+    using Block = Eigen::Map<Eigen::Array<Scalar, A, Eigen::Dynamic>>;
     net_.forward_columns(begin, count);
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.output();
-    for (nn::Index i = begin; i < begin + count; ++i) {
-      Scalar log_prob = 0;
-      for (int j = 0; j < A; ++j) {
-        const std::size_t k = std::size_t(i) * A + std::size_t(j);
-        const Scalar mean = out(j, i);
-        const Scalar log_std = clamp_log_std(out(A + j, i));
-        const Scalar eps = eps_.data()[k];
-        const Scalar sigma = std::exp(log_std);
-        const Scalar z = mean + sigma * eps;  // z = mu + sigma eps (reparameterisation)
-        const Scalar a = std::tanh(z);
-        sigma_.data()[k] = sigma;
-        action_.data()[k] = a;
-        log_prob += log_prob_term(eps, log_std, z, a);
+    const Eigen::Map<const Eigen::Array<Scalar, A, Eigen::Dynamic>> eps(eps_.data() + A * begin, A, count);
+    Block sigma(sigma_.data() + A * begin, A, count);
+    Block a(action_.data() + A * begin, A, count);
+    Eigen::Map<Eigen::Array<Scalar, 1, Eigen::Dynamic>> log_prob(log_prob_.data() + begin, 1, count);
+    const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
+    const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
+    sigma = out.template bottomRows<A>().middleCols(begin, count).array().max(lo).min(hi);  // log_std, for now
+    // log N(z; mu, sigma) = -eps^2 / 2 - log sigma - log sqrt(2 pi)
+    log_prob = (Scalar(-0.5) * eps.square() - sigma - half_log_2pi).colwise().sum();
+    sigma = sigma.exp();
+    a = (out.template topRows<A>().middleCols(begin, count).array() + sigma * eps).tanh();  // tanh(mu + sigma eps)
+    if (options_.log_prob == LogProbForm::tutorial) {
+      log_prob -= (Scalar(1) - a.square() + Scalar(1e-6)).log().colwise().sum();  // log(1 - a^2 + 1e-6)
+    } else {
+      for (nn::Index i = begin; i < begin + count; ++i) {  // the exact form needs z; rarely used
+        for (int j = 0; j < A; ++j) {
+          const std::size_t k = std::size_t(i) * A + std::size_t(j);
+          const Scalar z = out(j, i) + sigma_.data()[k] * eps_.data()[k];
+          log_prob(0, i - begin) -= tanh_log_det_jacobian(z, action_.data()[k], options_.log_prob);
+        }
       }
-      log_prob_.data()[i] = log_prob;
     }
   }
 
