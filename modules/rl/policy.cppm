@@ -72,7 +72,9 @@ class SquashedGaussianPolicy {
     // eps in the order of the samples, then each sample's maths: draws do not depend on the split.
     for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = draw_normal(rng);
     split_columns(runner, [this](nn::Index begin, nn::Index count) { sample_columns(begin, count); });
-  }  /// The actions of the last sample(), A x B, in [-1, 1].
+  }
+
+  /// The actions of the last sample(), A x B, in [-1, 1].
   [[nodiscard]] nn::ConstBatchMap<A, Scalar> actions() const { return nn::batch_map<A>(action_.data(), batch_); }
   /// log pi(a~|s) of the last sample(), 1 x B.
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> log_probs() const { return nn::batch_map<1>(log_prob_.data(), batch_); }
@@ -197,7 +199,9 @@ class SquashedGaussianPolicy {
     Eigen::Map<Eigen::Array<Scalar, 1, Eigen::Dynamic>> log_prob(log_prob_.data() + begin, 1, count);
     const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
     const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
-    sigma = out.template bottomRows<A>().middleCols(begin, count).array().max(lo).min(hi);  // log_std, for now
+    // log_std (held in sigma's buffer until the exp below) = clamp(raw, lo, hi); NaN stays NaN, as in torch.clamp
+    sigma = out.template bottomRows<A>().middleCols(begin, count).array();
+    sigma = (sigma < lo).select(lo, (sigma > hi).select(hi, sigma));
     // log N(z; mu, sigma) = -eps^2 / 2 - log sigma - log sqrt(2 pi)
     log_prob = (Scalar(-0.5) * eps.square() - sigma - half_log_2pi).colwise().sum();
     sigma = sigma.exp();

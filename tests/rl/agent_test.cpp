@@ -33,6 +33,21 @@ void fill_batch(SmallAgent::Batch& batch, std::uint64_t seed) {
   }
 }
 
+// Fills a float batch from `data`: normal states, uniform actions in [-1, 1], normal rewards,
+// and done on every `done_every`-th sample (0: never).
+template <int S, int A>
+void fill_float_batch(sac::rl::TransitionBatch<S, A>& batch, sac::Rng& data, int done_every) {
+  for (int i = 0; i < batch.size(); ++i) {
+    for (int j = 0; j < S; ++j) {
+      batch.states()(j, i) = data.normal_float();
+      batch.next_states()(j, i) = data.normal_float();
+    }
+    for (int j = 0; j < A; ++j) batch.actions()(j, i) = data.uniform(-1.0f, 1.0f);
+    batch.rewards()(0, i) = data.normal_float();
+    batch.dones()(0, i) = done_every > 0 && i % done_every == 0 ? 1.0f : 0.0f;
+  }
+}
+
 }  // namespace
 
 TEST_CASE("every invalid option is refused with an error naming its field") {
@@ -281,15 +296,7 @@ TEST_CASE("two threads give the same bits as one (Q1 and Q2 share no data)") {
   sac::rl::TransitionBatch<3, 1> batch(64);
   sac::Rng data(2);
   for (int step = 0; step < 20; ++step) {
-    for (int i = 0; i < 64; ++i) {
-      for (int j = 0; j < 3; ++j) {
-        batch.states()(j, i) = data.normal_float();
-        batch.next_states()(j, i) = data.normal_float();
-      }
-      batch.actions()(0, i) = data.uniform(-1.0f, 1.0f);
-      batch.rewards()(0, i) = data.normal_float();
-      batch.dones()(0, i) = 0.0f;
-    }
+    fill_float_batch(batch, data, 0);
     (void)a.update(batch);
     (void)b.update(batch);
   }
@@ -318,15 +325,7 @@ TEST_CASE("update() gives the bits of the tutorial's steps called one by one, in
       sac::rl::TransitionBatch<3, 2> batch(24);
       sac::Rng data(4);
       for (int update = 0; update < 5; ++update) {
-        for (int i = 0; i < 24; ++i) {
-          for (int j = 0; j < 3; ++j) {
-            batch.states()(j, i) = data.normal_float();
-            batch.next_states()(j, i) = data.normal_float();
-          }
-          for (int j = 0; j < 2; ++j) batch.actions()(j, i) = data.uniform(-1.0f, 1.0f);
-          batch.rewards()(0, i) = data.normal_float();
-          batch.dones()(0, i) = i % 5 == 0 ? 1.0f : 0.0f;
-        }
+        fill_float_batch(batch, data, 5);
         const sac::rl::UpdateStats stats = fused.update(batch);
         steps.compute_target(batch);                            // 1
         const float critic_loss = steps.critic_loss_backward(batch);  // 2
