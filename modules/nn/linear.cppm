@@ -51,8 +51,8 @@ struct LinearKernel {
   }
   /// y <- f(y + b) column by column: one pass over y while each column sits in L1 (Eigen's
   /// `colwise() = b` broadcast runs scalar). The sum rounds as b + W x did, so the bits are the same.
-  template <class Activation = Identity>
-  static void add_bias(ConstBiasMap<Out, Scalar> b, BatchMap<Out, Scalar> y) {
+  template <class Activation = Identity, class Y>
+  static void add_bias(ConstBiasMap<Out, Scalar> b, Y&& y) {
     if constexpr (Out == 1) {
       y.array() += b(0);  // one row: add along it (vectorised over the batch)
       Activation::forward(y);
@@ -128,7 +128,7 @@ class Linear {
     auto& out = const_cast<Eigen::MatrixBase<Y>&>(y);  // Eigen's idiom for output parameters
     expects(out.cols() == x.cols(), "Linear::forward: input and output batches differ in size");
     out.noalias() = weight() * x;
-    for (Index j = 0; j < out.cols(); ++j) out.col(j) += bias();  // see LinearKernel::add_bias
+    Kernel::add_bias(bias(), out);
   }
   /// Given x and dL/dy, stores dL/dW and dL/db and writes dL/dx = W^T dy.
   template <class X, class DY, class DX>

@@ -99,15 +99,12 @@ class Agent {
   Scalar critic_update(const Batch& batch, double* mean_q = nullptr) {
     const nn::ConstBatchMap<S + A, Scalar> x = critic_.load_input(batch.states(), batch.actions());
     const nn::Index b = batch.size();
-    const nn::ConstBatchMap<1, Scalar> y = target_values();
     const typename nn::Adam<Scalar>::StepCoefficients c = critic_adam_.begin_step();
     const Scalar tau = Scalar(options_.tau);
     Scalar loss[2] = {0, 0};
     critic_.each([&](typename Critic::Network& q, int i) {
       nn::BatchMap<1, Scalar> g = i == 0 ? work1(b) : work2(b);
-      g = q.forward(x) - y;
-      loss[i] = g.squaredNorm() / Scalar(b);  // L_i = mean((Q_i - y)^2)
-      g *= Scalar(2) / Scalar(b);             // dL_i/dQ_i
+      loss[i] = critic_loss_gradient(q.forward(x), g);
       q.backward(g);
       critic_adam_.apply(c, std::size_t(i) * Critic::Network::parameter_count, q.parameters(), q.gradients());
       nn::polyak_update(target_.network(i).parameters(), std::as_const(q).parameters(), tau);  // step 5
@@ -136,16 +133,9 @@ class Agent {
     critic_.forward(batch.states(), batch.actions(), &runner_);
     const nn::Index b = batch.size();
     nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b);
-    const nn::ConstBatchMap<1, Scalar> y = target_values();
-    g1 = critic_.q1() - y;
-    Scalar loss = g1.squaredNorm() / Scalar(b);
-    if (critic_.twin()) {
-      g2 = critic_.q2() - y;
-      loss += g2.squaredNorm() / Scalar(b);
-    }
+    Scalar loss = critic_loss_gradient(critic_.q1(), g1);
+    if (critic_.twin()) loss += critic_loss_gradient(critic_.q2(), g2);
     if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
-    g1 *= Scalar(2) / Scalar(b);
-    g2 *= Scalar(2) / Scalar(b);
     critic_.backward(g1, g2, &runner_);
     return loss;
   }
@@ -275,6 +265,14 @@ class Agent {
   static nn::Index max_batch(const SacOptions& o) { return nn::Index(o.batch_size); }
   static nn::AdamOptions adam(const SacOptions& o, double lr) {
     return {.lr = lr, .beta1 = o.adam_beta1, .beta2 = o.adam_beta2, .eps = o.adam_eps};
+  }
+  // L_i = mean((Q_i - y)^2); writes dL_i/dQ_i = 2 (Q_i - y) / B into g.
+  Scalar critic_loss_gradient(nn::ConstBatchMap<1, Scalar> q, nn::BatchMap<1, Scalar> g) const {
+    const nn::Index b = q.cols();
+    g = q - target_values();
+    const Scalar loss = g.squaredNorm() / Scalar(b);
+    g *= Scalar(2) / Scalar(b);
+    return loss;
   }
   nn::BatchMap<1, Scalar> target_y() { return nn::batch_map<1>(y_.data(), nn::Index(options_.batch_size)); }
   nn::BatchMap<1, Scalar> work1(nn::Index b) { return nn::batch_map<1>(work1_.data(), b); }
