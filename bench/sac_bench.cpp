@@ -58,6 +58,15 @@ void BM_Act(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(agent.act(s, Mode));
 }
 
+// One fork/join of the two-thread runner with empty tasks: the cost of a hand-over.
+void BM_PairRunner(benchmark::State& state) {
+  sac::PairRunner runner(2);
+  int a = 0, b = 0;
+  for (auto _ : state) {
+    runner.run([&] { benchmark::DoNotOptimize(++a); }, [&] { benchmark::DoNotOptimize(++b); });
+  }
+}
+
 template <class Env>
 void BM_EnvStep(benchmark::State& state) {
   Env env;
@@ -94,6 +103,9 @@ BENCHMARK(BM_Update<3, 1, 256, 64>)->Name("Scaling/h256/b64")->Unit(benchmark::k
 BENCHMARK(BM_Update<3, 1, 256, 1024>)->Name("Scaling/h256/b1024")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
+BENCHMARK(sac_bench::BM_Gemv<256, 1>)->Name("GemvRoofline/256x256");
+BENCHMARK(sac_bench::BM_Gemv<64, 16>)->Name("GemvRoofline/64x64x16");
+BENCHMARK(BM_PairRunner)->Name("PairRunner/fork_join")->UseRealTime();
 BENCHMARK(BM_EnvStep<sac::envs::Pendulum>)->Name("EnvStep/Pendulum");
 BENCHMARK(BM_EnvStep<sac::envs::PointReach>)->Name("EnvStep/PointReach");
 BENCHMARK(BM_EnvStep<sac::envs::Box2dPendulum>)->Name("EnvStep/Box2dPendulum");

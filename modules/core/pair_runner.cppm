@@ -11,6 +11,7 @@ module;
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <cstdint>
 #include <memory>
 #include <mutex>
 #include <thread>
@@ -64,57 +65,61 @@ class PairRunner {
       return;
     }
     State& s = *state_;
+    const std::uint64_t n = s.requested.load(std::memory_order_relaxed) + 1;  // this thread is the only writer
     s.task = [](void* ctx) { (*static_cast<std::remove_reference_t<Second>*>(ctx))(); };
     s.context = &second;
-    s.set(kWork);
+    s.publish(s.requested, n);
     first();
-    s.await([](int p) { return p == kDone; });
-    s.phase.store(kIdle, std::memory_order_relaxed);  // only this thread reads it until the next set()
+    (void)s.await(s.finished, [n](std::uint64_t f) { return f == n; });
   }
 
  private:
-  static constexpr int kIdle = 0, kWork = 1, kDone = 2, kStop = 3;
+  static constexpr std::uint64_t kStop = std::uint64_t{1} << 63;  // in `requested`: the helper returns
   static constexpr std::chrono::microseconds kSpinBudget{200};
 
+  // Each direction has its own cache line, written by one side only: the caller's line carries the
+  // request count and the task (one miss on the helper brings both), the helper's the finished
+  // count. A hand-over is then one line transfer each way, the least two cores can do.
   struct State {
-    std::atomic<int> phase{kIdle};
-    std::atomic<int> sleepers{0};
-    std::mutex mutex;
-    std::condition_variable woken;
+    alignas(64) std::atomic<std::uint64_t> requested{0};  // tasks handed over (| kStop: stop)
     void (*task)(void*) = nullptr;
     void* context = nullptr;
+    alignas(64) std::atomic<std::uint64_t> finished{0};  // tasks done by the helper
+    alignas(64) std::atomic<int> sleepers{0};            // threads asleep (or about to be) on `woken`
+    std::mutex mutex;
+    std::condition_variable woken;
     std::thread thread;
 
-    // Publishes a phase and wakes a sleeping waiter. With seq_cst on phase and sleepers, either
-    // the waiter sees the new phase before it sleeps or this side sees the sleeper (and then
-    // notifies under the mutex, after the waiter has started waiting or before it checks again).
-    void set(int p) {
-      phase.store(p, std::memory_order_seq_cst);
+    // Publishes a count and wakes a sleeping waiter. With seq_cst on the count and on sleepers,
+    // either the waiter sees the new count before it sleeps or this side sees the sleeper (and
+    // then notifies under the mutex, after the waiter has started waiting or before it checks again).
+    void publish(std::atomic<std::uint64_t>& word, std::uint64_t value) {
+      word.store(value, std::memory_order_seq_cst);
       if (sleepers.load(std::memory_order_seq_cst) > 0) {
         { const std::lock_guard<std::mutex> lock(mutex); }
         woken.notify_all();
       }
     }
-    // Returns the phase once done(phase) holds: spins up to kSpinBudget, then sleeps.
+    // Returns the word once done(word) holds: spins up to kSpinBudget, then sleeps.
     template <class Done>
-    int await(Done done) {
+    std::uint64_t await(const std::atomic<std::uint64_t>& word, Done done) {
       const std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
       for (unsigned spin = 1;; ++spin) {
-        const int p = phase.load(std::memory_order_acquire);
-        if (done(p)) return p;
+        const std::uint64_t v = word.load(std::memory_order_acquire);
+        if (done(v)) return v;
         relax();
         if ((spin & 63) == 0 && std::chrono::steady_clock::now() - start > kSpinBudget) break;
       }
       sleepers.fetch_add(1, std::memory_order_seq_cst);
       std::unique_lock<std::mutex> lock(mutex);
-      int p = phase.load(std::memory_order_seq_cst);
-      while (!done(p)) {
+      std::uint64_t v = word.load(std::memory_order_seq_cst);
+      while (!done(v)) {
         woken.wait(lock);
-        p = phase.load(std::memory_order_seq_cst);
+        v = word.load(std::memory_order_seq_cst);
       }
       lock.unlock();
       sleepers.fetch_sub(1, std::memory_order_seq_cst);
-      return p;
+      return v;
     }
     // Tells the core a spin-wait is under way (keeps it from starving its hyperthread sibling).
     static void relax() noexcept {
@@ -125,15 +130,18 @@ class PairRunner {
   };
 
   static void work(State& s) {
+    std::uint64_t seen = 0;
     for (;;) {
-      if (s.await([](int p) { return p == kWork || p == kStop; }) == kStop) return;
+      const std::uint64_t r = s.await(s.requested, [seen](std::uint64_t v) { return v != seen; });
+      if ((r & kStop) != 0) return;
+      seen = r;
       s.task(s.context);
-      s.set(kDone);
+      s.publish(s.finished, r);
     }
   }
   void stop() noexcept {
     if (!state_) return;
-    state_->set(kStop);
+    state_->publish(state_->requested, kStop);
     state_->thread.join();
     state_.reset();
   }

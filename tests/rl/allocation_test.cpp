@@ -1,14 +1,17 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <utility>
+
 #include "../support/allocation_counter.hpp"
 
 import sac.rl;
 
-TEST_CASE("act, replay sampling and update allocate nothing after construction") {
-  for (bool twin : {true, false}) {
+TEST_CASE("act, replay sampling and update allocate nothing after construction, on 1 and 2 threads") {
+  for (const auto [threads, twin] : {std::pair{1, true}, std::pair{1, false}, std::pair{2, true}, std::pair{2, false}}) {
     sac::rl::SacOptions options;
     options.twin_critics = twin;
+    options.threads = threads;
     auto agent = sac::rl::Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
     sac::rl::ReplayBuffer<3, 1> buffer(1000);
     sac::rl::TransitionBatch<3, 1> batch(256);
@@ -29,6 +32,7 @@ TEST_CASE("act, replay sampling and update allocate nothing after construction")
     }
     const std::size_t allocations = scope.count();  // read before doctest's CAPTURE, which allocates
     CAPTURE(twin);
+    CAPTURE(threads);
     CHECK(allocations == 0);
   }
 }
