@@ -3,8 +3,10 @@
 // caller, in order. Tasks must not throw. Results do not depend on the thread count when the two
 // tasks touch disjoint data, which is how the agent uses it.
 //
-// Each side spins on an atomic for up to kSpinBudget (a hand-over then costs well under a
-// microsecond), then sleeps on a condition variable. The sleeping path is a mutex and a
+// Each side spins on an atomic for up to kSpinBudget, then sleeps on a condition variable. A
+// fork/join costs about 0.8 us on this machine kind (sac_bench PairRunner/fork_join), twice a bare
+// cache-line round trip between its two cores: the seq_cst stores that keep the sleeping path
+// from losing a wake-up each wait for the line. The sleeping path is a mutex and a
 // condition variable, not std::atomic::wait: libstdc++ 12's atomic wait can lose a wake-up, and
 // did here (both threads asleep in futex_wait until a debugger's signal woke them).
 module;
