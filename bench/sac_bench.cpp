@@ -4,6 +4,9 @@
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
 
+#include <array>
+#include <chrono>
+
 #include "gemm_roofline.hpp"
 
 import sac;
@@ -51,6 +54,48 @@ void BM_Update(benchmark::State& state) {
                                                benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// update() timed step by step (the same calls in the same order), so the docs can say where an
+// update's time goes: step 1 (target), steps 2 and 5 (critics and Polyak), step 3 (actor loss
+// and backward), the actor's Adam step, step 4 (temperature).
+template <int S, int A, int H, int B, int Threads = 1>
+void BM_UpdateSteps(benchmark::State& state) {
+  sac::rl::SacOptions options;
+  options.batch_size = B;
+  options.threads = Threads;
+  auto agent = sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
+  sac::rl::ReplayBuffer<S, A> buffer(10000);
+  sac::Rng rng(2);
+  for (int k = 0; k < 10000; ++k) {
+    sac::rl::Observation<S> s;
+    for (int j = 0; j < S; ++j) s[j] = rng.normal_float();
+    sac::rl::Action<A> a;
+    for (int j = 0; j < A; ++j) a[j] = rng.uniform(-1.0f, 1.0f);
+    buffer.add(s, a, rng.normal_float(), s, k % 200 == 199);
+  }
+  sac::rl::TransitionBatch<S, A> batch(B);
+  using Clock = std::chrono::steady_clock;
+  std::array<double, 6> seconds{};
+  for (auto _ : state) {
+    const Clock::time_point t0 = Clock::now();
+    buffer.sample(rng, batch);
+    const Clock::time_point t1 = Clock::now();
+    agent.compute_target(batch);
+    const Clock::time_point t2 = Clock::now();
+    benchmark::DoNotOptimize(agent.critic_update(batch));
+    const Clock::time_point t3 = Clock::now();
+    benchmark::DoNotOptimize(agent.actor_loss_backward(batch));
+    const Clock::time_point t4 = Clock::now();
+    agent.actor_step();
+    const Clock::time_point t5 = Clock::now();
+    benchmark::DoNotOptimize(agent.temperature_step());
+    const Clock::time_point t6 = Clock::now();
+    const std::array<Clock::time_point, 7> t{t0, t1, t2, t3, t4, t5, t6};
+    for (std::size_t k = 0; k < seconds.size(); ++k) seconds[k] += std::chrono::duration<double>(t[k + 1] - t[k]).count();
+  }
+  const std::array<const char*, 6> names{"sample_us", "target_us", "critics_us", "actor_loss_us", "actor_adam_us", "alpha_us"};
+  for (std::size_t k = 0; k < seconds.size(); ++k) state.counters[names[k]] = 1e6 * seconds[k] / double(state.iterations());
+}
+
 template <sac::rl::ActMode Mode>
 void BM_Act(benchmark::State& state) {
   auto agent = sac::rl::Agent<3, 1>::create({}, 1).value();
@@ -94,6 +139,10 @@ BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benc
 BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<17, 6, 256, 256, 2>)->Name("Update/halfcheetah/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<3, 1, 64, 100, 2>)->Name("Update/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_UpdateSteps<3, 1, 64, 100>)->Name("UpdateSteps/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_UpdateSteps<3, 1, 64, 100, 2>)->Name("UpdateSteps/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_UpdateSteps<3, 1, 256, 256>)->Name("UpdateSteps/pendulum/h256/b256")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_UpdateSteps<3, 1, 256, 256, 2>)->Name("UpdateSteps/pendulum/h256/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 // How the cost grows: hidden 64..512 at batch 256, batch 64..1024 at hidden 256 (one thread).
 BENCHMARK(BM_Update<3, 1, 64, 256>)->Name("Scaling/h64/b256")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Update<3, 1, 128, 256>)->Name("Scaling/h128/b256")->Unit(benchmark::kMicrosecond);
