@@ -118,12 +118,31 @@ class Sequential {
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
     batch_map<in>(input_.data(), batch) = x;
     batch_ = batch;
+    loaded_ = batch;
   }
-  /// Runs columns [begin, begin + count) of the loaded batch through the network. Column ranges
-  /// are independent (two threads may run two of them at once) and give the bits of forward();
-  /// `begin` must be a multiple of column_alignment so that every workspace view stays aligned.
+  /// Loads two batches side by side: x (B columns) at column 0 and x2 at column pair_offset(B),
+  /// for forward_columns() on each (at once on two threads). The batch is then x's: output() and
+  /// backward() refer to it; output_columns() reads x2's outputs. Needs pair_offset(B) + B2 <= max_batch.
+  template <class X, class X2>
+  void load_pair(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<X2>& x2) {
+    require_rows<in, X>();
+    require_rows<in, X2>();
+    const Index b = x.cols(), b2 = x2.cols(), second = pair_offset(b);
+    expects(b >= 1 && b2 >= 1 && second + b2 <= max_batch_, "Sequential::load_pair: the two batches must fit in max_batch");
+    batch_map<in>(input_.data(), b) = x;
+    batch_map<in>(input_.data() + std::size_t(in) * std::size_t(second), b2) = x2;
+    batch_ = b;
+    loaded_ = second + b2;
+  }
+  /// Where load_pair() puts the second batch after a first of b columns: the next multiple of column_alignment.
+  [[nodiscard]] static constexpr Index pair_offset(Index b) noexcept {
+    return (b + column_alignment - 1) / column_alignment * column_alignment;
+  }
+  /// Runs columns [begin, begin + count) of the loaded batch (or batches) through the network.
+  /// Column ranges are independent (two threads may run two of them at once) and give the bits of
+  /// forward(); `begin` must be a multiple of column_alignment so that every workspace view stays aligned.
   void forward_columns(Index begin, Index count) {
-    expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= batch_,
+    expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= loaded_,
             "Sequential::forward_columns: the range must lie in the batch and start at a multiple of column_alignment");
     if (count > 0) forward_layers(begin, count, std::make_index_sequence<L>{});
   }
@@ -131,6 +150,11 @@ class Sequential {
   static constexpr Index column_alignment = 16;
   /// The output of the last forward.
   [[nodiscard]] ConstBatchMap<out, Scalar> output() const { return batch_map<out>(acts_[L - 1].data(), batch_); }
+  /// Columns [begin, begin + count) of the output workspace (load_pair()'s second batch, for one).
+  [[nodiscard]] ConstBatchMap<out, Scalar> output_columns(Index begin, Index count) const {
+    expects(begin >= 0 && count >= 0 && begin + count <= loaded_, "Sequential::output_columns: the range must lie in the loaded columns");
+    return batch_map<out>(acts_[L - 1].data() + std::size_t(out) * std::size_t(begin), count);
+  }
 
   /// Given dL/dy for the last forward's batch, stores dL/dparameters in gradients().
   template <class DY>
@@ -260,7 +284,8 @@ class Sequential {
   AlignedBuffer<Scalar> grad_b_;
   AlignedBuffer<Scalar> grad_x_;
   Index max_batch_;
-  Index batch_ = 0;
+  Index batch_ = 0;   // columns of the batch that output() and backward() refer to
+  Index loaded_ = 0;  // columns loaded (batch_, or load_pair()'s two batches and the gap between)
 };
 
 namespace detail {

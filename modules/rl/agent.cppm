@@ -82,9 +82,18 @@ class Agent {
   UpdateStats update(const Batch& batch) {
     expects(batch.size() == options_.batch_size, "Agent::update: the batch size differs from options.batch_size");
     UpdateStats stats;
-    compute_target(batch);                                              // step 1
-    stats.critic_loss = critic_update(batch, &stats.mean_q);            // steps 2 and 5
-    stats.actor_loss = actor_loss_backward(batch);                      // step 3
+    // With a wide policy on two cores, a' ~ pi(.|s') for step 1 and a~ ~ pi(.|s) for step 3 are
+    // drawn at once, one per core: pi changes only at step 3's Adam step, so these are the
+    // tutorial's two samples (the same draws and bits).
+    const bool pair = policy_runner() != nullptr;
+    if (pair) {
+      policy_.sample_pair(batch.states(), batch.next_states(), rng_, &runner_);
+      target_from(batch, policy_.next_actions(), policy_.next_log_probs());    // step 1
+    } else {
+      compute_target(batch);                                                   // step 1
+    }
+    stats.critic_loss = critic_update(batch, &stats.mean_q);                   // steps 2 and 5
+    stats.actor_loss = pair ? actor_loss_from_sample(batch) : actor_loss_backward(batch);  // step 3
     actor_step();
     stats.entropy = -double(policy_.log_probs().mean());
     stats.alpha_loss = temperature_step();                              // step 4
@@ -117,15 +126,8 @@ class Agent {
 
   /// Step 1: y = r + gamma (1 - d) (min(Q1'(s', a'), Q2'(s', a')) - alpha log pi(a'|s')), a' ~ pi(.|s').
   void compute_target(const Batch& batch) {
-    policy_.sample(batch.next_states(), rng_, &runner_);
-    target_.forward(batch.next_states(), policy_.actions(), &runner_);
-    nn::BatchMap<1, Scalar> y = target_y();
-    const Scalar gamma = Scalar(options_.gamma);
-    for (nn::Index i = 0; i < batch.size(); ++i) {
-      const Scalar q_next = std::min(target_.q1()(0, i), target_.q2()(0, i));
-      const Scalar soft_value = q_next - alpha_ * policy_.log_probs()(0, i);
-      y(0, i) = batch.rewards()(0, i) + gamma * (Scalar(1) - batch.dones()(0, i)) * soft_value;
-    }
+    policy_.sample(batch.next_states(), rng_, policy_runner());
+    target_from(batch, policy_.actions(), policy_.log_probs());
   }
   /// Step 2 without the optimiser: returns L_Q = mean((Q1 - y)^2) + mean((Q2 - y)^2) and stores
   /// dL_Q/dtheta in the critics (dL/dQ_i = 2 (Q_i - y) / B). Writes mean(Q1) to `mean_q` if given.
@@ -151,24 +153,8 @@ class Agent {
   /// Step 3 without the optimiser: samples a~ ~ pi(.|s), returns L_pi = mean(alpha log pi(a~|s) -
   /// min Q(s, a~)) and stores dL_pi/dphi in the policy. The critics' weight gradients are not touched.
   Scalar actor_loss_backward(const Batch& batch) {
-    policy_.sample(batch.states(), rng_, &runner_);
-    critic_.forward(batch.states(), policy_.actions(), &runner_);
-    const nn::Index b = batch.size();
-    nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b), g_log_prob = work3(b);
-    const Scalar inv_b = Scalar(1) / Scalar(b);
-    Scalar loss = 0;
-    for (nn::Index i = 0; i < b; ++i) {
-      const Scalar q1 = critic_.q1()(0, i), q2 = critic_.q2()(0, i);
-      const bool first = q1 <= q2;  // d min(q1, q2) goes to the smaller one
-      loss += alpha_ * policy_.log_probs()(0, i) - (first ? q1 : q2);
-      g1(0, i) = first ? -inv_b : Scalar(0);  // dL/dQ1
-      g2(0, i) = first ? Scalar(0) : -inv_b;  // dL/dQ2
-      g_log_prob(0, i) = alpha_ * inv_b;      // dL/dlog pi
-    }
-    nn::BatchMap<A, Scalar> g_action = nn::batch_map<A>(grad_action_.data(), b);
-    critic_.backward_actions(g1, g2, g_action, &runner_);  // dL/da~ = -d min Q/da~
-    policy_.backward(g_action, g_log_prob, &runner_);
-    return loss * inv_b;
+    policy_.sample(batch.states(), rng_, policy_runner());
+    return actor_loss_from_sample(batch);
   }
   /// Step 3's optimiser: one Adam step on the policy's parameters.
   void actor_step() {
@@ -177,8 +163,13 @@ class Agent {
     const std::span<Scalar> p = policy_.network().parameters();
     const std::span<const Scalar> g = policy_.network().gradients();
     const std::size_t half = p.size() / 2;
-    runner_.run([&] { actor_adam_.apply(c, 0, p.first(half), g.first(half)); },
-                [&] { actor_adam_.apply(c, half, p.subspan(half), g.subspan(half)); });
+    if (policy_runner() != nullptr) {
+      runner_.run([&] { actor_adam_.apply(c, 0, p.first(half), g.first(half)); },
+                  [&] { actor_adam_.apply(c, half, p.subspan(half), g.subspan(half)); });
+    } else {
+      actor_adam_.apply(c, 0, p.first(half), g.first(half));
+      actor_adam_.apply(c, half, p.subspan(half), g.subspan(half));
+    }
   }
   /// Step 4: with alpha tuned, L_alpha = -mean(log_alpha (log pi + H_target)), so
   /// dL/dlog_alpha = -mean(log pi + H_target); one Adam step, then alpha = exp(log_alpha). Returns L_alpha.
@@ -241,6 +232,46 @@ class Agent {
   }
 
  private:
+  // The runner for the policy's own work (the columns of its forwards, its backward's weight
+  // gradients, its Adam step): both cores only for wide policies. A small one stays on this
+  // thread, where its weights and activations live: at hidden 64 moving them between the cores
+  // costs more than the halved arithmetic saves (docs/benchmarks.md). Same bits either way.
+  PairRunner* policy_runner() noexcept { return spread_policy && runner_.threads() == 2 ? &runner_ : nullptr; }
+  static constexpr bool spread_policy = Policy::Network::macs_per_sample >= 16384;
+
+  // Step 1 from a' ~ pi(.|s') and log pi(a'|s'): y = r + gamma (1 - d) (min(Q1', Q2') - alpha log pi').
+  template <class AP, class LP>
+  void target_from(const Batch& batch, const AP& next_actions, const LP& next_log_probs) {
+    target_.forward(batch.next_states(), next_actions, &runner_);
+    nn::BatchMap<1, Scalar> y = target_y();
+    const Scalar gamma = Scalar(options_.gamma);
+    for (nn::Index i = 0; i < batch.size(); ++i) {
+      const Scalar q_next = std::min(target_.q1()(0, i), target_.q2()(0, i));
+      const Scalar soft_value = q_next - alpha_ * next_log_probs(0, i);
+      y(0, i) = batch.rewards()(0, i) + gamma * (Scalar(1) - batch.dones()(0, i)) * soft_value;
+    }
+  }
+  // Step 3 from the policy's last sample a~ ~ pi(.|s): L_pi and its gradient in the policy.
+  Scalar actor_loss_from_sample(const Batch& batch) {
+    critic_.forward(batch.states(), policy_.actions(), &runner_);
+    const nn::Index b = batch.size();
+    nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b), g_log_prob = work3(b);
+    const Scalar inv_b = Scalar(1) / Scalar(b);
+    Scalar loss = 0;
+    for (nn::Index i = 0; i < b; ++i) {
+      const Scalar q1 = critic_.q1()(0, i), q2 = critic_.q2()(0, i);
+      const bool first = q1 <= q2;  // d min(q1, q2) goes to the smaller one
+      loss += alpha_ * policy_.log_probs()(0, i) - (first ? q1 : q2);
+      g1(0, i) = first ? -inv_b : Scalar(0);  // dL/dQ1
+      g2(0, i) = first ? Scalar(0) : -inv_b;  // dL/dQ2
+      g_log_prob(0, i) = alpha_ * inv_b;      // dL/dlog pi
+    }
+    nn::BatchMap<A, Scalar> g_action = nn::batch_map<A>(grad_action_.data(), b);
+    critic_.backward_actions(g1, g2, g_action, &runner_);  // dL/da~ = -d min Q/da~
+    policy_.backward(g_action, g_log_prob, policy_runner());
+    return loss * inv_b;
+  }
+
   // Streams of one seed: 0 initialises the networks, 1 draws every sample of act and update.
   Agent(const SacOptions& options, std::uint64_t seed)
       : options_(options),

@@ -50,15 +50,17 @@ class SquashedGaussianPolicy {
   static constexpr int state_size = S;            ///< dim(S)
   static constexpr int action_size = A;           ///< dim(A)
 
-  /// A policy initialised as PyTorch's layers, with workspaces for batches of up to max_batch.
+  /// A policy initialised as PyTorch's layers, with workspaces for batches of up to max_batch
+  /// (and for sample_pair() of two such batches).
   SquashedGaussianPolicy(Rng& rng, nn::Index max_batch, PolicyOptions options = {})
-      : net_(rng, max_batch),
+      : net_(rng, pair_columns(max_batch)),
         options_(options),
-        eps_(std::size_t(A) * std::size_t(max_batch)),
-        sigma_(std::size_t(A) * std::size_t(max_batch)),
-        action_(std::size_t(A) * std::size_t(max_batch)),
-        log_prob_(std::size_t(max_batch)),
-        grad_out_(std::size_t(2 * A) * std::size_t(max_batch)) {
+        eps_(std::size_t(A) * std::size_t(pair_columns(max_batch))),
+        sigma_(std::size_t(A) * std::size_t(pair_columns(max_batch))),
+        action_(std::size_t(A) * std::size_t(pair_columns(max_batch))),
+        log_prob_(std::size_t(pair_columns(max_batch))),
+        grad_out_(std::size_t(2 * A) * std::size_t(max_batch)),
+        max_batch_(max_batch) {
     expects(options.log_std_min < options.log_std_max, "SquashedGaussianPolicy: log_std_min must be < log_std_max");
   }
 
@@ -67,11 +69,56 @@ class SquashedGaussianPolicy {
   /// With a two-thread runner each thread takes half of the columns (the same bits).
   template <class X>
   void sample(const Eigen::MatrixBase<X>& states, Rng& rng, PairRunner* runner = nullptr) {
+    expects_batch(states.cols());
     net_.load(states);
     batch_ = states.cols();
     // eps in the order of the samples, then each sample's maths: draws do not depend on the split.
     for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = draw_normal(rng);
-    split_columns(runner, [this](nn::Index begin, nn::Index count) { sample_columns(begin, count); });
+    split_columns(runner, [this](nn::Index begin, nn::Index count) {
+      net_.forward_columns(begin, count);
+      squash_columns(begin, count);
+    });
+  }
+
+  /// sample(next_states) then sample(states) in one pass, with the same draws and bits: on a
+  /// two-thread runner each thread takes one of the two batches whole (the agent's steps 1 and 3
+  /// sample the same policy, which changes only after step 3). actions(), log_probs() and
+  /// backward() then refer to `states`; next_actions() and next_log_probs() to `next_states`.
+  template <class X, class X2>
+  void sample_pair(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<X2>& next_states, Rng& rng,
+                   PairRunner* runner = nullptr) {
+    expects_batch(states.cols());
+    expects_batch(next_states.cols());
+    net_.load_pair(states, next_states);
+    batch_ = states.cols();
+    next_batch_ = next_states.cols();
+    const nn::Index second = Network::pair_offset(batch_);
+    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(next_batch_); ++k) {  // sample(next_states)'s draws first
+      eps_.data()[std::size_t(A) * std::size_t(second) + k] = draw_normal(rng);
+    }
+    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = draw_normal(rng);
+    auto current = [&] {
+      net_.forward_columns(0, batch_);
+      squash_columns(0, batch_);
+    };
+    auto next = [&] {
+      net_.forward_columns(second, next_batch_);
+      squash_columns(second, next_batch_);
+    };
+    if (runner != nullptr) {
+      runner->run(current, next);
+    } else {
+      next();
+      current();
+    }
+  }
+  /// a' ~ pi(.|s') of the last sample_pair(), A x B'.
+  [[nodiscard]] nn::ConstBatchMap<A, Scalar> next_actions() const {
+    return nn::batch_map<A>(action_.data() + std::size_t(A) * std::size_t(Network::pair_offset(batch_)), next_batch_);
+  }
+  /// log pi(a'|s') of the last sample_pair(), 1 x B'.
+  [[nodiscard]] nn::ConstBatchMap<1, Scalar> next_log_probs() const {
+    return nn::batch_map<1>(log_prob_.data() + Network::pair_offset(batch_), next_batch_);
   }
 
   /// The actions of the last sample(), A x B, in [-1, 1].
@@ -116,6 +163,7 @@ class SquashedGaussianPolicy {
   template <class X, class U>
   nn::ConstBatchMap<1, Scalar> log_prob(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
     static_assert(U::RowsAtCompileTime == A, "SAC_POLICY_ACTION_ROWS_MISMATCH: actions must have A rows");
+    expects_batch(states.cols());
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
     batch_ = states.cols();
     for (nn::Index i = 0; i < batch_; ++i) {
@@ -135,6 +183,7 @@ class SquashedGaussianPolicy {
   /// The deterministic action tanh(mu(s)) for every column of `states` (A x B, a workspace view).
   template <class X>
   nn::ConstBatchMap<A, Scalar> deterministic(const Eigen::MatrixBase<X>& states) {
+    expects_batch(states.cols());
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
     batch_ = states.cols();
     nn::BatchMap<A, Scalar> a = nn::batch_map<A>(action_.data(), batch_);
@@ -185,14 +234,13 @@ class SquashedGaussianPolicy {
       runner->run([&] { f(nn::Index(0), half); }, [&] { f(half, batch_ - half); });
     }
   }
-  // The network and the sampling maths for columns [begin, begin + count) of the loaded batch,
-  // as array expressions over the columns (Eigen vectorises exp, tanh and log; std:: does not):
+  // The sampling maths for columns [begin, begin + count) of the network's output, as array
+  // expressions over the columns (Eigen vectorises exp, tanh and log; std:: does not):
   //   log_std = clamp(raw, min, max), sigma = exp(log_std), z = mu + sigma eps, a = tanh(z),
   //   log pi = sum_j (log N(z_j; mu_j, sigma_j) - log|d tanh(z_j)/dz_j|).
-  void sample_columns(nn::Index begin, nn::Index count) {
+  void squash_columns(nn::Index begin, nn::Index count) {
     using Block = Eigen::Map<Eigen::Array<Scalar, A, Eigen::Dynamic>>;
-    net_.forward_columns(begin, count);
-    const nn::ConstBatchMap<2 * A, Scalar> out = net_.output();
+    const nn::ConstBatchMap<2 * A, Scalar> out = net_.output_columns(begin, count);
     const Eigen::Map<const Eigen::Array<Scalar, A, Eigen::Dynamic>> eps(eps_.data() + A * begin, A, count);
     Block sigma(sigma_.data() + A * begin, A, count);
     Block a(action_.data() + A * begin, A, count);
@@ -200,29 +248,37 @@ class SquashedGaussianPolicy {
     const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
     const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
     // log_std (held in sigma's buffer until the exp below) = clamp(raw, lo, hi); NaN stays NaN, as in torch.clamp
-    sigma = out.template bottomRows<A>().middleCols(begin, count).array();
+    sigma = out.template bottomRows<A>().array();
     sigma = (sigma < lo).select(lo, (sigma > hi).select(hi, sigma));
     // log N(z; mu, sigma) = -eps^2 / 2 - log sigma - log sqrt(2 pi)
     log_prob = (Scalar(-0.5) * eps.square() - sigma - half_log_2pi).colwise().sum();
     sigma = sigma.exp();
-    a = (out.template topRows<A>().middleCols(begin, count).array() + sigma * eps).tanh();  // tanh(mu + sigma eps)
+    a = (out.template topRows<A>().array() + sigma * eps).tanh();  // tanh(mu + sigma eps)
     if (options_.log_prob == LogProbForm::tutorial) {
       log_prob -= (Scalar(1) - a.square() + Scalar(1e-6)).log().colwise().sum();  // log(1 - a^2 + 1e-6)
     } else {
       for (nn::Index i = begin; i < begin + count; ++i) {  // the exact form needs z; rarely used
         for (int j = 0; j < A; ++j) {
           const std::size_t k = std::size_t(i) * A + std::size_t(j);
-          const Scalar z = out(j, i) + sigma_.data()[k] * eps_.data()[k];
+          const Scalar z = out(j, i - begin) + sigma_.data()[k] * eps_.data()[k];
           log_prob(0, i - begin) -= tanh_log_det_jacobian(z, action_.data()[k], options_.log_prob);
         }
       }
     }
   }
 
+  void expects_batch(nn::Index cols) const {
+    expects(cols >= 1 && cols <= max_batch_, "SquashedGaussianPolicy: batch size must be in [1, max_batch]");
+  }
+  // Columns of the workspaces: two batches of max_batch side by side (Network::load_pair's layout).
+  static nn::Index pair_columns(nn::Index max_batch) { return Network::pair_offset(max_batch) + max_batch; }
+
   Network net_;
   PolicyOptions options_;
   AlignedBuffer<Scalar> eps_, sigma_, action_, log_prob_, grad_out_;
-  nn::Index batch_ = 0;
+  nn::Index max_batch_;
+  nn::Index batch_ = 0;       // columns of the last sample (sample_pair(): of `states`)
+  nn::Index next_batch_ = 0;  // columns of sample_pair()'s next_states
 };
 
 }  // namespace sac::rl

@@ -2,6 +2,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <span>
 #include <vector>
 
 #include "../support/contract_throw.hpp"
@@ -129,4 +130,26 @@ TEST_CASE("512-wide layers compile, and their weight gradients match central dif
   }
   CHECK(worst < 1e-5);
   CHECK(nonzero > 10);  // the sampled entries are not all dead ReLUs
+}
+
+TEST_CASE("load_pair puts two batches side by side; each range's outputs are forward()'s bits") {
+  sac::Rng rng(8);
+  sac::nn::Mlp<3, 2, Hidden<24, 24>> paired(rng, 60), single = paired;
+  using Net = sac::nn::Mlp<3, 2, Hidden<24, 24>>;
+  static_assert(Net::pair_offset(20) == 32 && Net::pair_offset(32) == 32 && Net::pair_offset(1) == 16);
+  sac::Rng data(3);
+  Batch<3> x(3, 20), x2(3, 25);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = data.normal_float();
+  for (Eigen::Index i = 0; i < x2.size(); ++i) x2.data()[i] = data.normal_float();
+  paired.load_pair(x, x2);
+  paired.forward_columns(32, 25);  // either order, or at once on two threads
+  paired.forward_columns(0, 20);
+  const Batch<2> y2 = single.forward(x2);
+  const Batch<2> y = single.forward(x);
+  const auto bits = [](const auto& m) { return std::span<const float>(m.data(), std::size_t(m.size())); };
+  CHECK(sac::nn::bitwise_equal(bits(paired.output_columns(32, 25)), bits(y2)));
+  CHECK(sac::nn::bitwise_equal(bits(paired.output()), bits(y)));  // the batch is the first one
+  CHECK(paired.output().cols() == 20);
+  sac::test::ThrowOnContract guard;
+  CHECK_THROWS_AS(paired.load_pair(x, Batch<3>::Zero(3, 29)), sac::test::ContractBroken);  // 32 + 29 > 60
 }

@@ -2,8 +2,10 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <span>
 #include <vector>
 
+#include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
 
 import sac.rl;
@@ -126,4 +128,40 @@ TEST_CASE("log_std is clamped, and no gradient flows through the clamp") {
   CHECK(policy.network().gradients()[1] == 0.0);  // d/dW[log_std row] = 0 when clamped
   CHECK(policy.network().gradients()[3] == 0.0);  // d/db[log_std] = 0 when clamped
   CHECK(policy.network().gradients()[2] != 0.0);  // the mean still learns
+}
+
+TEST_CASE("sample_pair gives the draws and bits of sample(next_states) then sample(states), and backward() follows states") {
+  for (int threads : {1, 2}) {
+    sac::Rng r1(6), r2(6);
+    sac::rl::SquashedGaussianPolicy<3, 1, Hidden<32, 32>> paired(r1, 40), single(r2, 40);
+    sac::PairRunner runner(threads);
+    sac::Rng data(1);
+    Batch<3> s(3, 40), s2(3, 37);  // batches of different sizes: the second starts at column 48
+    for (Eigen::Index i = 0; i < s.size(); ++i) s.data()[i] = data.normal_float();
+    for (Eigen::Index i = 0; i < s2.size(); ++i) s2.data()[i] = data.normal_float();
+    sac::Rng d1(5), d2(5);
+    paired.sample_pair(s, s2, d1, &runner);
+    single.sample(s2, d2);
+    const Batch<1> next_a = single.actions(), next_lp = single.log_probs();
+    single.sample(s, d2);
+    CHECK(d1.next_u64() == d2.next_u64());  // the same number of draws
+    const auto bits = [](const auto& m) { return std::span<const float>(m.data(), std::size_t(m.size())); };
+    CHECK(sac::nn::bitwise_equal(bits(paired.next_actions()), bits(next_a)));
+    CHECK(sac::nn::bitwise_equal(bits(paired.next_log_probs()), bits(next_lp)));
+    CHECK(sac::nn::bitwise_equal(bits(paired.actions()), bits(single.actions())));
+    CHECK(sac::nn::bitwise_equal(bits(paired.log_probs()), bits(single.log_probs())));
+    Batch<1> ga(1, 40), gl(1, 40);
+    for (Eigen::Index i = 0; i < 40; ++i) {
+      ga(0, i) = data.normal_float();
+      gl(0, i) = data.normal_float();
+    }
+    paired.backward(ga, gl);
+    single.backward(ga, gl);
+    CHECK(sac::nn::bitwise_equal(paired.network().gradients(), single.network().gradients()));
+  }
+  sac::Rng rng(2);
+  sac::rl::SquashedGaussianPolicy<3, 1, Hidden<8>> policy(rng, 4);
+  sac::test::ThrowOnContract guard;
+  CHECK_THROWS_AS(policy.sample_pair(Batch<3>::Zero(3, 4), Batch<3>::Zero(3, 5), rng), sac::test::ContractBroken);
+  CHECK_THROWS_AS(policy.sample(Batch<3>::Zero(3, 5), rng), sac::test::ContractBroken);  // max_batch still holds
 }
