@@ -29,14 +29,19 @@ constexpr double update_macs_per_sample() {
   return (pi + 2 * q) + (2 * q + 2 * q_dw + 2 * q_dx_inner) + (pi + 2 * q + 2 * q_dx + pi_dw + pi_dx_inner);
 }
 
-template <int S, int A, int H, int B, int Threads = 1>
-void BM_Update(benchmark::State& state) {
+// An agent at the given sizes with the tutorial's other options.
+template <int S, int A, int H, int B, int Threads>
+sac::rl::Agent<S, A, sac::nn::Hidden<H, H>> bench_agent() {
   sac::rl::SacOptions options;
   options.batch_size = B;
   options.threads = Threads;
-  auto agent = sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
+  return sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
+}
+
+// 10,000 random transitions (episodes of 200 steps) to sample batches from.
+template <int S, int A>
+sac::rl::ReplayBuffer<S, A> filled_buffer(sac::Rng& rng) {
   sac::rl::ReplayBuffer<S, A> buffer(10000);
-  sac::Rng rng(2);
   for (int k = 0; k < 10000; ++k) {
     sac::rl::Observation<S> s;
     for (int j = 0; j < S; ++j) s[j] = rng.normal_float();
@@ -44,6 +49,14 @@ void BM_Update(benchmark::State& state) {
     for (int j = 0; j < A; ++j) a[j] = rng.uniform(-1.0f, 1.0f);
     buffer.add(s, a, rng.normal_float(), s, k % 200 == 199);
   }
+  return buffer;
+}
+
+template <int S, int A, int H, int B, int Threads = 1>
+void BM_Update(benchmark::State& state) {
+  auto agent = bench_agent<S, A, H, B, Threads>();
+  sac::Rng rng(2);
+  sac::rl::ReplayBuffer<S, A> buffer = filled_buffer<S, A>(rng);
   sac::rl::TransitionBatch<S, A> batch(B);
   for (auto _ : state) {
     buffer.sample(rng, batch);
@@ -59,19 +72,9 @@ void BM_Update(benchmark::State& state) {
 // and backward), the actor's Adam step, step 4 (temperature).
 template <int S, int A, int H, int B, int Threads = 1>
 void BM_UpdateSteps(benchmark::State& state) {
-  sac::rl::SacOptions options;
-  options.batch_size = B;
-  options.threads = Threads;
-  auto agent = sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
-  sac::rl::ReplayBuffer<S, A> buffer(10000);
+  auto agent = bench_agent<S, A, H, B, Threads>();
   sac::Rng rng(2);
-  for (int k = 0; k < 10000; ++k) {
-    sac::rl::Observation<S> s;
-    for (int j = 0; j < S; ++j) s[j] = rng.normal_float();
-    sac::rl::Action<A> a;
-    for (int j = 0; j < A; ++j) a[j] = rng.uniform(-1.0f, 1.0f);
-    buffer.add(s, a, rng.normal_float(), s, k % 200 == 199);
-  }
+  sac::rl::ReplayBuffer<S, A> buffer = filled_buffer<S, A>(rng);
   sac::rl::TransitionBatch<S, A> batch(B);
   using Clock = std::chrono::steady_clock;
   std::array<double, 6> seconds{};
