@@ -92,7 +92,8 @@ class SquashedGaussianPolicy {
     net_.load_pair(states, next_states);
     batch_ = states.cols();
     next_batch_ = next_states.cols();
-    const nn::Index second = Network::pair_offset(batch_);
+    next_begin_ = Network::pair_offset(batch_);
+    const nn::Index second = next_begin_;
     for (std::size_t k = 0; k < std::size_t(A) * std::size_t(next_batch_); ++k) {  // sample(next_states)'s draws first
       eps_.data()[std::size_t(A) * std::size_t(second) + k] = draw_normal(rng);
     }
@@ -114,11 +115,11 @@ class SquashedGaussianPolicy {
   }
   /// a' ~ pi(.|s') of the last sample_pair(), A x B'.
   [[nodiscard]] nn::ConstBatchMap<A, Scalar> next_actions() const {
-    return nn::batch_map<A>(action_.data() + std::size_t(A) * std::size_t(Network::pair_offset(batch_)), next_batch_);
+    return nn::batch_map<A>(action_.data() + std::size_t(A) * std::size_t(next_begin_), next_batch_);
   }
   /// log pi(a'|s') of the last sample_pair(), 1 x B'.
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> next_log_probs() const {
-    return nn::batch_map<1>(log_prob_.data() + Network::pair_offset(batch_), next_batch_);
+    return nn::batch_map<1>(log_prob_.data() + next_begin_, next_batch_);
   }
 
   /// The actions of the last sample(), A x B, in [-1, 1].
@@ -279,6 +280,7 @@ class SquashedGaussianPolicy {
   nn::Index max_batch_;
   nn::Index batch_ = 0;       // columns of the last sample (sample_pair(): of `states`)
   nn::Index next_batch_ = 0;  // columns of sample_pair()'s next_states
+  nn::Index next_begin_ = 0;  // and where they start
 };
 
 }  // namespace sac::rl

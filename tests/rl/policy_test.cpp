@@ -158,6 +158,8 @@ TEST_CASE("sample_pair gives the draws and bits of sample(next_states) then samp
     paired.backward(ga, gl);
     single.backward(ga, gl);
     CHECK(sac::nn::bitwise_equal(paired.network().gradients(), single.network().gradients()));
+    paired.sample(s2.leftCols(10), d1);  // a later sample() leaves next_actions() the last pair's
+    CHECK(sac::nn::bitwise_equal(bits(paired.next_actions()), bits(next_a)));
   }
   sac::Rng rng(2);
   sac::rl::SquashedGaussianPolicy<3, 1, Hidden<8>> policy(rng, 4);
