@@ -13,6 +13,7 @@ export module sac.nn:linear;
 import sac.core;
 import :eigen;
 import :activation;
+import :small_gemm;
 
 export namespace sac::nn {
 
@@ -46,7 +47,14 @@ struct LinearKernel {
   /// y = f(W x + b) for every column, with f an activation (Identity: none).
   template <class Activation = Identity>
   static void forward(const Scalar* p, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
-    y.noalias() = weight(p) * x;
+    if constexpr (small_gemm_fits<Scalar, Out>(long(weight_count))) {
+      // y = W x with A = W, which the tiled kernel needs column-major: a 16 KB copy, in registers.
+      alignas(64) float w_columns[weight_count];
+      to_column_major(Out, In, p, w_columns);
+      gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols());
+    } else {
+      y.noalias() = weight(p) * x;
+    }
     add_bias<Activation>(bias(p), y);
   }
   /// y <- f(y + b) column by column: one pass over y while each column sits in L1 (Eigen's
@@ -68,12 +76,22 @@ struct LinearKernel {
     // dW is written through a runtime-sized view of the same memory: with a fixed 512 x 512
     // destination, Eigen 3.4's compile-time unrolling cost overflows an int and fails to compile.
     Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(g, Out, In);
-    dw.noalias() = dy * x.transpose();
+    if (small_gemm_fits<Scalar, In>(long(In) * x.cols())) {
+      // dW^T = x dy^T: row-major dW is column-major dW^T (In x Out), A = x, B(j, o) = dy(o, j).
+      if constexpr (small_gemm_fits<Scalar, In>(0)) gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
+    } else {
+      dw.noalias() = dy * x.transpose();
+    }
     bias(g).noalias() = dy.rowwise().sum();
   }
   /// dx = W^T dy.
   static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {
-    dx.noalias() = weight(p).transpose() * dy;
+    if constexpr (small_gemm_fits<Scalar, In>(long(weight_count))) {
+      // A = W^T (In x Out), column-major: exactly row-major W's storage.
+      gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols());
+    } else {
+      dx.noalias() = weight(p).transpose() * dy;
+    }
   }
 };
 

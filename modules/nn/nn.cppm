@@ -9,3 +9,4 @@ export import :activation;
 export import :sequential;
 export import :adam;
 export import :parameters;
+export import :small_gemm;

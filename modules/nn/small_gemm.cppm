@@ -1,0 +1,159 @@
+// Register-tiled float products for the small layers (hidden 64 and the input and output layers
+// around it). There Eigen's general GEMM spends about a third of its time packing operands into
+// blocks and zeroing the destination (profile in docs/benchmarks.md), work that pays off only for
+// operands larger than L1. Here A is read in place: C(:, j..j+NR) = sum_k A(:, k) B(k, j..j+NR),
+// with A's columns loaded as 16-float vectors, B's entries broadcast, and the M x NR block of C
+// accumulated in registers by one fused multiply-add per vector and entry, k in increasing order.
+// Each entry of C is therefore the same sum, with the same bits, whatever the number of columns
+// and however a caller splits them.
+module;
+#include <Eigen/Core>
+#include <cstddef>
+#include <type_traits>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+export module sac.nn:small_gemm;
+
+import sac.core;
+import :eigen;
+
+export namespace sac::nn {
+
+/// True where the register-tiled kernels are built (AVX-512F); elsewhere every product uses Eigen.
+#if defined(__AVX512F__)
+inline constexpr bool small_gemm_available = true;
+#else
+inline constexpr bool small_gemm_available = false;
+#endif
+
+/// Whether gemm_broadcast serves a product of M output rows (a multiple of 16) whose A operand has
+/// `a_elements` entries: A must stay in L1 (at most 32 KB), since every block of columns reads all
+/// of it again.
+template <class Scalar, int M>
+[[nodiscard]] constexpr bool small_gemm_fits(long a_elements) {
+  return small_gemm_available && std::is_same_v<Scalar, float> && M % 16 == 0 && a_elements <= 8192;
+}
+
+}  // namespace sac::nn
+
+namespace sac::nn::tiled {
+
+#if defined(__AVX512F__)
+inline constexpr int nr = 6;  // columns per register block: 4 x 6 accumulators + 4 A vectors + 1 broadcast < 32 zmm
+
+// C(r0 .. r0 + 16 MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR), overwriting C (leading dimension ldc).
+template <int MR, int NR>
+inline void block(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc) {
+  __m512 acc[MR][NR];
+  for (int r = 0; r < MR; ++r) {
+    for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_setzero_ps();
+  }
+  for (Index kk = 0; kk < k; ++kk) {
+    __m512 av[MR];
+    for (int r = 0; r < MR; ++r) av[r] = _mm512_loadu_ps(a + kk * lda + 16 * r);
+    for (int j = 0; j < NR; ++j) {
+      const __m512 bv = _mm512_set1_ps(b[kk * bk + j * bn]);
+      for (int r = 0; r < MR; ++r) acc[r][j] = _mm512_fmadd_ps(av[r], bv, acc[r][j]);
+    }
+  }
+  for (int j = 0; j < NR; ++j) {
+    for (int r = 0; r < MR; ++r) _mm512_storeu_ps(c + j * ldc + 16 * r, acc[r][j]);
+  }
+}
+
+// Rows r0 .. r0 + 16 MR of C for every column: full blocks of nr columns, then one narrower block.
+template <int MR>
+inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
+                      Index n) {
+  Index j = 0;
+  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc);
+  const float* bj = b + j * bn;
+  float* cj = c + j * ldc;
+  switch (n - j) {
+    case 5: block<MR, 5>(a, lda, bj, bk, bn, k, cj, ldc); break;
+    case 4: block<MR, 4>(a, lda, bj, bk, bn, k, cj, ldc); break;
+    case 3: block<MR, 3>(a, lda, bj, bk, bn, k, cj, ldc); break;
+    case 2: block<MR, 2>(a, lda, bj, bk, bn, k, cj, ldc); break;
+    case 1: block<MR, 1>(a, lda, bj, bk, bn, k, cj, ldc); break;
+    default: break;
+  }
+}
+
+// out(j, i) = in(i, j) for one 16 x 16 block (rows of `in` ldi apart, rows of `out` ldo apart).
+inline void transpose16(const float* in, Index ldi, float* out, Index ldo) {
+  __m512 r[16], t[16];
+  for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(in + i * ldi);
+  for (int i = 0; i < 8; ++i) {  // interleave pairs of rows, 32-bit elements
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {  // then 64-bit pairs
+    for (int h = 0; h < 2; ++h) {
+      const __m512d x = _mm512_castps_pd(t[4 * i + h]), y = _mm512_castps_pd(t[4 * i + 2 + h]);
+      r[4 * i + h] = _mm512_castpd_ps(_mm512_unpacklo_pd(x, y));
+      r[4 * i + 2 + h] = _mm512_castpd_ps(_mm512_unpackhi_pd(x, y));
+    }
+  }
+  for (int i = 0; i < 2; ++i) {  // then 128-bit lanes, twice
+    for (int h = 0; h < 4; ++h) {
+      t[8 * i + h] = _mm512_shuffle_f32x4(r[8 * i + h], r[8 * i + 4 + h], 0x88);
+      t[8 * i + 4 + h] = _mm512_shuffle_f32x4(r[8 * i + h], r[8 * i + 4 + h], 0xdd);
+    }
+  }
+  for (int h = 0; h < 8; ++h) {
+    r[h] = _mm512_shuffle_f32x4(t[h], t[8 + h], 0x88);
+    r[8 + h] = _mm512_shuffle_f32x4(t[h], t[8 + h], 0xdd);
+  }
+  for (int i = 0; i < 16; ++i) {  // the 64-bit step leaves columns 1 and 2 (mod 4) swapped
+    const int column = (i & 3) == 1 ? i + 1 : (i & 3) == 2 ? i - 1 : i;
+    _mm512_storeu_ps(out + column * ldo, r[i]);
+  }
+}
+#endif
+
+}  // namespace sac::nn::tiled
+
+export namespace sac::nn {
+
+/// C = A B, overwriting C: C is m x n (column-major, leading dimension m, m a multiple of 16), A
+/// is m x k (column-major, leading dimension lda >= m) and B(kk, j) = b[kk * bk + j * bn]. Every
+/// entry is the sum over kk = 0 .. k-1 of A(i, kk) B(kk, j) by fused multiply-adds in that order.
+/// (Not a template: the intrinsics it uses cannot be named from a template instantiated elsewhere.)
+void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c,
+                    Index n) {
+  expects(m % 16 == 0 && lda >= m && k >= 0 && n >= 0,
+          "gemm_broadcast: m must be a multiple of 16 and at most lda; k and n must not be negative");
+#if defined(__AVX512F__)
+  Index r = 0;
+  for (; r + 64 <= m; r += 64) tiled::row_panel<4>(a + r, lda, b, bk, bn, k, c + r, m, n);  // 4 vectors of rows
+  switch ((m - r) / 16) {  // then one panel of 16, 32 or 48 rows
+    case 3: tiled::row_panel<3>(a + r, lda, b, bk, bn, k, c + r, m, n); break;
+    case 2: tiled::row_panel<2>(a + r, lda, b, bk, bn, k, c + r, m, n); break;
+    case 1: tiled::row_panel<1>(a + r, lda, b, bk, bn, k, c + r, m, n); break;
+    default: break;
+  }
+#else
+  expects(false, "gemm_broadcast: built without AVX-512 (check small_gemm_available first)");
+  (void)a, (void)b, (void)c;
+#endif
+}
+
+/// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
+/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16).
+void to_column_major(Index rows, Index cols, const float* in, float* out) {
+#if defined(__AVX512F__)
+  if (rows % 16 == 0 && cols % 16 == 0) {
+    for (Index i = 0; i < rows; i += 16) {
+      for (Index j = 0; j < cols; j += 16) tiled::transpose16(in + i * cols + j, cols, out + j * rows + i, rows);
+    }
+    return;
+  }
+#endif
+  for (Index i = 0; i < rows; ++i) {
+    for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
+  }
+}
+
+}  // namespace sac::nn

@@ -1,0 +1,134 @@
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+import sac.nn;
+
+namespace {
+using sac::nn::Index;
+
+std::vector<float> random_floats(std::size_t n, sac::Rng& rng) {
+  std::vector<float> v(n);
+  for (float& x : v) x = rng.normal_float();
+  return v;
+}
+
+// gemm_broadcast against the same product summed in double, with B read through (bk, bn).
+void check_product(Index m, Index k, Index n, bool b_transposed, std::uint64_t seed) {
+  sac::Rng rng(seed);
+  const Index lda = m + 16;  // a leading dimension larger than m
+  const std::vector<float> a = random_floats(std::size_t(lda * k), rng);
+  const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+  const Index bk = b_transposed ? n : 1, bn = b_transposed ? 1 : k;
+  std::vector<float> c(std::size_t(m * n) + 1, 7.0f);  // one guard entry past the end
+  sac::nn::gemm_broadcast(m, a.data(), lda, b.data(), bk, bn, k, c.data(), n);
+  double worst = 0;
+  for (Index j = 0; j < n; ++j) {
+    for (Index i = 0; i < m; ++i) {
+      double sum = 0, scale = 0;
+      for (Index kk = 0; kk < k; ++kk) {
+        const double term = double(a[std::size_t(kk * lda + i)]) * double(b[std::size_t(kk * bk + j * bn)]);
+        sum += term;
+        scale += std::abs(term);
+      }
+      worst = std::max(worst, std::abs(double(c[std::size_t(j * m + i)]) - sum) / (scale + 1e-30));
+    }
+  }
+  INFO("m " << m << " k " << k << " n " << n << (b_transposed ? " (B transposed)" : ""));
+  CHECK(worst < 1e-6);                       // float rounding of a sum of k terms, relative to sum |terms|
+  CHECK(c[std::size_t(m * n)] == 7.0f);      // nothing written past C
+}
+}  // namespace
+
+TEST_CASE("gemm_broadcast computes A B for every panel and block shape") {
+  if (!sac::nn::small_gemm_available) {
+    MESSAGE("built without AVX-512: the tiled kernels are not used");
+    return;
+  }
+  std::uint64_t seed = 1;
+  for (Index m : {16, 32, 48, 64, 80, 128, 176}) {  // 64-row panels and every 16/32/48 rest
+    for (Index k : {0, 1, 3, 64, 100}) {
+      for (Index n : {0, 1, 2, 3, 4, 5, 6, 7, 13, 100}) {  // full blocks of 6 and every narrower rest
+        check_product(m, k, n, false, seed++);
+        check_product(m, k, n, true, seed++);
+      }
+    }
+  }
+}
+
+TEST_CASE("gemm_broadcast gives each column the same bits however the columns are split") {
+  if (!sac::nn::small_gemm_available) return;
+  sac::Rng rng(3);
+  const Index m = 64, k = 64, n = 100;
+  const std::vector<float> a = random_floats(std::size_t(m * k), rng);
+  const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+  std::vector<float> whole(std::size_t(m * n)), parts(std::size_t(m * n));
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, whole.data(), n);
+  const Index split = 37;  // blocks of 6 fall differently in the two parts
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, parts.data(), split);
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data() + split * k, 1, k, k, parts.data() + split * m, n - split);
+  bool same = true;
+  for (std::size_t i = 0; i < whole.size(); ++i) same = same && std::bit_cast<std::uint32_t>(whole[i]) == std::bit_cast<std::uint32_t>(parts[i]);
+  CHECK(same);
+  // and a different B gives different bits (the comparison can fail)
+  std::vector<float> b2 = b;
+  b2[5] += 1.0f;
+  sac::nn::gemm_broadcast(m, a.data(), m, b2.data(), 1, k, k, parts.data(), n);
+  CHECK(std::bit_cast<std::uint32_t>(parts[0]) != std::bit_cast<std::uint32_t>(whole[0]));
+}
+
+TEST_CASE("to_column_major transposes the storage order exactly") {
+  for (auto [rows, cols] : {std::pair<Index, Index>{64, 64}, {16, 32}, {64, 3}, {2, 64}, {1, 1}}) {
+    std::vector<float> in(std::size_t(rows * cols)), out(std::size_t(rows * cols));
+    for (std::size_t i = 0; i < in.size(); ++i) in[i] = float(i);
+    sac::nn::to_column_major(rows, cols, in.data(), out.data());
+    bool exact = true;
+    for (Index i = 0; i < rows; ++i) {
+      for (Index j = 0; j < cols; ++j) exact = exact && out[std::size_t(j * rows + i)] == in[std::size_t(i * cols + j)];
+    }
+    INFO(rows << " x " << cols);
+    CHECK(exact);
+  }
+}
+
+// The float network at hidden 64 runs every layer through the tiled kernels (the input layer's
+// forward, the hidden layer, the output layer's backward); the double one through Eigen. Same
+// parameters and inputs: outputs, parameter gradients and input gradients agree to float rounding.
+TEST_CASE("a hidden-64 float Mlp (tiled kernels) agrees with the double Mlp (Eigen)") {
+  using FloatNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<64, 64>, float>;
+  using DoubleNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<64, 64>, double>;
+  const Index batch = 100;
+  sac::Rng rng(11);
+  FloatNet f(rng, batch);
+  DoubleNet d(rng, batch);
+  for (std::size_t i = 0; i < FloatNet::parameter_count; ++i) d.parameters()[i] = double(f.parameters()[i]);
+  sac::nn::Batch<4, float> x(4, batch);
+  sac::nn::Batch<2, float> dy(2, batch);
+  for (Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
+  for (Index i = 0; i < dy.size(); ++i) dy.data()[i] = rng.normal_float();
+  const sac::nn::Batch<2, float> yf = f.forward(x);
+  const sac::nn::Batch<2, double> yd = d.forward(x.cast<double>());
+  const sac::nn::Batch<4, float> dxf = f.backward_with_input(dy);
+  const sac::nn::Batch<4, double> dxd = d.backward_with_input(dy.cast<double>());
+  // the largest difference relative to the largest entry (entries near zero come from cancellation)
+  auto worst = [](const auto* a, const auto* b, std::size_t n) {
+    double diff = 0, size = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      diff = std::max(diff, std::abs(double(a[i]) - double(b[i])));
+      size = std::max(size, std::abs(double(b[i])));
+    }
+    return diff / size;
+  };
+  const double worst_y = worst(yf.data(), yd.data(), std::size_t(yf.size()));
+  const double worst_dx = worst(dxf.data(), dxd.data(), std::size_t(dxf.size()));
+  const double worst_g = worst(f.gradients().data(), d.gradients().data(), FloatNet::parameter_count);
+  CHECK(worst_y < 1e-5);
+  CHECK(worst_dx < 1e-5);
+  CHECK(worst_g < 1e-5);
+  CHECK(yd.cwiseAbs().maxCoeff() > 0.01);  // a real output, not zeros
+  CHECK(d.gradients()[100] != 0.0);
+}
