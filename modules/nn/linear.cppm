@@ -7,6 +7,7 @@ module;
 #include <cmath>
 #include <cstddef>
 #include <span>
+#include <type_traits>
 
 export module sac.nn:linear;
 
@@ -48,14 +49,17 @@ struct LinearKernel {
   template <class Activation = Identity>
   static void forward(const Scalar* p, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
     if constexpr (small_gemm_fits<Scalar, Out>(long(weight_count))) {
-      // y = W x with A = W, which the tiled kernel needs column-major: a 16 KB copy, in registers.
+      // y = f(W x + b) with A = W, which the tiled kernel needs column-major (a copy of at most
+      // 32 KB, transposed in registers); the bias and a ReLU are applied as each block is stored.
       alignas(64) float w_columns[weight_count];
       to_column_major(Out, In, p, w_columns);
-      gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols());
+      constexpr bool relu = std::is_same_v<Activation, Relu>;
+      gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
+      if constexpr (!relu) Activation::forward(y);
     } else {
       y.noalias() = weight(p) * x;
+      add_bias<Activation>(bias(p), y);
     }
-    add_bias<Activation>(bias(p), y);
   }
   /// y <- f(y + b) column by column: one pass over y while each column sits in L1 (Eigen's
   /// `colwise() = b` broadcast runs scalar). The sum rounds as b + W x did, so the bits are the same.
@@ -79,6 +83,14 @@ struct LinearKernel {
     if (small_gemm_fits<Scalar, In>(long(In) * x.cols())) {
       // dW^T = x dy^T: row-major dW is column-major dW^T (In x Out), A = x, B(j, o) = dy(o, j).
       if constexpr (small_gemm_fits<Scalar, In>(0)) gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
+    } else if (In < 16 && small_gemm_fits<Scalar, Out>(long(Out) * x.cols())) {
+      // A narrow input layer: dW column-major (Out x In) = dy x^T with A = dy, B(j, i) = x(i, j),
+      // then stored row-major.
+      if constexpr (In < 16 && small_gemm_fits<Scalar, Out>(0)) {
+        alignas(64) float dw_columns[weight_count];
+        gemm_broadcast(Out, dy.data(), Out, x.data(), In, 1, x.cols(), dw_columns, In);
+        to_column_major(In, Out, dw_columns, g);  // dW^T (In x Out, row-major) to column-major: dW row-major
+      }
     } else {
       dw.noalias() = dy * x.transpose();
     }

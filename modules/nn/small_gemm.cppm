@@ -21,6 +21,14 @@ import :eigen;
 
 export namespace sac::nn {
 
+/// What gemm_broadcast does to each entry of C before storing it: nothing, + bias(i), or
+/// max(+ bias(i), 0). The sum is rounded first, then the bias added, so the bits are those of
+/// adding the bias (and applying ReLU) afterwards.
+struct GemmEpilogue {
+  const float* bias = nullptr;  ///< m entries added to C's rows, or none
+  bool relu = false;            ///< then C <- max(C, 0) as Eigen's cwiseMax(0) does (keeps -0 and NaN)
+};
+
 /// True where the register-tiled kernels are built (AVX-512F); elsewhere every product uses Eigen.
 #if defined(__AVX512F__)
 inline constexpr bool small_gemm_available = true;
@@ -45,7 +53,8 @@ inline constexpr int nr = 6;  // columns per register block: 4 x 6 accumulators 
 
 // C(r0 .. r0 + 16 MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR), overwriting C (leading dimension ldc).
 template <int MR, int NR>
-inline void block(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc) {
+inline void block(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
+                  GemmEpilogue epilogue) {
   __m512 acc[MR][NR];
   for (int r = 0; r < MR; ++r) {
     for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_setzero_ps();
@@ -58,6 +67,18 @@ inline void block(const float* a, Index lda, const float* b, Index bk, Index bn,
       for (int r = 0; r < MR; ++r) acc[r][j] = _mm512_fmadd_ps(av[r], bv, acc[r][j]);
     }
   }
+  if (epilogue.bias != nullptr) {
+    for (int r = 0; r < MR; ++r) {
+      const __m512 bias = _mm512_loadu_ps(epilogue.bias + 16 * r);
+      for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_add_ps(acc[r][j], bias);
+    }
+  }
+  if (epilogue.relu) {
+    const __m512 zero = _mm512_setzero_ps();
+    for (int r = 0; r < MR; ++r) {
+      for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_max_ps(zero, acc[r][j]);  // 0 > x ? 0 : x
+    }
+  }
   for (int j = 0; j < NR; ++j) {
     for (int r = 0; r < MR; ++r) _mm512_storeu_ps(c + j * ldc + 16 * r, acc[r][j]);
   }
@@ -66,17 +87,17 @@ inline void block(const float* a, Index lda, const float* b, Index bk, Index bn,
 // Rows r0 .. r0 + 16 MR of C for every column: full blocks of nr columns, then one narrower block.
 template <int MR>
 inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
-                      Index n) {
+                      Index n, GemmEpilogue e) {
   Index j = 0;
-  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc);
+  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc, e);
   const float* bj = b + j * bn;
   float* cj = c + j * ldc;
   switch (n - j) {
-    case 5: block<MR, 5>(a, lda, bj, bk, bn, k, cj, ldc); break;
-    case 4: block<MR, 4>(a, lda, bj, bk, bn, k, cj, ldc); break;
-    case 3: block<MR, 3>(a, lda, bj, bk, bn, k, cj, ldc); break;
-    case 2: block<MR, 2>(a, lda, bj, bk, bn, k, cj, ldc); break;
-    case 1: block<MR, 1>(a, lda, bj, bk, bn, k, cj, ldc); break;
+    case 5: block<MR, 5>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
+    case 4: block<MR, 4>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
+    case 3: block<MR, 3>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
+    case 2: block<MR, 2>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
+    case 1: block<MR, 1>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
     default: break;
   }
 }
@@ -119,24 +140,26 @@ export namespace sac::nn {
 
 /// C = A B, overwriting C: C is m x n (column-major, leading dimension m, m a multiple of 16), A
 /// is m x k (column-major, leading dimension lda >= m) and B(kk, j) = b[kk * bk + j * bn]. Every
-/// entry is the sum over kk = 0 .. k-1 of A(i, kk) B(kk, j) by fused multiply-adds in that order.
-/// (Not a template: the intrinsics it uses cannot be named from a template instantiated elsewhere.)
+/// entry is the sum over kk = 0 .. k-1 of A(i, kk) B(kk, j) by fused multiply-adds in that order,
+/// then the epilogue. (Not a template: the intrinsics it uses cannot be named from a template instantiated elsewhere.)
 void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c,
-                    Index n) {
+                    Index n, GemmEpilogue epilogue = {}) {
   expects(m % 16 == 0 && lda >= m && k >= 0 && n >= 0,
           "gemm_broadcast: m must be a multiple of 16 and at most lda; k and n must not be negative");
 #if defined(__AVX512F__)
   Index r = 0;
-  for (; r + 64 <= m; r += 64) tiled::row_panel<4>(a + r, lda, b, bk, bn, k, c + r, m, n);  // 4 vectors of rows
+  // The epilogue of rows r.. reads the bias from entry r on.
+  auto rows_from = [&](Index r) { return GemmEpilogue{epilogue.bias != nullptr ? epilogue.bias + r : nullptr, epilogue.relu}; };
+  for (; r + 64 <= m; r += 64) tiled::row_panel<4>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r));  // 4 vectors of rows
   switch ((m - r) / 16) {  // then one panel of 16, 32 or 48 rows
-    case 3: tiled::row_panel<3>(a + r, lda, b, bk, bn, k, c + r, m, n); break;
-    case 2: tiled::row_panel<2>(a + r, lda, b, bk, bn, k, c + r, m, n); break;
-    case 1: tiled::row_panel<1>(a + r, lda, b, bk, bn, k, c + r, m, n); break;
+    case 3: tiled::row_panel<3>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r)); break;
+    case 2: tiled::row_panel<2>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r)); break;
+    case 1: tiled::row_panel<1>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r)); break;
     default: break;
   }
 #else
   expects(false, "gemm_broadcast: built without AVX-512 (check small_gemm_available first)");
-  (void)a, (void)b, (void)c;
+  (void)a, (void)b, (void)c, (void)epilogue;
 #endif
 }
 

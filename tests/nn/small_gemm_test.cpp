@@ -132,3 +132,29 @@ TEST_CASE("a hidden-64 float Mlp (tiled kernels) agrees with the double Mlp (Eig
   CHECK(yd.cwiseAbs().maxCoeff() > 0.01);  // a real output, not zeros
   CHECK(d.gradients()[100] != 0.0);
 }
+
+TEST_CASE("gemm_broadcast's epilogue gives the bits of adding the bias and applying ReLU afterwards") {
+  if (!sac::nn::small_gemm_available) return;
+  sac::Rng rng(5);
+  const Index m = 80, k = 64, n = 13;  // a 64-row panel and a 16-row rest, whose bias starts at row 64
+  const std::vector<float> a = random_floats(std::size_t(m * k), rng);
+  const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+  const std::vector<float> bias = random_floats(std::size_t(m), rng);
+  sac::nn::Batch<sac::nn::dynamic, float> plain(m, n), fused_bias(m, n), fused_relu(m, n);
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, plain.data(), n);
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, fused_bias.data(), n, {.bias = bias.data()});
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, fused_relu.data(), n, {.bias = bias.data(), .relu = true});
+  const Eigen::Map<const Eigen::VectorXf> bias_vector(bias.data(), m);
+  sac::nn::Batch<sac::nn::dynamic, float> expected = plain.colwise() + bias_vector;
+  auto same_bits = [](const auto& x, const auto& y) {
+    for (Index i = 0; i < x.size(); ++i) {
+      if (std::bit_cast<std::uint32_t>(x.data()[i]) != std::bit_cast<std::uint32_t>(y.data()[i])) return false;
+    }
+    return true;
+  };
+  CHECK(same_bits(fused_bias, expected));
+  expected = expected.cwiseMax(0.0f);
+  CHECK(same_bits(fused_relu, expected));
+  CHECK((fused_relu.array() == 0.0f).count() > 0);  // ReLU did cut some entries
+  CHECK((fused_relu.array() > 0.0f).count() > 0);
+}
