@@ -101,6 +101,12 @@ struct LinearKernel {
     if constexpr (small_gemm_fits<Scalar, In>(long(weight_count))) {
       // A = W^T (In x Out), column-major: exactly row-major W's storage.
       gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols());
+    } else if constexpr (In < 16 && small_gemm_fits<Scalar, Out>(long(weight_count))) {
+      // A narrow input layer (the critic's dQ/da): dx(i, j) = W(:, i) . dy(:, j), one dot
+      // product each, with W's columns made contiguous first.
+      alignas(64) float w_columns[weight_count];
+      to_column_major(Out, In, p, w_columns);
+      gemm_dot(In, w_columns, dy.data(), Out, dx.data(), dy.cols());
     } else {
       dx.noalias() = weight(p).transpose() * dy;
     }

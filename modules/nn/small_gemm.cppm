@@ -5,7 +5,8 @@
 // with A's columns loaded as 16-float vectors, B's entries broadcast, and the M x NR block of C
 // accumulated in registers by one fused multiply-add per vector and entry, k in increasing order.
 // Each entry of C is therefore the same sum, with the same bits, whatever the number of columns
-// and however a caller splits them.
+// and however a caller splits them. Outputs with fewer than 16 rows (the critic's dQ/da) use
+// gemm_dot instead: one dot product per entry.
 module;
 #include <Eigen/Core>
 #include <cstddef>
@@ -160,6 +161,28 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
 #else
   expects(false, "gemm_broadcast: built without AVX-512 (check small_gemm_available first)");
   (void)a, (void)b, (void)c, (void)epilogue;
+#endif
+}
+
+/// C = A^T B for a narrow C, overwriting it: C is m x n (column-major, leading dimension m, any m),
+/// A is k x m (column-major: column i, A's k entries for row i of C, starts at a + i * k), B is
+/// k x n (column-major, leading dimension k) and k a multiple of 16. Each entry is one dot
+/// product: 16 lane sums by fused multiply-adds over k in order, then a fixed reduction tree.
+void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index n) {
+  expects(k % 16 == 0 && m >= 0 && n >= 0, "gemm_dot: k must be a multiple of 16; m and n must not be negative");
+#if defined(__AVX512F__)
+  for (Index j = 0; j < n; ++j) {
+    const float* bj = b + j * k;
+    for (Index i = 0; i < m; ++i) {
+      const float* ai = a + i * k;
+      __m512 acc = _mm512_mul_ps(_mm512_loadu_ps(ai), _mm512_loadu_ps(bj));
+      for (Index kk = 16; kk < k; kk += 16) acc = _mm512_fmadd_ps(_mm512_loadu_ps(ai + kk), _mm512_loadu_ps(bj + kk), acc);
+      c[j * m + i] = _mm512_reduce_add_ps(acc);
+    }
+  }
+#else
+  expects(false, "gemm_dot: built without AVX-512 (check small_gemm_available first)");
+  (void)a, (void)b, (void)c;
 #endif
 }
 

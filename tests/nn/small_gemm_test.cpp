@@ -158,3 +158,33 @@ TEST_CASE("gemm_broadcast's epilogue gives the bits of adding the bias and apply
   CHECK((fused_relu.array() == 0.0f).count() > 0);  // ReLU did cut some entries
   CHECK((fused_relu.array() > 0.0f).count() > 0);
 }
+
+TEST_CASE("gemm_dot computes A^T B for narrow outputs") {
+  if (!sac::nn::small_gemm_available) return;
+  sac::Rng rng(9);
+  for (Index m : {1, 3, 4, 7, 15}) {
+    for (Index k : {16, 64, 128}) {
+      for (Index n : {0, 1, 5, 100}) {
+        const std::vector<float> a = random_floats(std::size_t(k * m), rng);
+        const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+        std::vector<float> c(std::size_t(m * n) + 1, 7.0f);
+        sac::nn::gemm_dot(m, a.data(), b.data(), k, c.data(), n);
+        double worst = 0;
+        for (Index j = 0; j < n; ++j) {
+          for (Index i = 0; i < m; ++i) {
+            double sum = 0, scale = 0;
+            for (Index kk = 0; kk < k; ++kk) {
+              const double term = double(a[std::size_t(i * k + kk)]) * double(b[std::size_t(j * k + kk)]);
+              sum += term;
+              scale += std::abs(term);
+            }
+            worst = std::max(worst, std::abs(double(c[std::size_t(j * m + i)]) - sum) / scale);
+          }
+        }
+        INFO("m " << m << " k " << k << " n " << n);
+        CHECK(worst < 1e-6);
+        CHECK(c[std::size_t(m * n)] == 7.0f);
+      }
+    }
+  }
+}
