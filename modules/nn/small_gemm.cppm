@@ -148,6 +148,15 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
   expects(m % 16 == 0 && lda >= m && k >= 0 && n >= 0,
           "gemm_broadcast: m must be a multiple of 16 and at most lda; k and n must not be negative");
 #if defined(__AVX512F__)
+  if (k == 0) {  // an empty sum: C = epilogue(0), and B (possibly empty, with no data) is not read
+    for (Index j = 0; j < n; ++j) {
+      for (Index i = 0; i < m; ++i) {
+        const float v = 0.0f + (epilogue.bias != nullptr ? epilogue.bias[i] : 0.0f);
+        c[j * m + i] = epilogue.relu ? (0.0f > v ? 0.0f : v) : v;
+      }
+    }
+    return;
+  }
   Index r = 0;
   // The epilogue of rows r.. reads the bias from entry r on.
   auto rows_from = [&](Index r) { return GemmEpilogue{epilogue.bias != nullptr ? epilogue.bias + r : nullptr, epilogue.relu}; };
@@ -160,16 +169,17 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
   }
 #else
   expects(false, "gemm_broadcast: built without AVX-512 (check small_gemm_available first)");
-  (void)a, (void)b, (void)c, (void)epilogue;
+  (void)a, (void)lda, (void)b, (void)bk, (void)bn, (void)c, (void)epilogue;
 #endif
 }
 
 /// C = A^T B for a narrow C, overwriting it: C is m x n (column-major, leading dimension m, any m),
 /// A is k x m (column-major: column i, A's k entries for row i of C, starts at a + i * k), B is
-/// k x n (column-major, leading dimension k) and k a multiple of 16. Each entry is one dot
+/// k x n (column-major, leading dimension k) and k a positive multiple of 16. Each entry is one dot
 /// product: 16 lane sums by fused multiply-adds over k in order, then a fixed reduction tree.
 void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index n) {
-  expects(k % 16 == 0 && m >= 0 && n >= 0, "gemm_dot: k must be a multiple of 16; m and n must not be negative");
+  expects(k >= 16 && k % 16 == 0 && m >= 0 && n >= 0,
+          "gemm_dot: k must be a positive multiple of 16; m and n must not be negative");
 #if defined(__AVX512F__)
   for (Index j = 0; j < n; ++j) {
     const float* bj = b + j * k;
