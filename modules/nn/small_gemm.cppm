@@ -197,12 +197,23 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 }
 
 /// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
-/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16).
+/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16, gathers
+/// of 16 rows for fewer than 16 columns).
 void to_column_major(Index rows, Index cols, const float* in, float* out) {
 #if defined(__AVX512F__)
   if (rows % 16 == 0 && cols % 16 == 0) {
     for (Index i = 0; i < rows; i += 16) {
       for (Index j = 0; j < cols; j += 16) tiled::transpose16(in + i * cols + j, cols, out + j * rows + i, rows);
+    }
+    return;
+  }
+  if (rows % 16 == 0 && cols < 16) {  // a narrow input layer: gather 16 rows' entry j at a time
+    const __m512i row_starts = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+                                                  _mm512_set1_epi32(int(cols)));
+    for (Index j = 0; j < cols; ++j) {
+      for (Index i = 0; i < rows; i += 16) {
+        _mm512_storeu_ps(out + j * rows + i, _mm512_i32gather_ps(row_starts, in + i * cols + j, 4));
+      }
     }
     return;
   }
