@@ -197,8 +197,8 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 }
 
 /// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
-/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16, gathers
-/// of 16 rows for fewer than 16 columns).
+/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16, else
+/// gathers of 16 rows when rows is).
 void to_column_major(Index rows, Index cols, const float* in, float* out) {
 #if defined(__AVX512F__)
   if (rows % 16 == 0 && cols % 16 == 0) {
@@ -207,7 +207,7 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
     }
     return;
   }
-  if (rows % 16 == 0 && cols < 16) {  // a narrow input layer: gather 16 rows' entry j at a time
+  if (rows % 16 == 0) {  // e.g. an input layer of 3, 17 or 23 features: gather 16 rows' entry j at a time
     const __m512i row_starts = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
                                                   _mm512_set1_epi32(int(cols)));
     for (Index j = 0; j < cols; ++j) {

@@ -82,7 +82,7 @@ TEST_CASE("gemm_broadcast gives each column the same bits however the columns ar
 }
 
 TEST_CASE("to_column_major transposes the storage order exactly") {
-  for (auto [rows, cols] : {std::pair<Index, Index>{64, 64}, {16, 32}, {64, 3}, {2, 64}, {1, 1}}) {
+  for (auto [rows, cols] : {std::pair<Index, Index>{64, 64}, {16, 32}, {64, 3}, {256, 17}, {32, 23}, {2, 64}, {1, 1}}) {
     std::vector<float> in(std::size_t(rows * cols)), out(std::size_t(rows * cols));
     for (std::size_t i = 0; i < in.size(); ++i) in[i] = float(i);
     sac::nn::to_column_major(rows, cols, in.data(), out.data());
