@@ -1,8 +1,9 @@
 // Register-tiled float products for the small layers (hidden 64 and the input and output layers
-// around it). There Eigen's general GEMM spends about a third of its time packing operands into
-// blocks and zeroing the destination (profile in docs/benchmarks.md), work that pays off only for
-// operands larger than L1. Here A is read in place: C(:, j..j+NR) = sum_k A(:, k) B(k, j..j+NR),
-// with A's columns loaded as 16-float vectors, B's entries broadcast, and the M x NR block of C
+// around it). There Eigen's general GEMM spent about a third of the update on overhead: packing
+// operands into blocks, zeroing the destination, and a slower path for the last 16 of 64 rows
+// (profile in docs/benchmarks.md); packing pays off only for operands larger than L1. Here A is
+// read in place: C(:, j..j+NR) = sum_k A(:, k) B(k, j..j+NR), with A's columns loaded as 16-float
+// vectors, B's entries broadcast, and the M x NR block of C
 // accumulated in registers by one fused multiply-add per vector and entry, k in increasing order.
 // Each entry of C is therefore the same sum, with the same bits, whatever the number of columns
 // and however a caller splits them. Outputs with fewer than 16 rows (the critic's dQ/da) use
