@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
 
+#include <array>
 #include <cstddef>
 
 #include "gemm_roofline.hpp"
@@ -105,6 +106,50 @@ void BM_FmaPeak(benchmark::State& state) {
   state.counters["FLOPS"] = benchmark::Counter(2.0 * kAcc * 16 * double(reps), benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// C (M x N) = A (M x K) B by the library's tiled kernel and by Eigen, side by side, at the shapes
+// of the layers' products. Arguments: M, K, N, and 1 when B is read transposed (stored N x K, as
+// dy in the weight gradient dW^T = x dy^T), 0 when read as stored (x in the forward, dy in dx = W^T dy).
+void BM_TiledGemm(benchmark::State& state) {
+  const auto m = state.range(0), k = state.range(1), n = state.range(2);
+  const bool bt = state.range(3) != 0;
+  if (!sac::nn::small_gemm_available) return state.SkipWithError("built without AVX-512: no tiled kernel");
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(m, k), b = Eigen::MatrixXf::Random(bt ? n : k, bt ? k : n), c(m, n);
+  for (auto _ : state) {
+    sac::nn::gemm_broadcast(m, a.data(), m, b.data(), bt ? n : 1, bt ? 1 : k, k, c.data(), n);
+    benchmark::DoNotOptimize(c.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
+}
+void BM_EigenGemm(benchmark::State& state) {
+  const auto m = state.range(0), k = state.range(1), n = state.range(2);
+  const bool bt = state.range(3) != 0;
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(m, k), b = Eigen::MatrixXf::Random(bt ? n : k, bt ? k : n), c(m, n);
+  for (auto _ : state) {
+    if (bt) c.noalias() = a * b.transpose(); else c.noalias() = a * b;
+    benchmark::DoNotOptimize(c.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
+}
+// M, K, N, transposed: forward and input-gradient products (0) and weight gradients (1) at
+// hidden 64 to 512 and batch 64 to 1024.
+void layer_shapes(benchmark::internal::Benchmark* b) {
+  for (auto [m, k, n, t] : {std::array<long, 4>{256, 256, 256, 0}, {256, 256, 256, 1}, {256, 256, 100, 0}, {256, 256, 1024, 0},
+                            {256, 1024, 256, 1}, {64, 256, 64, 1}, {64, 1024, 64, 1}, {128, 256, 128, 1}, {128, 1024, 128, 1},
+                            {512, 512, 256, 0}, {512, 256, 512, 0}, {512, 256, 512, 1}, {512, 512, 1024, 0}, {512, 1024, 512, 1}}) {
+    b->Args({m, k, n, t});
+  }
+}
+
+// The copy of W to column-major that load() makes for the tiled forward (bytes of W per second).
+void BM_ToColumnMajor(benchmark::State& state) {
+  const auto r = state.range(0), c = state.range(1);
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(r, c), b(r, c);
+  for (auto _ : state) {
+    sac::nn::to_column_major(r, c, a.data(), b.data());
+    benchmark::DoNotOptimize(b.data());
+  }
+  state.counters["bytes"] = benchmark::Counter(4.0 * r * c, benchmark::Counter::kIsIterationInvariantRate);
+}
 }  // namespace
 
 BENCHMARK(BM_FmaPeak);
@@ -120,4 +165,7 @@ BENCHMARK(BM_MlpForward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<256>)->Arg(1)->Arg(100)->Arg(256);
+BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
+BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
+BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 4})->Args({512, 512});
 BENCHMARK_MAIN();

@@ -45,21 +45,26 @@ struct LinearKernel {
     }
   }
 
-  /// y = f(W x + b) for every column, with f an activation (Identity: none).
+  /// Whether forward() can take W column-major from the caller (`w_columns`) for the tiled
+  /// kernel: the output has a multiple of 16 rows (and the build has AVX-512).
+  static constexpr bool forward_takes_columns = tiled_gemm_serves<Scalar, Out>();
+
+  /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
+  /// column-major (to_column_major of W, Out x In), or null: with it the tiled kernel computes the
+  /// product and applies the bias and a ReLU as each block is stored; without it Eigen reads W as it
+  /// is (the better choice for a few columns, where the copy would cost more than it saves).
   template <class Activation = Identity>
-  static void forward(const Scalar* p, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
-    if constexpr (small_gemm_fits<Scalar, Out>(long(weight_count))) {
-      // y = f(W x + b) with A = W, which the tiled kernel needs column-major (a copy of at most
-      // 32 KB, transposed in registers); the bias and a ReLU are applied as each block is stored.
-      alignas(64) float w_columns[weight_count];
-      to_column_major(Out, In, p, w_columns);
-      constexpr bool relu = std::is_same_v<Activation, Relu>;
-      gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
-      if constexpr (!relu) Activation::forward(y);
-    } else {
-      y.noalias() = weight(p) * x;
-      add_bias<Activation>(bias(p), y);
+  static void forward(const Scalar* p, const Scalar* w_columns, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
+    if constexpr (forward_takes_columns) {
+      if (w_columns != nullptr) {
+        constexpr bool relu = std::is_same_v<Activation, Relu>;
+        gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
+        if constexpr (!relu) Activation::forward(y);
+        return;
+      }
     }
+    y.noalias() = weight(p) * x;
+    add_bias<Activation>(bias(p), y);
   }
   /// y <- f(y + b) column by column: one pass over y while each column sits in L1 (Eigen's
   /// `colwise() = b` broadcast runs scalar). The sum rounds as b + W x did, so the bits are the same.
@@ -77,31 +82,29 @@ struct LinearKernel {
   }
   /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array).
   static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy) {
-    // dW is written through a runtime-sized view of the same memory: with a fixed 512 x 512
-    // destination, Eigen 3.4's compile-time unrolling cost overflows an int and fails to compile.
-    Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(g, Out, In);
-    if (small_gemm_fits<Scalar, In>(long(In) * x.cols())) {
+    if constexpr (tiled_gemm_serves<Scalar, In>()) {
       // dW^T = x dy^T: row-major dW is column-major dW^T (In x Out), A = x, B(j, o) = dy(o, j).
-      if constexpr (small_gemm_fits<Scalar, In>(0)) gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
-    } else if (In < 16 && small_gemm_fits<Scalar, Out>(long(Out) * x.cols())) {
-      // A narrow input layer: dW column-major (Out x In) = dy x^T with A = dy, B(j, i) = x(i, j),
-      // then stored row-major.
-      if constexpr (In < 16 && small_gemm_fits<Scalar, Out>(0)) {
-        alignas(64) float dw_columns[weight_count];
-        gemm_broadcast(Out, dy.data(), Out, x.data(), In, 1, x.cols(), dw_columns, In);
-        to_column_major(In, Out, dw_columns, g);  // dW^T (In x Out, row-major) to column-major: dW row-major
-      }
+      gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
+    } else if constexpr (narrow_input) {
+      // An input layer of 3, 4, 17 or 23 features: dW column-major (Out x In) = dy x^T with
+      // A = dy, B(j, i) = x(i, j), then stored row-major.
+      alignas(64) float dw_columns[weight_count];
+      gemm_broadcast(Out, dy.data(), Out, x.data(), In, 1, x.cols(), dw_columns, In);
+      to_column_major(In, Out, dw_columns, g);  // dW^T (In x Out, row-major) to column-major: dW row-major
     } else {
+      // dW is written through a runtime-sized view of the same memory: with a fixed 512 x 512
+      // destination, Eigen 3.4's compile-time unrolling cost overflows an int and fails to compile.
+      Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(g, Out, In);
       dw.noalias() = dy * x.transpose();
     }
     bias(g).noalias() = dy.rowwise().sum();
   }
   /// dx = W^T dy.
   static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {
-    if constexpr (small_gemm_fits<Scalar, In>(long(weight_count))) {
+    if constexpr (tiled_gemm_serves<Scalar, In>()) {
       // A = W^T (In x Out), column-major: exactly row-major W's storage.
       gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols());
-    } else if constexpr (In < 16 && small_gemm_fits<Scalar, Out>(long(weight_count))) {
+    } else if constexpr (narrow_input) {
       // A narrow input layer (the critic's dQ/da): dx(i, j) = W(:, i) . dy(:, j), one dot
       // product each, with W's columns made contiguous first.
       alignas(64) float w_columns[weight_count];
@@ -111,6 +114,12 @@ struct LinearKernel {
       dx.noalias() = weight(p).transpose() * dy;
     }
   }
+
+ private:
+  // An input layer whose width is not a multiple of 16 but whose output is, small enough for a
+  // copy of W on the stack (at most 32 KB): its products go through the tiled kernels on a copy.
+  static constexpr bool narrow_input =
+      !tiled_gemm_serves<Scalar, In>() && tiled_gemm_serves<Scalar, Out>() && weight_count <= 8192;
 };
 
 /// Checks at compile time that a batch expression has `Rows` rows, naming the mistake.

@@ -17,6 +17,7 @@ import sac.core;
 import :eigen;
 import :linear;
 import :activation;
+import :small_gemm;
 
 export namespace sac::nn {
 
@@ -65,6 +66,19 @@ class Sequential {
     return o;
   }();
   static constexpr std::size_t parameter_count = offsets[L];  ///< all weights and biases
+  /// Where layer l's column-major copy of W starts in the staging workspace (layers whose forward
+  /// takes one; the others take no room); column_offsets[L] is its size.
+  static constexpr std::array<std::size_t, L + 1> column_offsets = [] {
+    constexpr std::array<bool, L> takes{LinearKernel<Layers::in, Layers::out, Scalar>::forward_takes_columns...};
+    std::array<std::size_t, L + 1> o{};
+    for (std::size_t l = 0; l < L; ++l) o[l + 1] = o[l] + (takes[l] ? std::size_t(ins[l]) * outs[l] : 0);
+    return o;
+  }();
+  /// Batches of at least this many columns go through the tiled kernel, for which load() first
+  /// copies every such layer's W column-major (about 3 us at 256 x 256); smaller ones (act's
+  /// single state) go through Eigen on W as it is. Which one serves depends only on the batch
+  /// loaded, never on how its columns are split, so forward_columns() keeps forward()'s bits.
+  static constexpr Index tiled_batch = 32;
   /// Multiply-adds of one sample through the layers (the FLOP count of a forward is twice this).
   static constexpr std::size_t macs_per_sample = [] {
     std::size_t m = 0;
@@ -81,6 +95,7 @@ class Sequential {
         grad_a_(std::size_t(widest) * std::size_t(max_batch)),
         grad_b_(std::size_t(widest) * std::size_t(max_batch)),
         grad_x_(std::size_t(in) * std::size_t(max_batch)),
+        w_columns_(column_offsets[L]),
         max_batch_(max_batch) {
     expects(max_batch >= 1, "Sequential: max_batch must be at least 1");
     for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(std::size_t(outs[l]) * std::size_t(max_batch));
@@ -118,7 +133,9 @@ class Sequential {
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
     batch_map<in>(input_.data(), batch) = x;
     batch_ = batch;
+    second_batch_ = 0;
     loaded_ = batch;
+    stage_weights();
   }
   /// Loads two batches side by side: x (B columns) at column 0 and x2 at column pair_offset(B),
   /// for forward_columns() on each (at once on two threads). The batch is then x's: output() and
@@ -132,19 +149,25 @@ class Sequential {
     batch_map<in>(input_.data(), b) = x;
     batch_map<in>(input_.data() + std::size_t(in) * std::size_t(second), b2) = x2;
     batch_ = b;
+    second_batch_ = b2;
     loaded_ = second + b2;
+    stage_weights();
   }
   /// Where load_pair() puts the second batch after a first of b columns: the next multiple of column_alignment.
   [[nodiscard]] static constexpr Index pair_offset(Index b) noexcept {
     return (b + column_alignment - 1) / column_alignment * column_alignment;
   }
-  /// Runs columns [begin, begin + count) of the loaded batch (or batches) through the network.
-  /// Column ranges are independent (two threads may run two of them at once) and give the bits of
-  /// forward(); `begin` must be a multiple of column_alignment so that every workspace view stays aligned.
+  /// Runs columns [begin, begin + count) of the loaded batch (or of one of load_pair()'s two)
+  /// through the network. Column ranges are independent (two threads may run two of them at once)
+  /// and give the bits of forward(); `begin` must be a multiple of column_alignment so that every
+  /// workspace view stays aligned. The weights are those at the last load: the parameters must not
+  /// change between load() (or load_pair()) and forward_columns().
   void forward_columns(Index begin, Index count) {
-    expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= loaded_,
-            "Sequential::forward_columns: the range must lie in the batch and start at a multiple of column_alignment");
-    if (count > 0) forward_layers(begin, count, std::make_index_sequence<L>{});
+    const bool first = begin < batch_;
+    expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= (first ? batch_ : loaded_),
+            "Sequential::forward_columns: the range must lie in one loaded batch and start at a multiple of column_alignment");
+    const bool tiled = (first ? batch_ : second_batch_) >= tiled_batch;
+    if (count > 0) forward_layers(begin, count, tiled, std::make_index_sequence<L>{});
   }
   /// Column ranges start at multiples of this: 16 columns of any row count are whole cache lines.
   static constexpr Index column_alignment = 16;
@@ -205,14 +228,30 @@ class Sequential {
     }
   }
   template <std::size_t... I>
-  void forward_layers(Index begin, Index count, std::index_sequence<I...>) {
-    (forward_layer<I>(begin, count), ...);
+  void forward_layers(Index begin, Index count, bool tiled, std::index_sequence<I...>) {
+    (forward_layer<I>(begin, count, tiled), ...);
   }
   template <std::size_t l>
-  void forward_layer(Index begin, Index count) {
+  void forward_layer(Index begin, Index count, bool tiled) {
     BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
     using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
-    Kernel<l>::template forward<F>(params_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
+    const Scalar* w_columns = Kernel<l>::forward_takes_columns && tiled ? w_columns_.data() + column_offsets[l] : nullptr;
+    Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
+  }
+  // Copies W column-major for every layer whose forward takes it, when the loaded batches are large
+  // enough to use them (see tiled_batch).
+  void stage_weights() {
+    if (batch_ >= tiled_batch || second_batch_ >= tiled_batch) stage_layers(std::make_index_sequence<L>{});
+  }
+  template <std::size_t... I>
+  void stage_layers(std::index_sequence<I...>) {
+    (stage_layer<I>(), ...);
+  }
+  template <std::size_t l>
+  void stage_layer() {
+    if constexpr (Kernel<l>::forward_takes_columns) {
+      to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
+    }
   }
 
   // Layer l reads dL/d(its output) from one ping-pong buffer and writes dL/d(its input) into the other.
@@ -283,8 +322,10 @@ class Sequential {
   AlignedBuffer<Scalar> grad_a_;
   AlignedBuffer<Scalar> grad_b_;
   AlignedBuffer<Scalar> grad_x_;
+  AlignedBuffer<Scalar> w_columns_;  // column-major W of the layers whose forward takes it, as of the last load
   Index max_batch_;
   Index batch_ = 0;   // columns of the batch that output() and backward() refer to
+  Index second_batch_ = 0;  // columns of load_pair()'s second batch (0 after load())
   Index loaded_ = 0;  // columns loaded (batch_, or load_pair()'s two batches and the gap between)
 };
 

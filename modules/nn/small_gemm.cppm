@@ -1,13 +1,15 @@
-// Register-tiled float products for the small layers (hidden 64 and the input and output layers
-// around it). There Eigen's general GEMM spent about a third of the update on overhead: packing
+// Register-tiled float products for the networks' layers, without packing. First written for
+// hidden 64, where Eigen's general GEMM spent about a third of the update on overhead: packing
 // operands into blocks, zeroing the destination, and a slower path for the last 16 of 64 rows
-// (profile in docs/benchmarks.md); packing pays off only for operands larger than L1. Here A is
-// read in place: C(:, j..j+NR) = sum_k A(:, k) B(k, j..j+NR), with A's columns loaded as 16-float
-// vectors, B's entries broadcast, and the M x NR block of C
-// accumulated in registers by one fused multiply-add per vector and entry, k in increasing order.
-// Each entry of C is therefore the same sum, with the same bits, whatever the number of columns
-// and however a caller splits them. Outputs with fewer than 16 rows (the critic's dQ/da) use
-// gemm_dot instead: one dot product per entry.
+// (profile in docs/benchmarks.md). It also beats Eigen on the 256 x 256 products (213 against
+// 177-194 GFLOP/s, `nn_bench` TiledGemm and EigenGemm rows): A is read in place, its 16-float
+// columns stream from L2 fast enough, and the multiply-adds run at 92-96% of the core's FMA peak.
+// C(:, j..j+NR) = sum_k A(:, k) B(k, j..j+NR), with A's columns loaded as 16-float vectors, B's
+// entries broadcast, and the M x NR block of C accumulated in registers by one fused multiply-add
+// per vector and entry, k in increasing order (in passes of at most 256 k, the sums carried over
+// in C). Each entry of C is therefore the same chain of multiply-adds, with the same bits, whatever
+// the number of columns and however a caller splits them. Outputs with fewer than 16 rows (the
+// critic's dQ/da) use gemm_dot instead: one dot product per entry.
 module;
 #include <Eigen/Core>
 #include <cstddef>
@@ -38,12 +40,12 @@ inline constexpr bool small_gemm_available = true;
 inline constexpr bool small_gemm_available = false;
 #endif
 
-/// Whether gemm_broadcast serves a product of M output rows (a multiple of 16) whose A operand has
-/// `a_elements` entries: A must stay in L1 (at most 32 KB), since every block of columns reads all
-/// of it again.
+/// Whether gemm_broadcast serves a product with M output rows: float, AVX-512 and M a multiple of
+/// 16. It does so at every size the networks use (hidden 64 to 512, batch 1 to 1024); in
+/// `nn_bench`'s TiledGemm/EigenGemm rows it ran at 200-216 GFLOP/s against Eigen's 139-194.
 template <class Scalar, int M>
-[[nodiscard]] constexpr bool small_gemm_fits(long a_elements) {
-  return small_gemm_available && std::is_same_v<Scalar, float> && M % 16 == 0 && a_elements <= 8192;
+[[nodiscard]] constexpr bool tiled_gemm_serves() {
+  return small_gemm_available && std::is_same_v<Scalar, float> && M % 16 == 0;
 }
 
 }  // namespace sac::nn
@@ -53,13 +55,17 @@ namespace sac::nn::tiled {
 #if defined(__AVX512F__)
 inline constexpr int nr = 6;  // columns per register block: 4 x 6 accumulators + 4 A vectors + 1 broadcast < 32 zmm
 
-// C(r0 .. r0 + 16 MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR), overwriting C (leading dimension ldc).
+inline constexpr Index kc = 256;  // k per pass: a pass's A (up to 16 MR x 256) and B (256 x n) stay in L2
+
+// C(r0 .. r0 + 16 MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR), overwriting C (leading dimension ldc),
+// or C += A B when `accumulate`: the sums of an earlier pass over smaller k continue in registers,
+// so splitting k into passes leaves every entry's chain of fused multiply-adds, and its bits, as it was.
 template <int MR, int NR>
 inline void block(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
-                  GemmEpilogue epilogue) {
+                  bool accumulate, GemmEpilogue epilogue) {
   __m512 acc[MR][NR];
   for (int r = 0; r < MR; ++r) {
-    for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_setzero_ps();
+    for (int j = 0; j < NR; ++j) acc[r][j] = accumulate ? _mm512_loadu_ps(c + j * ldc + 16 * r) : _mm512_setzero_ps();
   }
   for (Index kk = 0; kk < k; ++kk) {
     __m512 av[MR];
@@ -89,17 +95,17 @@ inline void block(const float* a, Index lda, const float* b, Index bk, Index bn,
 // Rows r0 .. r0 + 16 MR of C for every column: full blocks of nr columns, then one narrower block.
 template <int MR>
 inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
-                      Index n, GemmEpilogue e) {
+                      Index n, bool acc, GemmEpilogue e) {
   Index j = 0;
-  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc, e);
+  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc, acc, e);
   const float* bj = b + j * bn;
   float* cj = c + j * ldc;
   switch (n - j) {
-    case 5: block<MR, 5>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
-    case 4: block<MR, 4>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
-    case 3: block<MR, 3>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
-    case 2: block<MR, 2>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
-    case 1: block<MR, 1>(a, lda, bj, bk, bn, k, cj, ldc, e); break;
+    case 5: block<MR, 5>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
+    case 4: block<MR, 4>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
+    case 3: block<MR, 3>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
+    case 2: block<MR, 2>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
+    case 1: block<MR, 1>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
     default: break;
   }
 }
@@ -149,6 +155,7 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
   expects(m % 16 == 0 && lda >= m && k >= 0 && n >= 0,
           "gemm_broadcast: m must be a multiple of 16 and at most lda; k and n must not be negative");
 #if defined(__AVX512F__)
+  if (m == 0 || n == 0) return;  // nothing to write (and A or B may hold no data to offset into)
   if (k == 0) {  // an empty sum: C = epilogue(0), and B (possibly empty, with no data) is not read
     for (Index j = 0; j < n; ++j) {
       for (Index i = 0; i < m; ++i) {
@@ -158,15 +165,25 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
     }
     return;
   }
-  Index r = 0;
-  // The epilogue of rows r.. reads the bias from entry r on.
-  auto rows_from = [&](Index r) { return GemmEpilogue{epilogue.bias != nullptr ? epilogue.bias + r : nullptr, epilogue.relu}; };
-  for (; r + 64 <= m; r += 64) tiled::row_panel<4>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r));  // 4 vectors of rows
-  switch ((m - r) / 16) {  // then one panel of 16, 32 or 48 rows
-    case 3: tiled::row_panel<3>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r)); break;
-    case 2: tiled::row_panel<2>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r)); break;
-    case 1: tiled::row_panel<1>(a + r, lda, b, bk, bn, k, c + r, m, n, rows_from(r)); break;
-    default: break;
+  // Passes over k of at most kc, so that a pass's operands stay in L2 (A in place needs no L1 fit:
+  // its 16-float columns stream from L2 at a quarter of the rate the multiply-adds consume them).
+  for (Index k0 = 0; k0 < k; k0 += tiled::kc) {
+    const Index kb = k - k0 < tiled::kc ? k - k0 : tiled::kc;
+    const bool accumulate = k0 > 0, last = k0 + kb == k;
+    const float* ak = a + k0 * lda;
+    const float* bk0 = b + k0 * bk;
+    // The epilogue (on the last pass only) of rows r.. reads the bias from entry r on.
+    auto rows_from = [&](Index r) {
+      return last ? GemmEpilogue{epilogue.bias != nullptr ? epilogue.bias + r : nullptr, epilogue.relu} : GemmEpilogue{};
+    };
+    Index r = 0;
+    for (; r + 64 <= m; r += 64) tiled::row_panel<4>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r));
+    switch ((m - r) / 16) {  // then one panel of 16, 32 or 48 rows
+      case 3: tiled::row_panel<3>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
+      case 2: tiled::row_panel<2>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
+      case 1: tiled::row_panel<1>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
+      default: break;
+    }
   }
 #else
   expects(false, "gemm_broadcast: built without AVX-512 (check small_gemm_available first)");
@@ -203,8 +220,8 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 void to_column_major(Index rows, Index cols, const float* in, float* out) {
 #if defined(__AVX512F__)
   if (rows % 16 == 0 && cols % 16 == 0) {
-    for (Index i = 0; i < rows; i += 16) {
-      for (Index j = 0; j < cols; j += 16) tiled::transpose16(in + i * cols + j, cols, out + j * rows + i, rows);
+    for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns: 2x faster at 256 x 256 than across rows
+      for (Index i = 0; i < rows; i += 16) tiled::transpose16(in + i * cols + j, cols, out + j * rows + i, rows);
     }
     return;
   }

@@ -153,3 +153,64 @@ TEST_CASE("load_pair puts two batches side by side; each range's outputs are for
   sac::test::ThrowOnContract guard;
   CHECK_THROWS_AS(paired.load_pair(x, Batch<3>::Zero(3, 29)), sac::test::ContractBroken);  // 32 + 29 > 60
 }
+
+// At hidden 64 a batch of tiled_batch or more goes through the tiled kernel on a column-major copy
+// of W made by load(); a smaller one through Eigen. The choice follows each loaded batch, so a pair
+// with one batch on each side, and any split of a batch into ranges, gives forward()'s bits.
+TEST_CASE("load_pair and split ranges keep forward()'s bits on both sides of tiled_batch") {
+  using Net = sac::nn::Mlp<3, 2, Hidden<64, 64>>;
+  sac::Rng rng(12);
+  Net paired(rng, 120), single = paired;
+  sac::Rng data(4);
+  Batch<3> small(3, Net::tiled_batch - 12), large(3, Net::tiled_batch + 41);
+  for (Eigen::Index i = 0; i < small.size(); ++i) small.data()[i] = data.normal_float();
+  for (Eigen::Index i = 0; i < large.size(); ++i) large.data()[i] = data.normal_float();
+  const auto bits = [](const auto& m) { return std::span<const float>(m.data(), std::size_t(m.size())); };
+  const Batch<2> y_small = single.forward(small);
+  const Batch<2> y_large = single.forward(large);
+  for (bool large_first : {true, false}) {
+    const Batch<3>& first = large_first ? large : small;
+    const Batch<3>& second = large_first ? small : large;
+    paired.load_pair(first, second);
+    const Eigen::Index offset = Net::pair_offset(first.cols());
+    paired.forward_columns(offset, second.cols());
+    paired.forward_columns(16, first.cols() - 16);  // the first batch in two ranges
+    paired.forward_columns(0, 16);
+    CHECK(sac::nn::bitwise_equal(bits(paired.output()), bits(large_first ? y_large : y_small)));
+    CHECK(sac::nn::bitwise_equal(bits(paired.output_columns(offset, second.cols())), bits(large_first ? y_small : y_large)));
+  }
+  // the two paths do differ in their last bits, so the comparisons above can fail: the first 20
+  // columns of the large batch, run as a batch of their own (Eigen), differ somewhere
+  const Batch<3> head = large.leftCols(20);
+  const Batch<2> y_head = single.forward(head);
+  if (sac::nn::small_gemm_available) CHECK_FALSE(sac::nn::bitwise_equal(bits(y_head), std::span<const float>(y_large.data(), 40)));
+  CHECK((y_head - y_large.leftCols(20)).cwiseAbs().maxCoeff() < 1e-5f);
+  // a range may not run past its own batch into the gap or the other batch
+  sac::test::ThrowOnContract guard;
+  paired.load_pair(large, small);
+  CHECK_THROWS_AS(paired.forward_columns(0, large.cols() + 1), sac::test::ContractBroken);
+}
+
+// load() copies W for the tiled kernel each time, so a forward after a parameter change (an Adam
+// step, a Polyak update, a checkpoint load) sees the new weights.
+TEST_CASE("a forward after the parameters change uses the new weights, on both kernels") {
+  using Net = sac::nn::Mlp<3, 2, Hidden<64, 64>>;
+  for (Eigen::Index batch : {Net::tiled_batch - 1, Net::tiled_batch}) {
+    sac::Rng rng(13);
+    Net net(rng, batch), reference = net;
+    Batch<3> x = Batch<3>::Ones(3, batch);
+    const Batch<2> before = net.forward(x);
+    for (float& p : net.parameters()) p *= 0.5f;
+    for (float& p : reference.parameters()) p *= 0.5f;
+    const Batch<2> after = net.forward(x);
+    const Batch<2> fresh = reference.forward(x);  // a network that never ran with the old weights
+    sac::nn::Mlp<3, 2, Hidden<64, 64>, double> exact(rng, batch);  // the new weights in double, through Eigen
+    for (std::size_t i = 0; i < Net::parameter_count; ++i) exact.parameters()[i] = double(net.parameters()[i]);
+    const Batch<2, double> expected = exact.forward(x.cast<double>());
+    INFO("batch " << batch);
+    CHECK((after - before).cwiseAbs().maxCoeff() > 1e-3f);
+    CHECK((after.cast<double>() - expected).cwiseAbs().maxCoeff() < 1e-5);
+    CHECK(sac::nn::bitwise_equal(std::span<const float>(after.data(), std::size_t(after.size())),
+                                 std::span<const float>(fresh.data(), std::size_t(fresh.size()))));
+  }
+}

@@ -1,6 +1,7 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <array>
 #include <bit>
 #include <cmath>
 #include <cstdint>
@@ -51,7 +52,7 @@ TEST_CASE("gemm_broadcast computes A B for every panel and block shape") {
   }
   std::uint64_t seed = 1;
   for (Index m : {16, 32, 48, 64, 80, 128, 176}) {  // 64-row panels and every 16/32/48 rest
-    for (Index k : {0, 1, 3, 64, 100}) {
+    for (Index k : {0, 1, 3, 64, 100, 300}) {  // 300: two passes over k
       for (Index n : {0, 1, 2, 3, 4, 5, 6, 7, 13, 100}) {  // full blocks of 6 and every narrower rest
         check_product(m, k, n, false, seed++);
         check_product(m, k, n, true, seed++);
@@ -95,13 +96,15 @@ TEST_CASE("to_column_major transposes the storage order exactly") {
   }
 }
 
-// The float network at hidden 64 runs every layer through the tiled kernels (the input layer's
-// forward, the hidden layer, the output layer's backward); the double one through Eigen. Same
-// parameters and inputs: outputs, parameter gradients and input gradients agree to float rounding.
-TEST_CASE("a hidden-64 float Mlp (tiled kernels) agrees with the double Mlp (Eigen)") {
-  using FloatNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<64, 64>, float>;
-  using DoubleNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<64, 64>, double>;
-  const Index batch = 100;
+// A float Mlp at hidden 64 or 256 runs every layer through the tiled kernels once the batch
+// reaches Sequential::tiled_batch (the input layer's forward and backward on copies, the hidden
+// layer, the output layer's backward), and the forward through Eigen below it; the double Mlp
+// runs through Eigen. Same parameters and inputs: outputs, parameter gradients and input gradients
+// agree to float rounding. A batch of 300 makes the weight gradients' k (the batch) take two passes.
+template <int H>
+void check_float_mlp_against_double(Index batch) {
+  using FloatNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<H, H>, float>;
+  using DoubleNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<H, H>, double>;
   sac::Rng rng(11);
   FloatNet f(rng, batch);
   DoubleNet d(rng, batch);
@@ -123,14 +126,45 @@ TEST_CASE("a hidden-64 float Mlp (tiled kernels) agrees with the double Mlp (Eig
     }
     return diff / size;
   };
-  const double worst_y = worst(yf.data(), yd.data(), std::size_t(yf.size()));
-  const double worst_dx = worst(dxf.data(), dxd.data(), std::size_t(dxf.size()));
-  const double worst_g = worst(f.gradients().data(), d.gradients().data(), FloatNet::parameter_count);
-  CHECK(worst_y < 1e-5);
-  CHECK(worst_dx < 1e-5);
-  CHECK(worst_g < 1e-5);
+  INFO("hidden " << H << " batch " << batch);
+  CHECK(worst(yf.data(), yd.data(), std::size_t(yf.size())) < 1e-5);
+  CHECK(worst(dxf.data(), dxd.data(), std::size_t(dxf.size())) < 1e-5);
+  CHECK(worst(f.gradients().data(), d.gradients().data(), FloatNet::parameter_count) < 1e-5);
   CHECK(yd.cwiseAbs().maxCoeff() > 0.01);  // a real output, not zeros
-  CHECK(d.gradients()[100] != 0.0);
+  std::size_t nonzero = 0;
+  for (double g : d.gradients()) nonzero += g != 0.0 ? 1 : 0;
+  CHECK(nonzero > FloatNet::parameter_count / 20);  // real gradients, not dead ReLUs everywhere
+}
+
+TEST_CASE("float Mlps (tiled kernels) agree with double Mlps (Eigen) at hidden 64 and 256, on both sides of tiled_batch") {
+  using Net = sac::nn::Mlp<4, 2, sac::nn::Hidden<64, 64>, float>;
+  for (Index batch : {Index{1}, Net::tiled_batch - 1, Net::tiled_batch, Index{100}, Index{300}}) {
+    check_float_mlp_against_double<64>(batch);
+    check_float_mlp_against_double<256>(batch);
+  }
+}
+
+// Each entry of C is the chain c = fma(A(i, k), B(k, j), c) from c = 0, k in increasing order:
+// the same bits as std::fma in a scalar loop, also when k takes several passes (k > 256).
+TEST_CASE("gemm_broadcast gives each entry the bits of a scalar fma chain over k, across passes over k") {
+  if (!sac::nn::small_gemm_available) return;
+  sac::Rng rng(21);
+  for (auto [m, k, n] : {std::array<Index, 3>{64, 256, 7}, {80, 257, 6}, {32, 600, 13}, {256, 1024, 3}, {16, 5, 1}}) {
+    const std::vector<float> a = random_floats(std::size_t(m * k), rng);
+    const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+    std::vector<float> c(std::size_t(m * n));
+    sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, c.data(), n);
+    std::size_t mismatches = 0;
+    for (Index j = 0; j < n; ++j) {
+      for (Index i = 0; i < m; ++i) {
+        float chain = 0.0f;
+        for (Index kk = 0; kk < k; ++kk) chain = std::fma(a[std::size_t(kk * m + i)], b[std::size_t(j * k + kk)], chain);
+        mismatches += std::bit_cast<std::uint32_t>(chain) != std::bit_cast<std::uint32_t>(c[std::size_t(j * m + i)]) ? 1 : 0;
+      }
+    }
+    INFO("m " << m << " k " << k << " n " << n);
+    CHECK(mismatches == 0);
+  }
 }
 
 TEST_CASE("gemm_broadcast's epilogue gives the bits of adding the bias and applying ReLU afterwards") {
