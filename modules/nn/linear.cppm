@@ -48,6 +48,10 @@ struct LinearKernel {
   /// Whether forward() can take W column-major from the caller (`w_columns`) for the tiled
   /// kernel: the output has a multiple of 16 rows (and the build has AVX-512).
   static constexpr bool forward_takes_columns = tiled_gemm_serves<Scalar, Out>();
+  /// Whether forward() is better served by the tiled kernel on a column-major copy even for a
+  /// single column: an input layer whose width is not a multiple of 16 (3, 4, 17, 23 features),
+  /// which 16-row gathers copy in well under a microsecond and Eigen's row-major product runs slowly.
+  static constexpr bool columns_at_any_batch = forward_takes_columns && !tiled_gemm_serves<Scalar, In>();
 
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
   /// column-major (to_column_major of W, Out x In), or null: with it the tiled kernel computes the

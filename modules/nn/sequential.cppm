@@ -75,9 +75,10 @@ class Sequential {
     return o;
   }();
   /// Batches of at least this many columns go through the tiled kernel, for which load() first
-  /// copies every such layer's W column-major (about 3 us at 256 x 256); smaller ones (act's
-  /// single state) go through Eigen on W as it is. Which one serves depends only on the batch
-  /// loaded, never on how its columns are split, so forward_columns() keeps forward()'s bits.
+  /// copies every such layer's W column-major (about 5 us at 256 x 256); smaller ones (act's
+  /// single state) go through Eigen on W as it is, except the narrow input layers
+  /// (LinearKernel::columns_at_any_batch). Which one serves depends only on the batch loaded,
+  /// never on how its columns are split, so forward_columns() keeps forward()'s bits.
   static constexpr Index tiled_batch = 32;
   /// Multiply-adds of one sample through the layers (the FLOP count of a forward is twice this).
   static constexpr std::size_t macs_per_sample = [] {
@@ -235,22 +236,25 @@ class Sequential {
   void forward_layer(Index begin, Index count, bool tiled) {
     BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
     using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
-    const Scalar* w_columns = Kernel<l>::forward_takes_columns && tiled ? w_columns_.data() + column_offsets[l] : nullptr;
+    const bool columns = Kernel<l>::forward_takes_columns && (tiled || Kernel<l>::columns_at_any_batch);
+    const Scalar* w_columns = columns ? w_columns_.data() + column_offsets[l] : nullptr;
     Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
   }
   // Copies W column-major for every layer whose forward takes it, when the loaded batches are large
   // enough to use them (see tiled_batch).
   void stage_weights() {
-    if (batch_ >= tiled_batch || second_batch_ >= tiled_batch) stage_layers(std::make_index_sequence<L>{});
+    stage_layers(batch_ >= tiled_batch || second_batch_ >= tiled_batch, std::make_index_sequence<L>{});
   }
   template <std::size_t... I>
-  void stage_layers(std::index_sequence<I...>) {
-    (stage_layer<I>(), ...);
+  void stage_layers(bool tiled, std::index_sequence<I...>) {
+    (stage_layer<I>(tiled), ...);
   }
   template <std::size_t l>
-  void stage_layer() {
+  void stage_layer(bool tiled) {
     if constexpr (Kernel<l>::forward_takes_columns) {
-      to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
+      if (tiled || Kernel<l>::columns_at_any_batch) {
+        to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
+      }
     }
   }
 
