@@ -240,8 +240,8 @@ class Sequential {
     const Scalar* w_columns = columns ? w_columns_.data() + column_offsets[l] : nullptr;
     Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
   }
-  // Copies W column-major for every layer whose forward takes it, when the loaded batches are large
-  // enough to use them (see tiled_batch).
+  // Copies W column-major for every layer whose forward will take it: all such layers when a loaded
+  // batch has tiled_batch columns or more, else the narrow input layers only.
   void stage_weights() {
     stage_layers(batch_ >= tiled_batch || second_batch_ >= tiled_batch, std::make_index_sequence<L>{});
   }
