@@ -101,22 +101,22 @@ TEST_CASE("to_column_major transposes the storage order exactly") {
 // layer, the output layer's backward), and the forward through Eigen below it; the double Mlp
 // runs through Eigen. Same parameters and inputs: outputs, parameter gradients and input gradients
 // agree to float rounding. A batch of 300 makes the weight gradients' k (the batch) take two passes.
-template <int H>
+template <int H, int In = 4>
 void check_float_mlp_against_double(Index batch) {
-  using FloatNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<H, H>, float>;
-  using DoubleNet = sac::nn::Mlp<4, 2, sac::nn::Hidden<H, H>, double>;
+  using FloatNet = sac::nn::Mlp<In, 2, sac::nn::Hidden<H, H>, float>;
+  using DoubleNet = sac::nn::Mlp<In, 2, sac::nn::Hidden<H, H>, double>;
   sac::Rng rng(11);
   FloatNet f(rng, batch);
   DoubleNet d(rng, batch);
   for (std::size_t i = 0; i < FloatNet::parameter_count; ++i) d.parameters()[i] = double(f.parameters()[i]);
-  sac::nn::Batch<4, float> x(4, batch);
+  sac::nn::Batch<In, float> x(In, batch);
   sac::nn::Batch<2, float> dy(2, batch);
   for (Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
   for (Index i = 0; i < dy.size(); ++i) dy.data()[i] = rng.normal_float();
   const sac::nn::Batch<2, float> yf = f.forward(x);
-  const sac::nn::Batch<2, double> yd = d.forward(x.cast<double>());
-  const sac::nn::Batch<4, float> dxf = f.backward_with_input(dy);
-  const sac::nn::Batch<4, double> dxd = d.backward_with_input(dy.cast<double>());
+  const sac::nn::Batch<2, double> yd = d.forward(x.template cast<double>());
+  const sac::nn::Batch<In, float> dxf = f.backward_with_input(dy);
+  const sac::nn::Batch<In, double> dxd = d.backward_with_input(dy.cast<double>());
   // the largest difference relative to the largest entry (entries near zero come from cancellation)
   auto worst = [](const auto* a, const auto* b, std::size_t n) {
     double diff = 0, size = 0;
@@ -126,7 +126,7 @@ void check_float_mlp_against_double(Index batch) {
     }
     return diff / size;
   };
-  INFO("hidden " << H << " batch " << batch);
+  INFO("inputs " << In << " hidden " << H << " batch " << batch);
   CHECK(worst(yf.data(), yd.data(), std::size_t(yf.size())) < 1e-5);
   CHECK(worst(dxf.data(), dxd.data(), std::size_t(dxf.size())) < 1e-5);
   CHECK(worst(f.gradients().data(), d.gradients().data(), FloatNet::parameter_count) < 1e-5);
@@ -141,6 +141,7 @@ TEST_CASE("float Mlps (tiled kernels) agree with double Mlps (Eigen) at hidden 6
   for (Index batch : {Index{1}, Net::tiled_batch - 1, Net::tiled_batch, Index{100}, Index{300}}) {
     check_float_mlp_against_double<64>(batch);
     check_float_mlp_against_double<256>(batch);
+    check_float_mlp_against_double<256, 23>(batch);  // a HalfCheetah critic's input: gathers, 23-row dot products
   }
 }
 
