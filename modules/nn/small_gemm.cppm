@@ -1,9 +1,9 @@
 // Register-tiled float products for the networks' layers, without packing. First written for
 // hidden 64, where Eigen's general GEMM spent about a third of the update on overhead: packing
 // operands into blocks, zeroing the destination, and a slower path for the last 16 of 64 rows
-// (profile in docs/benchmarks.md). It also beats Eigen on the 256 x 256 products (213 against
+// (profile in docs/benchmarks.md). It also beats Eigen on the 256 x 256 products (210-217 against
 // 177-194 GFLOP/s, `nn_bench` TiledGemm and EigenGemm rows): A is read in place, its 16-float
-// columns stream from L2 fast enough, and the multiply-adds run at 92-96% of the core's FMA peak.
+// columns stream from L2 fast enough, and the multiply-adds run at 90-96% of the core's FMA peak.
 // C(:, j..j+NR) = sum_k A(:, k) B(k, j..j+NR), with A's columns loaded as 16-float vectors, B's
 // entries broadcast, and the M x NR block of C accumulated in registers by one fused multiply-add
 // per vector and entry, k in increasing order (in passes of at most 256 k, the sums carried over
