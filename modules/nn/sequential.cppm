@@ -134,7 +134,6 @@ class Sequential {
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
     batch_map<in>(input_.data(), batch) = x;
     batch_ = batch;
-    second_batch_ = 0;
     loaded_ = batch;
     stage_weights();
   }
@@ -150,7 +149,6 @@ class Sequential {
     batch_map<in>(input_.data(), b) = x;
     batch_map<in>(input_.data() + std::size_t(in) * std::size_t(second), b2) = x2;
     batch_ = b;
-    second_batch_ = b2;
     loaded_ = second + b2;
     stage_weights();
   }
@@ -167,7 +165,7 @@ class Sequential {
     const bool first = begin < batch_;
     expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= (first ? batch_ : loaded_),
             "Sequential::forward_columns: the range must lie in one loaded batch and start at a multiple of column_alignment");
-    const bool tiled = (first ? batch_ : second_batch_) >= tiled_batch;
+    const bool tiled = (first ? batch_ : second_batch()) >= tiled_batch;
     if (count > 0) forward_layers(begin, count, tiled, std::make_index_sequence<L>{});
   }
   /// Column ranges start at multiples of this: 16 columns of any row count are whole cache lines.
@@ -236,25 +234,30 @@ class Sequential {
   void forward_layer(Index begin, Index count, bool tiled) {
     BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
     using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
-    const bool columns = Kernel<l>::forward_takes_columns && (tiled || Kernel<l>::columns_at_any_batch);
-    const Scalar* w_columns = columns ? w_columns_.data() + column_offsets[l] : nullptr;
+    const Scalar* w_columns = uses_columns<l>(tiled) ? w_columns_.data() + column_offsets[l] : nullptr;
     Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
   }
   // Copies W column-major for every layer whose forward will take it: all such layers when a loaded
   // batch has tiled_batch columns or more, else the narrow input layers only.
   void stage_weights() {
-    stage_layers(batch_ >= tiled_batch || second_batch_ >= tiled_batch, std::make_index_sequence<L>{});
+    stage_layers(batch_ >= tiled_batch || second_batch() >= tiled_batch, std::make_index_sequence<L>{});
   }
+  // Whether layer l's forward reads the column-major copy, for a batch that is `tiled` or not: the
+  // one rule both staging and the forward follow.
+  template <std::size_t l>
+  static constexpr bool uses_columns(bool tiled) {
+    return Kernel<l>::forward_takes_columns && (tiled || Kernel<l>::columns_at_any_batch);
+  }
+  // Columns of load_pair()'s second batch (0 after load()).
+  [[nodiscard]] Index second_batch() const noexcept { return loaded_ > batch_ ? loaded_ - pair_offset(batch_) : 0; }
   template <std::size_t... I>
   void stage_layers(bool tiled, std::index_sequence<I...>) {
     (stage_layer<I>(tiled), ...);
   }
   template <std::size_t l>
   void stage_layer(bool tiled) {
-    if constexpr (Kernel<l>::forward_takes_columns) {
-      if (tiled || Kernel<l>::columns_at_any_batch) {
-        to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
-      }
+    if constexpr (Kernel<l>::forward_takes_columns) {  // (to_column_major is float-only: not named for other layers)
+      if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
     }
   }
 
@@ -329,7 +332,6 @@ class Sequential {
   AlignedBuffer<Scalar> w_columns_;  // column-major W of the layers whose forward takes it, as of the last load
   Index max_batch_;
   Index batch_ = 0;   // columns of the batch that output() and backward() refer to
-  Index second_batch_ = 0;  // columns of load_pair()'s second batch (0 after load())
   Index loaded_ = 0;  // columns loaded (batch_, or load_pair()'s two batches and the gap between)
 };
 

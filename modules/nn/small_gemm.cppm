@@ -42,7 +42,7 @@ inline constexpr bool small_gemm_available = false;
 
 /// Whether gemm_broadcast serves a product with M output rows: float, AVX-512 and M a multiple of
 /// 16. It does so at every size the networks use (hidden 64 to 512, batch 1 to 1024); in
-/// `nn_bench`'s TiledGemm/EigenGemm rows it ran at 200-216 GFLOP/s against Eigen's 139-194.
+/// `nn_bench`'s TiledGemm/EigenGemm rows it ran at 208-221 GFLOP/s against Eigen's 145-198.
 template <class Scalar, int M>
 [[nodiscard]] constexpr bool tiled_gemm_serves() {
   return small_gemm_available && std::is_same_v<Scalar, float> && M % 16 == 0;
