@@ -17,7 +17,8 @@ namespace {
 // inputs and 2A outputs, hidden (h, h):
 //   target: policy forward + 2 target-Q forwards
 //   critic: 2 Q forwards + 2 Q backwards (weight grads; input grads of layers 2 and 3)
-//   actor:  policy forward + 2 Q forwards + 2 Q input-backwards + policy backward
+//   actor:  policy forward + 2 Q forwards + 1 Q input-backward + policy backward (each column goes
+//           back through the critic that gave min(Q1, Q2) only: TwinCritic::backward_min_actions)
 template <int S, int A, int H>
 constexpr double update_macs_per_sample() {
   const double q = double(S + A) * H + double(H) * H + H;   // one Q forward
@@ -26,7 +27,7 @@ constexpr double update_macs_per_sample() {
   const double q_dx_inner = double(H) * H + H;                 // input grads of the upper layers
   const double pi = double(S) * H + double(H) * H + double(H) * 2 * A;
   const double pi_dw = pi, pi_dx_inner = double(H) * H + double(H) * 2 * A;
-  return (pi + 2 * q) + (2 * q + 2 * q_dw + 2 * q_dx_inner) + (pi + 2 * q + 2 * q_dx + pi_dw + pi_dx_inner);
+  return (pi + 2 * q) + (2 * q + 2 * q_dw + 2 * q_dx_inner) + (pi + 2 * q + q_dx + pi_dw + pi_dx_inner);
 }
 
 // An agent at the given sizes with the tutorial's other options.

@@ -197,14 +197,34 @@ class Sequential {
     backward_impl<true, true>(dy);
     return batch_map<in>(std::as_const(grad_x_).data(), batch_);
   }
-  /// dL/dx from the last backward_with_input or backward_input.
-  [[nodiscard]] ConstBatchMap<in, Scalar> input_gradient() const { return batch_map<in>(grad_x_.data(), batch_); }
+  /// dL/dx from the last backward_with_input, backward_input or backward_input_columns.
+  [[nodiscard]] ConstBatchMap<in, Scalar> input_gradient() const { return batch_map<in>(grad_x_.data(), grad_x_columns_); }
   /// Given dL/dy, returns dL/dx only: gradients() is left untouched and no weight gradient is
   /// computed (the actor's gradient through the critic).
   template <class DY>
   ConstBatchMap<in, Scalar> backward_input(const Eigen::MatrixBase<DY>& dy) {
     backward_impl<false, true>(dy);
     return batch_map<in>(std::as_const(grad_x_).data(), batch_);
+  }
+  /// backward_input() for some columns of the last forward's batch: column j of dy (out x n) is
+  /// dL/dy of column columns[j], and column j of the result (in x n, a workspace view) is dL/dx of
+  /// that column. The other columns cost nothing: the actor's gradient through the smaller of two
+  /// critics, where each critic is the smaller on about half the batch. Where the tiled kernels
+  /// serve every layer (float, AVX-512) each column has the bits backward_input() gives it; Eigen's
+  /// products may round a column differently for another column count.
+  template <class DY>
+  ConstBatchMap<in, Scalar> backward_input_columns(const Eigen::MatrixBase<DY>& dy, std::span<const Index> columns) {
+    static_assert(DY::RowsAtCompileTime == out,
+                  "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
+    const Index n = Index(columns.size());
+    expects(dy.cols() == n && n <= batch_, "Sequential::backward_input_columns: dy needs one column per listed column, at most the batch");
+    for (const Index c : columns) {
+      expects(c >= 0 && c < batch_, "Sequential::backward_input_columns: a column lies outside the last forward's batch");
+    }
+    batch_map<out>(grad_buffer<L - 1>(), n) = dy;
+    input_layers(n, columns.data(), std::make_index_sequence<L>{});
+    grad_x_columns_ = n;
+    return batch_map<in>(std::as_const(grad_x_).data(), n);
   }
 
  private:
@@ -277,6 +297,12 @@ class Sequential {
   void backward_impl(const Eigen::MatrixBase<DY>& dy) {
     start_backward(dy);
     backward_layers<Params, Input>(std::make_index_sequence<L>{});
+    if constexpr (Input) grad_x_columns_ = batch_;
+  }
+  // backward_input_columns' layers, top down: the input steps on n gathered columns.
+  template <std::size_t... I>
+  void input_layers(Index n, const Index* columns, std::index_sequence<I...>) {
+    (backward_input_step<L - 1 - I, true>(n, columns), ...);
   }
   template <bool Params, bool Input, std::size_t... I>
   void backward_layers(std::index_sequence<I...>) {
@@ -306,15 +332,23 @@ class Sequential {
     Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
   }
   // g_(l-1) = f'(x_l) * W_l^T g_l into the other ping-pong buffer (for l = 0: dL/dx when Input).
+  // The gradient buffers hold n columns: the batch's (columns == null) or, in order, the batch's
+  // columns columns[0..n) (backward_input_columns), whose activations f' is read from.
   template <std::size_t l, bool Input>
-  void backward_input_step() {
-    ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), batch_);
+  void backward_input_step(Index n = -1, const Index* columns = nullptr) {
+    if (n < 0) n = batch_;
+    ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), n);
     if constexpr (l > 0) {
-      BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), batch_);
+      BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), n);
       Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
-      Activation::backward(g_in, batch_map<ins[l]>(layer_input<l>(), batch_));
+      const ConstBatchMap<ins[l], Scalar> x = batch_map<ins[l]>(layer_input<l>(), batch_);
+      if (columns == nullptr) {
+        Activation::backward(g_in, x);
+      } else {
+        for (Index j = 0; j < n; ++j) Activation::backward(g_in.col(j), x.col(columns[j]));
+      }
     } else if constexpr (Input) {
-      Kernel<0>::backward_input(params_.data(), g, batch_map<in>(grad_x_.data(), batch_));
+      Kernel<0>::backward_input(params_.data(), g, batch_map<in>(grad_x_.data(), n));
     }
   }
   template <std::size_t l>
@@ -333,6 +367,7 @@ class Sequential {
   Index max_batch_;
   Index batch_ = 0;   // columns of the batch that output() and backward() refer to
   Index loaded_ = 0;  // columns loaded (batch_, or load_pair()'s two batches and the gap between)
+  Index grad_x_columns_ = 0;  // columns of dL/dx in grad_x_
 };
 
 namespace detail {

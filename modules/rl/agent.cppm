@@ -255,19 +255,18 @@ class Agent {
   Scalar actor_loss_from_sample(const Batch& batch) {
     critic_.forward(batch.states(), policy_.actions(), &runner_);
     const nn::Index b = batch.size();
-    nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b), g_log_prob = work3(b);
+    nn::BatchMap<1, Scalar> g_min = work1(b), g_log_prob = work3(b);
     const Scalar inv_b = Scalar(1) / Scalar(b);
     Scalar loss = 0;
     for (nn::Index i = 0; i < b; ++i) {
       const Scalar q1 = critic_.q1()(0, i), q2 = critic_.q2()(0, i);
-      const bool first = q1 <= q2;  // d min(q1, q2) goes to the smaller one
-      loss += alpha_ * policy_.log_probs()(0, i) - (first ? q1 : q2);
-      g1(0, i) = first ? -inv_b : Scalar(0);  // dL/dQ1
-      g2(0, i) = first ? Scalar(0) : -inv_b;  // dL/dQ2
-      g_log_prob(0, i) = alpha_ * inv_b;      // dL/dlog pi
+      loss += alpha_ * policy_.log_probs()(0, i) - (q1 <= q2 ? q1 : q2);
+      g_min(0, i) = -inv_b;                // dL/dmin(Q1, Q2)
+      g_log_prob(0, i) = alpha_ * inv_b;   // dL/dlog pi
     }
     nn::BatchMap<A, Scalar> g_action = nn::batch_map<A>(grad_action_.data(), b);
-    critic_.backward_actions(g1, g2, g_action, &runner_);  // dL/da~ = -d min Q/da~
+    // dL/da~ = -d min Q/da~, through the smaller critic of each column (Q1 on a tie)
+    critic_.backward_min_actions(g_min, g_action, &runner_);
     policy_.backward(g_action, g_log_prob, policy_runner());
     return loss * inv_b;
   }

@@ -24,7 +24,12 @@ class TwinCritic {
 
   /// Q1 then Q2 initialised from `rng` as PyTorch's layers, workspaces for max_batch samples.
   TwinCritic(Rng& rng, nn::Index max_batch, bool twin = true)
-      : q1_(rng, max_batch), q2_(rng, max_batch), input_(std::size_t(S + A) * std::size_t(max_batch)), twin_(twin) {}
+      : q1_(rng, max_batch),
+        q2_(rng, max_batch),
+        input_(std::size_t(S + A) * std::size_t(max_batch)),
+        columns_(2 * aligned_half(max_batch)),
+        dy_(2 * aligned_half(max_batch)),
+        twin_(twin) {}
 
   /// Evaluates Q1 (and Q2 when twin) on the columns of concat(states, actions); with a two-thread
   /// runner Q1 and Q2 run at once (the same bits: they share no data).
@@ -75,6 +80,44 @@ class TwinCritic {
     if (twin_) out += q2_.input_gradient().template bottomRows<A>();
   }
 
+  /// dL/da (A x B, written to `grad_actions`) given dL/dmin(Q1, Q2) per column of the last forward,
+  /// without computing any weight gradient. min(Q1, Q2)'s derivative is the smaller critic's (Q1's
+  /// on a tie), so each column goes back through that critic alone: each network runs its backward
+  /// on its own columns, about half the batch, instead of on all of them with zeros for the rest.
+  /// The result is backward_actions() with the other critic's gradient zero (bit for bit where the
+  /// tiled kernels serve, see Sequential::backward_input_columns).
+  template <class GM, class GA>
+  void backward_min_actions(const Eigen::MatrixBase<GM>& grad_min, const Eigen::MatrixBase<GA>& grad_actions,
+                            PairRunner* runner = nullptr) {
+    static_assert(GM::RowsAtCompileTime == 1, "SAC_CRITIC_GRADIENT_ROWS_MISMATCH: dL/dmin Q has one row");
+    static_assert(GA::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: dL/da must have A rows");
+    auto& out = const_cast<Eigen::MatrixBase<GA>&>(grad_actions);
+    expects(grad_min.cols() == batch_ && out.cols() == batch_,
+            "TwinCritic::backward_min_actions: the gradients must match the last forward's batch");
+    if (!twin_) {  // min(Q1) = Q1: every column through Q1
+      out = q1_.backward_input(grad_min).template bottomRows<A>();
+      return;
+    }
+    const nn::ConstBatchMap<1, Scalar> q1 = q1_.output(), q2 = q2_.output();
+    const std::size_t half = dy_.size() / 2;  // (a multiple of 16: Q2's half stays aligned for its map)
+    nn::Index* const columns[2] = {columns_.data(), columns_.data() + half};
+    Scalar* const dy[2] = {dy_.data(), dy_.data() + half};
+    nn::Index count[2] = {0, 0};
+    for (nn::Index j = 0; j < batch_; ++j) {
+      const int i = q1(0, j) <= q2(0, j) ? 0 : 1;  // the critic whose value is min(Q1, Q2)
+      columns[i][count[i]] = j;
+      dy[i][count[i]++] = grad_min(0, j);
+    }
+    each([&](Network& q, int i) {
+      (void)q.backward_input_columns(nn::batch_map<1>(std::as_const(dy_).data() + i * half, count[i]),
+                                     std::span<const nn::Index>(columns[i], std::size_t(count[i])));
+    }, runner);
+    for (int i = 0; i < 2; ++i) {
+      const nn::ConstBatchMap<S + A, Scalar> dx = network(i).input_gradient();
+      for (nn::Index c = 0; c < count[i]; ++c) out.col(columns[i][c]) = dx.col(c).template bottomRows<A>();
+    }
+  }
+
   /// Whether Q2 is in use.
   [[nodiscard]] bool twin() const noexcept { return twin_; }
   /// Q1's network.
@@ -106,6 +149,10 @@ class TwinCritic {
 
   Network q1_, q2_;
   AlignedBuffer<Scalar> input_;
+  static std::size_t aligned_half(nn::Index max_batch) { return (std::size_t(max_batch) + 15) / 16 * 16; }
+
+  AlignedBuffer<nn::Index> columns_;  // backward_min_actions: Q1's columns, then (from halfway on) Q2's
+  AlignedBuffer<Scalar> dy_;          // and their dL/dmin Q, in the same two halves
   nn::Index batch_ = 0;
   bool twin_;
 };

@@ -214,3 +214,69 @@ TEST_CASE("a forward after the parameters change uses the new weights, on both k
                                  std::span<const float>(fresh.data(), std::size_t(fresh.size()))));
   }
 }
+
+namespace {
+// backward_input_columns on `columns` against backward_input on the whole batch: column j of the
+// first must be column columns[j] of the second, bit for bit where the tiled kernels serve.
+template <int In, class H>
+void check_input_columns(Eigen::Index batch, std::uint64_t seed) {
+  using Net = sac::nn::Mlp<In, 1, H>;
+  sac::Rng rng(seed);
+  Net net(rng, batch);
+  Batch<In> x(In, batch);
+  Batch<1> dy(1, batch);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
+  for (Eigen::Index i = 0; i < dy.size(); ++i) dy.data()[i] = rng.normal_float();
+  (void)net.forward(x);
+  const Batch<In> full = net.backward_input(dy);
+  const std::vector<float> grads(net.gradients().begin(), net.gradients().end());
+  // every third column from the end, then column 0 twice: any order, repeats allowed
+  std::vector<Eigen::Index> columns;
+  for (Eigen::Index c = batch - 1; c >= 0; c -= 3) columns.push_back(c);
+  columns.push_back(0);
+  columns.push_back(0);
+  const Eigen::Index n = Eigen::Index(columns.size());
+  Batch<1> dy_some(1, n);
+  for (Eigen::Index j = 0; j < n; ++j) dy_some(0, j) = dy(0, columns[std::size_t(j)]);
+  const Batch<In> some = net.backward_input_columns(dy_some, columns);
+  REQUIRE(some.cols() == n);
+  CHECK(net.input_gradient().cols() == n);
+  INFO("In " << In << ", batch " << batch);
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const Batch<In> expected = full.col(columns[std::size_t(j)]);
+    const Batch<In> got = some.col(j);
+    if (sac::nn::small_gemm_available) {
+      CHECK(sac::nn::bitwise_equal(std::span<const float>(got.data(), In), std::span<const float>(expected.data(), In)));
+    } else {
+      CHECK((got - expected).cwiseAbs().maxCoeff() <= 1e-5f * (1.0f + expected.cwiseAbs().maxCoeff()));
+    }
+  }
+  CHECK(full.cwiseAbs().maxCoeff() > 0.0f);                  // not all dead ReLUs
+  CHECK(sac::nn::bitwise_equal(grads, net.gradients()));    // no weight gradient
+}
+}  // namespace
+
+TEST_CASE("backward_input_columns gives each listed column backward_input()'s bits and skips the rest") {
+  check_input_columns<4, Hidden<256, 256>>(256, 31);  // the tutorial's Pendulum critic
+  check_input_columns<23, Hidden<256, 256>>(100, 32); // HalfCheetah's, an uneven batch
+  check_input_columns<4, Hidden<64, 64>>(100, 33);
+  // double (Eigen's products): the same values to rounding
+  sac::Rng rng(34);
+  sac::nn::Mlp<3, 1, Hidden<7, 5>, double> net(rng, 6);
+  const Batch<3, double> x = Batch<3, double>::Random(3, 6);
+  const Batch<1, double> dy = Batch<1, double>::Random(1, 6);
+  (void)net.forward(x);
+  const Batch<3, double> full = net.backward_input(dy);
+  const std::vector<Eigen::Index> columns{4, 1};
+  Batch<1, double> dy_some(1, 2);
+  dy_some << dy(0, 4), dy(0, 1);
+  const Batch<3, double> some = net.backward_input_columns(dy_some, columns);
+  CHECK((some.col(0) - full.col(4)).norm() < 1e-14);
+  CHECK((some.col(1) - full.col(1)).norm() < 1e-14);
+  CHECK(full.col(4).norm() > 0.0);
+  CHECK(net.backward_input_columns(Batch<1, double>(1, 0), std::span<const Eigen::Index>{}).cols() == 0);  // none: nothing to do
+  sac::test::ThrowOnContract guard;
+  const std::vector<Eigen::Index> outside{6};
+  CHECK_THROWS_AS((void)net.backward_input_columns(Batch<1, double>::Ones(1, 1), outside), sac::test::ContractBroken);
+  CHECK_THROWS_AS((void)net.backward_input_columns(Batch<1, double>::Ones(1, 2), outside), sac::test::ContractBroken);
+}

@@ -1,6 +1,8 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <span>
 #include <vector>
 
 #include "../support/gradcheck.hpp"
@@ -73,4 +75,92 @@ TEST_CASE("single-Q mode uses Q1 only") {
   Batch<2, double> a = Batch<2, double>::Random(2, 2);
   single.forward(s, a);
   CHECK((single.q1() - single.q2()).norm() == 0.0);
+}
+
+namespace {
+// backward_min_actions(g) against backward_actions with g on the smaller critic's columns and
+// zeros on the other's, in float at the given sizes, on one thread and two.
+template <int S, int A>
+void check_min_actions(Eigen::Index batch, std::uint64_t seed) {
+  using Twin = sac::rl::TwinCritic<S, A, Hidden<256, 256>, float>;
+  sac::Rng rng(seed);
+  Twin critic(rng, batch);
+  Batch<S> s(S, batch);
+  Batch<A> a(A, batch);
+  Batch<1> g(1, batch);
+  for (Eigen::Index i = 0; i < s.size(); ++i) s.data()[i] = rng.normal_float();
+  for (Eigen::Index i = 0; i < a.size(); ++i) a.data()[i] = rng.normal_float();
+  for (Eigen::Index i = 0; i < g.size(); ++i) g.data()[i] = rng.normal_float();
+  critic.forward(s, a);
+  Batch<1> g1 = Batch<1>::Zero(1, batch), g2 = Batch<1>::Zero(1, batch);
+  Eigen::Index first = 0;
+  for (Eigen::Index j = 0; j < batch; ++j) {
+    const bool q1_smaller = critic.q1()(0, j) <= critic.q2()(0, j);
+    (q1_smaller ? g1 : g2)(0, j) = g(0, j);
+    first += q1_smaller ? 1 : 0;
+  }
+  INFO("S " << S << ", A " << A << ", batch " << batch << ", Q1 the smaller on " << first);
+  REQUIRE(first > 0);
+  REQUIRE(first < batch);  // both critics take part
+  Batch<A> expected(A, batch);
+  critic.backward_actions(g1, g2, expected);
+  const auto bits = [](const Batch<A>& m) { return std::span<const float>(m.data(), std::size_t(m.size())); };
+  for (int threads : {1, 2}) {
+    sac::PairRunner runner(threads);
+    Batch<A> got = Batch<A>::Constant(A, batch, 7.0f);
+    critic.backward_min_actions(g, got, &runner);
+    INFO("threads " << threads);
+    if (sac::nn::small_gemm_available) {
+      CHECK(sac::nn::bitwise_equal(bits(got), bits(expected)));
+    } else {
+      CHECK((got - expected).cwiseAbs().maxCoeff() <= 1e-5f * (1.0f + expected.cwiseAbs().maxCoeff()));
+    }
+  }
+  const auto zero = [](float x) { return x == 0.0f; };
+  CHECK(std::all_of(critic.q1_network().gradients().begin(), critic.q1_network().gradients().end(), zero));
+  CHECK(std::all_of(critic.q2_network().gradients().begin(), critic.q2_network().gradients().end(), zero));
+}
+}  // namespace
+
+TEST_CASE("dL/da through min(Q1, Q2) goes back through the smaller critic of each column only") {
+  check_min_actions<3, 1>(256, 11);    // the tutorial's Pendulum critics
+  check_min_actions<17, 6>(100, 12);   // HalfCheetah's, an uneven batch
+}
+
+TEST_CASE("dL/dmin(Q1, Q2)/da matches central differences; a tie goes to Q1; single-Q is Q1") {
+  sac::Rng rng(13);
+  Critic critic(rng, 5);
+  Batch<3, double> s = Batch<3, double>::Random(3, 5);
+  Batch<2, double> a = Batch<2, double>::Random(2, 5);
+  const Batch<1, double> c = Batch<1, double>::Random(1, 5);
+  auto loss = [&] {
+    critic.forward(s, a);
+    return (c.array() * critic.q1().array().min(critic.q2().array())).sum();
+  };
+  (void)loss();
+  Batch<2, double> ga(2, 5);
+  critic.backward_min_actions(c, ga);
+  const std::vector<double> analytic(ga.data(), ga.data() + ga.size());
+  const auto r = sac::test::check_gradient(std::span<double>(a.data(), 10), analytic, loss);
+  CHECK(r.max_rel_error < 1e-6);
+  CHECK(r.max_abs_numeric > 0.0);
+  // equal critics: every column is a tie, and each goes to Q1 (Q2's backward runs on no column)
+  std::copy(critic.q1_network().parameters().begin(), critic.q1_network().parameters().end(),
+            critic.q2_network().parameters().begin());
+  critic.forward(s, a);
+  Batch<2, double> tie(2, 5), q1_only(2, 5);
+  critic.backward_min_actions(c, tie);
+  CHECK(critic.q1_network().input_gradient().cols() == 5);  // Q1 took every column
+  CHECK(critic.q2_network().input_gradient().cols() == 0);  // Q2 none
+  critic.backward_actions(c, Batch<1, double>::Zero(1, 5), q1_only);
+  CHECK((tie - q1_only).norm() < 1e-14);
+  CHECK(tie.norm() > 0.0);
+  // single-Q: min over one critic is Q1
+  sac::rl::TwinCritic<3, 2, Hidden<7, 5>, double> single(rng, 5, false);
+  single.forward(s, a);
+  Batch<2, double> one(2, 5), reference(2, 5);
+  single.backward_min_actions(c, one);
+  single.backward_actions(c, Batch<1, double>::Zero(1, 5), reference);
+  CHECK((one - reference).norm() == 0.0);
+  CHECK(one.norm() > 0.0);
 }
