@@ -260,12 +260,12 @@ class Agent {
     Scalar loss = 0;
     for (nn::Index i = 0; i < b; ++i) {
       const Scalar q1 = critic_.q1()(0, i), q2 = critic_.q2()(0, i);
-      loss += alpha_ * policy_.log_probs()(0, i) - (q1 <= q2 ? q1 : q2);
+      loss += alpha_ * policy_.log_probs()(0, i) - (q2 < q1 ? q2 : q1);
       g_min(0, i) = -inv_b;                // dL/dmin(Q1, Q2)
       g_log_prob(0, i) = alpha_ * inv_b;   // dL/dlog pi
     }
     nn::BatchMap<A, Scalar> g_action = nn::batch_map<A>(grad_action_.data(), b);
-    // dL/da~ = -d min Q/da~, through the smaller critic of each column (Q1 on a tie)
+    // dL/da~ = -d min Q/da~, through the smaller critic of each column (half through each on a tie)
     critic_.backward_min_actions(g_min, g_action, &runner_);
     policy_.backward(g_action, g_log_prob, policy_runner());
     return loss * inv_b;

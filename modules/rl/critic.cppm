@@ -81,11 +81,12 @@ class TwinCritic {
   }
 
   /// dL/da (A x B, written to `grad_actions`) given dL/dmin(Q1, Q2) per column of the last forward,
-  /// without computing any weight gradient. min(Q1, Q2)'s derivative is the smaller critic's (Q1's
-  /// on a tie), so each column goes back through that critic alone: each network runs its backward
-  /// on its own columns, about half the batch, instead of on all of them with zeros for the rest.
-  /// The result is backward_actions() with the other critic's gradient zero (bit for bit where the
-  /// tiled kernels serve, see Sequential::backward_input_columns).
+  /// without computing any weight gradient. min(Q1, Q2)'s derivative is the smaller critic's, so
+  /// each column goes back through that critic alone: each network runs its backward on its own
+  /// columns, about half the batch, instead of on all of them with zeros for the rest. A tie (or a
+  /// NaN) sends half of the gradient through each, as torch.min's derivative does. The result is
+  /// backward_actions() with those gradients (bit for bit where the tiled kernels serve, see
+  /// Sequential::backward_input_columns).
   template <class GM, class GA>
   void backward_min_actions(const Eigen::MatrixBase<GM>& grad_min, const Eigen::MatrixBase<GA>& grad_actions,
                             PairRunner* runner = nullptr) {
@@ -103,18 +104,35 @@ class TwinCritic {
     nn::Index* const columns[2] = {columns_.data(), columns_.data() + half};
     Scalar* const dy[2] = {dy_.data(), dy_.data() + half};
     nn::Index count[2] = {0, 0};
+    bool tie = false;
     for (nn::Index j = 0; j < batch_; ++j) {
-      const int i = q1(0, j) <= q2(0, j) ? 0 : 1;  // the critic whose value is min(Q1, Q2)
-      columns[i][count[i]] = j;
-      dy[i][count[i]++] = grad_min(0, j);
+      const Scalar g = grad_min(0, j);
+      if (q1(0, j) < q2(0, j) || q2(0, j) < q1(0, j)) {
+        const int i = q1(0, j) < q2(0, j) ? 0 : 1;  // the critic whose value is min(Q1, Q2)
+        columns[i][count[i]] = j;
+        dy[i][count[i]++] = g;
+      } else {  // Q1 = Q2 (or a NaN): g / 2 through each
+        for (int i = 0; i < 2; ++i) {
+          columns[i][count[i]] = j;
+          dy[i][count[i]++] = g / Scalar(2);
+        }
+        tie = true;
+      }
     }
     each([&](Network& q, int i) {
       (void)q.backward_input_columns(nn::batch_map<1>(std::as_const(dy_).data() + i * half, count[i]),
                                      std::span<const nn::Index>(columns[i], std::size_t(count[i])));
     }, runner);
+    if (tie) out.setZero();  // a tied column adds both halves into its entry
     for (int i = 0; i < 2; ++i) {
       const nn::ConstBatchMap<S + A, Scalar> dx = network(i).input_gradient();
-      for (nn::Index c = 0; c < count[i]; ++c) out.col(columns[i][c]) = dx.col(c).template bottomRows<A>();
+      for (nn::Index c = 0; c < count[i]; ++c) {
+        if (tie) {
+          out.col(columns[i][c]) += dx.col(c).template bottomRows<A>();
+        } else {
+          out.col(columns[i][c]) = dx.col(c).template bottomRows<A>();
+        }
+      }
     }
   }
 
@@ -147,10 +165,11 @@ class TwinCritic {
     }
   }
 
-  Network q1_, q2_;
-  AlignedBuffer<Scalar> input_;
+  // Room for max_batch columns, rounded up to a multiple of 16 (whole cache lines).
   static std::size_t aligned_half(nn::Index max_batch) { return (std::size_t(max_batch) + 15) / 16 * 16; }
 
+  Network q1_, q2_;
+  AlignedBuffer<Scalar> input_;
   AlignedBuffer<nn::Index> columns_;  // backward_min_actions: Q1's columns, then (from halfway on) Q2's
   AlignedBuffer<Scalar> dy_;          // and their dL/dmin Q, in the same two halves
   nn::Index batch_ = 0;

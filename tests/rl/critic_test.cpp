@@ -95,7 +95,8 @@ void check_min_actions(Eigen::Index batch, std::uint64_t seed) {
   Batch<1> g1 = Batch<1>::Zero(1, batch), g2 = Batch<1>::Zero(1, batch);
   Eigen::Index first = 0;
   for (Eigen::Index j = 0; j < batch; ++j) {
-    const bool q1_smaller = critic.q1()(0, j) <= critic.q2()(0, j);
+    const bool q1_smaller = critic.q1()(0, j) < critic.q2()(0, j);
+    REQUIRE(critic.q1()(0, j) != critic.q2()(0, j));  // no tie among these
     (q1_smaller ? g1 : g2)(0, j) = g(0, j);
     first += q1_smaller ? 1 : 0;
   }
@@ -127,7 +128,7 @@ TEST_CASE("dL/da through min(Q1, Q2) goes back through the smaller critic of eac
   check_min_actions<17, 6>(100, 12);   // HalfCheetah's, an uneven batch
 }
 
-TEST_CASE("dL/dmin(Q1, Q2)/da matches central differences; a tie goes to Q1; single-Q is Q1") {
+TEST_CASE("dL/dmin(Q1, Q2)/da matches central differences; a tie splits it in halves; single-Q is Q1") {
   sac::Rng rng(13);
   Critic critic(rng, 5);
   Batch<3, double> s = Batch<3, double>::Random(3, 5);
@@ -144,17 +145,38 @@ TEST_CASE("dL/dmin(Q1, Q2)/da matches central differences; a tie goes to Q1; sin
   const auto r = sac::test::check_gradient(std::span<double>(a.data(), 10), analytic, loss);
   CHECK(r.max_rel_error < 1e-6);
   CHECK(r.max_abs_numeric > 0.0);
-  // equal critics: every column is a tie, and each goes to Q1 (Q2's backward runs on no column)
+  // equal critics: every column is a tie, and half of its gradient goes through each critic, as
+  // torch.min's derivative sends it (halving is exact, so the sum is Q1's whole gradient exactly)
   std::copy(critic.q1_network().parameters().begin(), critic.q1_network().parameters().end(),
             critic.q2_network().parameters().begin());
   critic.forward(s, a);
   Batch<2, double> tie(2, 5), q1_only(2, 5);
   critic.backward_min_actions(c, tie);
-  CHECK(critic.q1_network().input_gradient().cols() == 5);  // Q1 took every column
-  CHECK(critic.q2_network().input_gradient().cols() == 0);  // Q2 none
+  CHECK(critic.q1_network().input_gradient().cols() == 5);  // both critics took every column
+  CHECK(critic.q2_network().input_gradient().cols() == 5);
   critic.backward_actions(c, Batch<1, double>::Zero(1, 5), q1_only);
-  CHECK((tie - q1_only).norm() < 1e-14);
+  CHECK((tie - q1_only).norm() == 0.0);
   CHECK(tie.norm() > 0.0);
+  // one tie among distinct values: that column gets half of each critic's gradient
+  for (int h = 0; h < 7; ++h) critic.q2_network().parameters()[std::size_t(h) * 5 + 3] += 0.25;  // W1(h, 3): the first action's weights
+  a(0, 2) = 0.0;  // so Q2 differs from Q1, except in value on a column whose first action is 0
+  critic.forward(s, a);
+  REQUIRE(critic.q1()(0, 2) == critic.q2()(0, 2));
+  int differ = 0;
+  for (int j = 0; j < 5; ++j) differ += critic.q1()(0, j) != critic.q2()(0, j) ? 1 : 0;
+  REQUIRE(differ == 4);
+  Batch<1, double> h1 = Batch<1, double>::Zero(1, 5), h2 = Batch<1, double>::Zero(1, 5);
+  for (int j = 0; j < 5; ++j) {
+    const double q1 = critic.q1()(0, j), q2 = critic.q2()(0, j);
+    if (q1 <= q2) h1(0, j) = q1 == q2 ? c(0, j) / 2 : c(0, j);
+    if (q2 <= q1) h2(0, j) = q1 == q2 ? c(0, j) / 2 : c(0, j);
+  }
+  Batch<2, double> mixed(2, 5), expected(2, 5);
+  critic.backward_min_actions(c, mixed);
+  critic.backward_actions(h1, h2, expected);
+  CHECK((mixed - expected).norm() < 1e-14);
+  critic.backward_actions(c, Batch<1, double>::Zero(1, 5), q1_only);
+  CHECK((mixed.col(2) - q1_only.col(2)).norm() > 1e-6);  // the tied column is not Q1's alone (dQ2/da differs there)
   // single-Q: min over one critic is Q1
   sac::rl::TwinCritic<3, 2, Hidden<7, 5>, double> single(rng, 5, false);
   single.forward(s, a);
