@@ -302,7 +302,7 @@ class Sequential {
   // backward_input_columns' layers, top down: the input steps on n gathered columns.
   template <std::size_t... I>
   void input_layers(Index n, const Index* columns, std::index_sequence<I...>) {
-    (backward_input_step<L - 1 - I, true>(n, columns), ...);
+    (backward_input_step<L - 1 - I, true, true>(n, columns), ...);
   }
   template <bool Params, bool Input, std::size_t... I>
   void backward_layers(std::index_sequence<I...>) {
@@ -332,20 +332,20 @@ class Sequential {
     Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
   }
   // g_(l-1) = f'(x_l) * W_l^T g_l into the other ping-pong buffer (for l = 0: dL/dx when Input).
-  // The gradient buffers hold n columns: the batch's (columns == null) or, in order, the batch's
-  // columns columns[0..n) (backward_input_columns), whose activations f' is read from.
-  template <std::size_t l, bool Input>
-  void backward_input_step(Index n = -1, const Index* columns = nullptr) {
-    if (n < 0) n = batch_;
+  // The gradient buffers hold the batch's columns or, when Gathered, n of them: columns[0..n) in
+  // that order (backward_input_columns), whose activations f' is read from.
+  template <std::size_t l, bool Input, bool Gathered = false>
+  void backward_input_step(Index n = 0, const Index* columns = nullptr) {
+    if constexpr (!Gathered) n = batch_;
     ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), n);
     if constexpr (l > 0) {
       BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), n);
       Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
       const ConstBatchMap<ins[l], Scalar> x = batch_map<ins[l]>(layer_input<l>(), batch_);
-      if (columns == nullptr) {
-        Activation::backward(g_in, x);
-      } else {
+      if constexpr (Gathered) {
         for (Index j = 0; j < n; ++j) Activation::backward(g_in.col(j), x.col(columns[j]));
+      } else {
+        Activation::backward(g_in, x);
       }
     } else if constexpr (Input) {
       Kernel<0>::backward_input(params_.data(), g, batch_map<in>(grad_x_.data(), n));
