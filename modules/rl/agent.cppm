@@ -246,7 +246,7 @@ class Agent {
     nn::BatchMap<1, Scalar> y = target_y();
     const Scalar gamma = Scalar(options_.gamma);
     for (nn::Index i = 0; i < batch.size(); ++i) {
-      const Scalar q_next = std::min(target_.q1()(0, i), target_.q2()(0, i));
+      const Scalar q_next = min_q(target_.q1()(0, i), target_.q2()(0, i));
       const Scalar soft_value = q_next - alpha_ * next_log_probs(0, i);
       y(0, i) = batch.rewards()(0, i) + gamma * (Scalar(1) - batch.dones()(0, i)) * soft_value;
     }
@@ -260,7 +260,7 @@ class Agent {
     Scalar loss = 0;
     for (nn::Index i = 0; i < b; ++i) {
       const Scalar q1 = critic_.q1()(0, i), q2 = critic_.q2()(0, i);
-      loss += alpha_ * policy_.log_probs()(0, i) - (q2 < q1 ? q2 : q1);
+      loss += alpha_ * policy_.log_probs()(0, i) - min_q(q1, q2);
       g_min(0, i) = -inv_b;                // dL/dmin(Q1, Q2)
       g_log_prob(0, i) = alpha_ * inv_b;   // dL/dlog pi
     }
@@ -293,6 +293,9 @@ class Agent {
     alpha_ = options.alpha_mode == AlphaMode::automatic ? std::exp(log_alpha_[0]) : Scalar(options.alpha);
   }
   static nn::Index max_batch(const SacOptions& o) { return nn::Index(o.batch_size); }
+  // min(Q1, Q2) as torch.min computes it: std::min's value, except that a NaN in either gives NaN
+  // (std::min(q1, q2) would return q1 when q2 is NaN, hiding a diverged critic).
+  static Scalar min_q(Scalar q1, Scalar q2) { return q2 < q1 || q2 != q2 ? q2 : q1; }
   static nn::AdamOptions adam(const SacOptions& o, double lr) {
     return {.lr = lr, .beta1 = o.adam_beta1, .beta2 = o.adam_beta2, .eps = o.adam_eps};
   }

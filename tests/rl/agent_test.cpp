@@ -1,6 +1,8 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -121,6 +123,21 @@ TEST_CASE("the target is r + gamma (1 - d) (min Q' - alpha log pi')") {
     CHECK(agent.target_values()(0, i) == doctest::Approx(y).epsilon(1e-12));
   }
   CHECK(agent.target_values()(0, 0) == batch.rewards()(0, 0));  // done: no bootstrap
+}
+
+TEST_CASE("a NaN in either critic reaches the target and the actor loss, as through torch.min") {
+  for (int nan_critic : {0, 1}) {
+    auto agent = SmallAgent::create(small_options(), 1).value();
+    SmallAgent::Batch batch(6);
+    fill_batch(batch, 2);
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    agent.target_critic().network(nan_critic).parameters().back() = nan;  // Q_i' = NaN everywhere
+    agent.critic().network(nan_critic).parameters().back() = nan;         // Q_i = NaN everywhere
+    agent.compute_target(batch);
+    INFO("NaN in Q" << nan_critic + 1);
+    for (int i = 0; i < 6; ++i) CHECK(std::isnan(agent.target_values()(0, i)));
+    CHECK(std::isnan(agent.actor_loss_backward(batch)));
+  }
 }
 
 TEST_CASE("critic loss gradient w.r.t. both critics matches central differences") {
