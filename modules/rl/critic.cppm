@@ -27,8 +27,8 @@ class TwinCritic {
       : q1_(rng, max_batch),
         q2_(rng, max_batch),
         input_(std::size_t(S + A) * std::size_t(max_batch)),
-        columns_(2 * aligned_half(max_batch)),
-        dy_(2 * aligned_half(max_batch)),
+        columns_(2 * std::size_t(Network::pair_offset(max_batch))),
+        dy_(2 * std::size_t(Network::pair_offset(max_batch))),
         twin_(twin) {}
 
   /// Evaluates Q1 (and Q2 when twin) on the columns of concat(states, actions); with a two-thread
@@ -100,24 +100,21 @@ class TwinCritic {
       return;
     }
     const nn::ConstBatchMap<1, Scalar> q1 = q1_.output(), q2 = q2_.output();
-    const std::size_t half = dy_.size() / 2;  // (a multiple of 16: Q2's half stays aligned for its map)
+    const std::size_t half = dy_.size() / 2;  // (a multiple of column_alignment: Q2's half stays aligned for its map)
     nn::Index* const columns[2] = {columns_.data(), columns_.data() + half};
     Scalar* const dy[2] = {dy_.data(), dy_.data() + half};
     nn::Index count[2] = {0, 0};
     bool tie = false;
     for (nn::Index j = 0; j < batch_; ++j) {
       const Scalar g = grad_min(0, j);
-      if (q1(0, j) < q2(0, j) || q2(0, j) < q1(0, j)) {
-        const int i = q1(0, j) < q2(0, j) ? 0 : 1;  // the critic whose value is min(Q1, Q2)
+      // The critic whose value is min(Q1, Q2) takes the column; Q1 = Q2 (or a NaN): g / 2 through each.
+      const int first = q2(0, j) < q1(0, j) ? 1 : 0, last = q1(0, j) < q2(0, j) ? 0 : 1;
+      const Scalar share = first == last ? g : g / Scalar(2);
+      for (int i = first; i <= last; ++i) {
         columns[i][count[i]] = j;
-        dy[i][count[i]++] = g;
-      } else {  // Q1 = Q2 (or a NaN): g / 2 through each
-        for (int i = 0; i < 2; ++i) {
-          columns[i][count[i]] = j;
-          dy[i][count[i]++] = g / Scalar(2);
-        }
-        tie = true;
+        dy[i][count[i]++] = share;
       }
+      tie = tie || first != last;
     }
     each([&](Network& q, int i) {
       (void)q.backward_input_columns(nn::batch_map<1>(std::as_const(dy_).data() + i * half, count[i]),
@@ -164,9 +161,6 @@ class TwinCritic {
       f2();
     }
   }
-
-  // Room for max_batch columns, rounded up to a multiple of 16 (whole cache lines).
-  static std::size_t aligned_half(nn::Index max_batch) { return (std::size_t(max_batch) + 15) / 16 * 16; }
 
   Network q1_, q2_;
   AlignedBuffer<Scalar> input_;
