@@ -209,7 +209,7 @@ def cmd_train(a):
     np.random.seed(a.seed)
     torch.manual_seed(a.seed)
     env = Pendulum(a.seed)
-    agent, buf = SACAgent(3, 1, a.hidden, lr=a.lr), ReplayBuffer(3, 1)
+    agent, buf = SACAgent(3, 1, a.hidden, lr=a.lr, tau=a.tau), ReplayBuffer(3, 1)
     start = time.perf_counter()
     state, episode_return, returns = env.reset(), 0.0, []
     for step in range(a.steps):
@@ -248,6 +248,7 @@ def main():
     t.add_argument("--hidden", type=int, default=256)
     t.add_argument("--batch", type=int, default=256)
     t.add_argument("--lr", type=float, default=3e-4)
+    t.add_argument("--tau", type=float, default=0.005)
     t.add_argument("--seed", type=int, default=0)
     a = p.parse_args()
     torch.set_num_threads(a.threads)
