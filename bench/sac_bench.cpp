@@ -79,6 +79,7 @@ void BM_UpdateSteps(benchmark::State& state) {
   sac::rl::TransitionBatch<S, A> batch(B);
   using Clock = std::chrono::steady_clock;
   std::array<double, 6> seconds{};
+  double q1_columns = 0;
   for (auto _ : state) {
     const Clock::time_point t0 = Clock::now();
     buffer.sample(rng, batch);
@@ -95,9 +96,12 @@ void BM_UpdateSteps(benchmark::State& state) {
     const Clock::time_point t6 = Clock::now();
     const std::array<Clock::time_point, 7> t{t0, t1, t2, t3, t4, t5, t6};
     for (std::size_t k = 0; k < seconds.size(); ++k) seconds[k] += std::chrono::duration<double>(t[k + 1] - t[k]).count();
+    // Step 3's columns that go back through Q1 (see TwinCritic::backward_min_actions), untimed.
+    for (sac::nn::Index j = 0; j < B; ++j) q1_columns += agent.critic().q1()(0, j) < agent.critic().q2()(0, j) ? 1.0 : 0.0;
   }
   const std::array<const char*, 6> names{"sample_us", "target_us", "critics_us", "actor_loss_us", "actor_adam_us", "alpha_us"};
   for (std::size_t k = 0; k < seconds.size(); ++k) state.counters[names[k]] = 1e6 * seconds[k] / double(state.iterations());
+  state.counters["q1_share"] = q1_columns / (double(B) * double(state.iterations()));
 }
 
 template <sac::rl::ActMode Mode>
@@ -147,6 +151,7 @@ BENCHMARK(BM_UpdateSteps<3, 1, 64, 100>)->Name("UpdateSteps/pendulum/h64/b100")-
 BENCHMARK(BM_UpdateSteps<3, 1, 64, 100, 2>)->Name("UpdateSteps/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_UpdateSteps<3, 1, 256, 256>)->Name("UpdateSteps/pendulum/h256/b256")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_UpdateSteps<3, 1, 256, 256, 2>)->Name("UpdateSteps/pendulum/h256/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_UpdateSteps<17, 6, 256, 256>)->Name("UpdateSteps/halfcheetah/h256/b256")->Unit(benchmark::kMicrosecond);
 // How the cost grows: hidden 64..512 at batch 256, batch 64..1024 at hidden 256 (one thread).
 BENCHMARK(BM_Update<3, 1, 64, 256>)->Name("Scaling/h64/b256")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Update<3, 1, 128, 256>)->Name("Scaling/h128/b256")->Unit(benchmark::kMicrosecond);
