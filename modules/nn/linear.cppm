@@ -53,17 +53,31 @@ struct LinearKernel {
   /// which 16-row gathers copy in well under a microsecond and Eigen's row-major product runs slowly.
   static constexpr bool columns_at_any_batch = forward_takes_columns && !tiled_gemm_serves<Scalar, In>();
 
+  /// Whether forward() can compute a batch of one column as one dot product per row of W as it is
+  /// (gemm_dot, eight rows at once): the input has a multiple of 16 features (and the build has
+  /// AVX-512). For act's single state that reads a 256 x 256 W about 1.3x faster than Eigen.
+  static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
+
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
   /// column-major (to_column_major of W, Out x In), or null: with it the tiled kernel computes the
   /// product and applies the bias and a ReLU as each block is stored; without it Eigen reads W as it
-  /// is (the better choice for a few columns, where the copy would cost more than it saves).
+  /// is (the better choice for a few columns, where the copy would cost more than it saves), or,
+  /// when `dots` (a batch of one column, where forward_takes_dots), gemm_dot does.
   template <class Activation = Identity>
-  static void forward(const Scalar* p, const Scalar* w_columns, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
+  static void forward(const Scalar* p, const Scalar* w_columns, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y,
+                      bool dots = false) {
     if constexpr (forward_takes_columns) {
       if (w_columns != nullptr) {
         constexpr bool relu = std::is_same_v<Activation, Relu>;
         gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
         if constexpr (!relu) Activation::forward(y);
+        return;
+      }
+    }
+    if constexpr (forward_takes_dots) {
+      if (dots) {
+        gemm_dot(Out, p, x.data(), In, y.data(), x.cols());  // row-major W is gemm_dot's A as it is
+        add_bias<Activation>(bias(p), y);
         return;
       }
     }

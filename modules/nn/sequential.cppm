@@ -75,8 +75,9 @@ class Sequential {
     return o;
   }();
   /// Batches of at least this many columns go through the tiled kernel, for which load() first
-  /// copies every such layer's W column-major (about 5 us at 256 x 256); smaller ones (act's
-  /// single state) go through Eigen on W as it is, except the narrow input layers
+  /// copies every such layer's W column-major (about 5 us at 256 x 256); smaller ones go through
+  /// Eigen on W as it is, and a batch of one column (act's single state) by dot products on W as
+  /// it is (LinearKernel::forward_takes_dots), except the narrow input layers in both cases
   /// (LinearKernel::columns_at_any_batch). Which one serves depends only on the batch loaded,
   /// never on how its columns are split, so forward_columns() keeps forward()'s bits.
   static constexpr Index tiled_batch = 32;
@@ -165,8 +166,8 @@ class Sequential {
     const bool first = begin < batch_;
     expects(begin % column_alignment == 0 && begin >= 0 && count >= 0 && begin + count <= (first ? batch_ : loaded_),
             "Sequential::forward_columns: the range must lie in one loaded batch and start at a multiple of column_alignment");
-    const bool tiled = (first ? batch_ : second_batch()) >= tiled_batch;
-    if (count > 0) forward_layers(begin, count, tiled, std::make_index_sequence<L>{});
+    const Index loaded = first ? batch_ : second_batch();
+    if (count > 0) forward_layers(begin, count, loaded >= tiled_batch, loaded == 1, std::make_index_sequence<L>{});
   }
   /// Column ranges start at multiples of this: 16 columns of any row count are whole cache lines.
   static constexpr Index column_alignment = 16;
@@ -246,16 +247,19 @@ class Sequential {
       return acts_[l - 1].data();
     }
   }
+  // Layer by layer over the columns: through the tiled kernel for a `tiled` batch, by dot
+  // products for a batch of `one` column, else through Eigen (each layer where its kernel can).
   template <std::size_t... I>
-  void forward_layers(Index begin, Index count, bool tiled, std::index_sequence<I...>) {
-    (forward_layer<I>(begin, count, tiled), ...);
+  void forward_layers(Index begin, Index count, bool tiled, bool one, std::index_sequence<I...>) {
+    (forward_layer<I>(begin, count, tiled, one), ...);
   }
   template <std::size_t l>
-  void forward_layer(Index begin, Index count, bool tiled) {
+  void forward_layer(Index begin, Index count, bool tiled, bool one) {
     BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
     using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
     const Scalar* w_columns = uses_columns<l>(tiled) ? w_columns_.data() + column_offsets[l] : nullptr;
-    Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
+    Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y,
+                                   one);
   }
   // Copies W column-major for every layer whose forward will take it: all such layers when a loaded
   // batch has tiled_batch columns or more, else the narrow input layers only.

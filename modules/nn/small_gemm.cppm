@@ -9,7 +9,7 @@
 // per vector and entry, k in increasing order (in passes of at most 256 k, the sums carried over
 // in C). Each entry of C is therefore the same chain of multiply-adds, with the same bits, whatever
 // the number of columns and however a caller splits them. Outputs with fewer than 16 rows (the
-// critic's dQ/da) use gemm_dot instead: one dot product per entry.
+// critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
 module;
 #include <Eigen/Core>
 #include <cstddef>
@@ -110,6 +110,49 @@ inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index
   }
 }
 
+// c[0 .. R) = A(:, i0 .. i0 + R)^T b for one column b: R dot products side by side, so that R
+// rows of A stream from L2 at once. Each entry is its own chain: a 16-lane product, fused
+// multiply-adds over k in order, then _mm512_reduce_add_ps, so its bits depend on neither R nor
+// KV. KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read
+// as it goes. (For act's 256 x 256 layer, eight rows with b in registers read A at about 1.3x
+// the rate of Eigen's product or of one row at a time.)
+template <int R, int KV>
+inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k, float* c) {
+  __m512 acc[R];
+  const __m512 b0 = KV > 0 ? bv[0] : _mm512_loadu_ps(b);
+  for (int r = 0; r < R; ++r) acc[r] = _mm512_mul_ps(_mm512_loadu_ps(a + r * k), b0);
+  if constexpr (KV > 0) {
+    for (int v = 1; v < KV; ++v) {
+      for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k + 16 * v), bv[v], acc[r]);
+    }
+  } else {
+    for (Index kk = 16; kk < k; kk += 16) {
+      const __m512 bk = _mm512_loadu_ps(b + kk);
+      for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k + kk), bk, acc[r]);
+    }
+  }
+  for (int r = 0; r < R; ++r) c[r] = _mm512_reduce_add_ps(acc[r]);
+}
+
+// One column of gemm_dot: rows eight at a time, then the last 1 to 7.
+template <int KV>
+inline void dot_column(Index m, const float* a, const float* b, Index k, float* c) {
+  __m512 bv[KV > 0 ? KV : 1];
+  for (int v = 0; v < KV; ++v) bv[v] = _mm512_loadu_ps(b + 16 * v);
+  Index i = 0;
+  for (; i + 8 <= m; i += 8) dot_rows<8, KV>(a + i * k, b, bv, k, c + i);
+  switch (m - i) {
+    case 7: dot_rows<7, KV>(a + i * k, b, bv, k, c + i); break;
+    case 6: dot_rows<6, KV>(a + i * k, b, bv, k, c + i); break;
+    case 5: dot_rows<5, KV>(a + i * k, b, bv, k, c + i); break;
+    case 4: dot_rows<4, KV>(a + i * k, b, bv, k, c + i); break;
+    case 3: dot_rows<3, KV>(a + i * k, b, bv, k, c + i); break;
+    case 2: dot_rows<2, KV>(a + i * k, b, bv, k, c + i); break;
+    case 1: dot_rows<1, KV>(a + i * k, b, bv, k, c + i); break;
+    default: break;
+  }
+}
+
 // out(j, i) = in(i, j) for one 16 x 16 block (rows of `in` ldi apart, rows of `out` ldo apart).
 inline void transpose16(const float* in, Index ldi, float* out, Index ldo) {
   __m512 r[16], t[16];
@@ -191,21 +234,21 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
 #endif
 }
 
-/// C = A^T B for a narrow C, overwriting it: C is m x n (column-major, leading dimension m, any m),
-/// A is k x m (column-major: column i, A's k entries for row i of C, starts at a + i * k), B is
-/// k x n (column-major, leading dimension k) and k a positive multiple of 16. Each entry is one dot
-/// product: 16 lane sums by fused multiply-adds over k in order, then a fixed reduction tree.
+/// C = A^T B for a narrow C or a single column, overwriting C: C is m x n (column-major, leading
+/// dimension m, any m), A is k x m (column-major: column i, A's k entries for row i of C, starts at
+/// a + i * k; that is a row-major m x k matrix as it is), B is k x n (column-major, leading
+/// dimension k) and k a positive multiple of 16. Each entry is one dot product: 16 lane sums by
+/// fused multiply-adds over k in order, then a fixed reduction tree; eight rows run side by side,
+/// and each entry has the bits it has when computed alone (m = 1).
 void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index n) {
   expects(k >= 16 && k % 16 == 0 && m >= 0 && n >= 0,
           "gemm_dot: k must be a positive multiple of 16; m and n must not be negative");
 #if defined(__AVX512F__)
   for (Index j = 0; j < n; ++j) {
-    const float* bj = b + j * k;
-    for (Index i = 0; i < m; ++i) {
-      const float* ai = a + i * k;
-      __m512 acc = _mm512_mul_ps(_mm512_loadu_ps(ai), _mm512_loadu_ps(bj));
-      for (Index kk = 16; kk < k; kk += 16) acc = _mm512_fmadd_ps(_mm512_loadu_ps(ai + kk), _mm512_loadu_ps(bj + kk), acc);
-      c[j * m + i] = _mm512_reduce_add_ps(acc);
+    switch (k) {  // the networks' hidden widths keep B's column in registers
+      case 256: tiled::dot_column<16>(m, a, b + j * k, k, c + j * m); break;
+      case 64: tiled::dot_column<4>(m, a, b + j * k, k, c + j * m); break;
+      default: tiled::dot_column<0>(m, a, b + j * k, k, c + j * m); break;
     }
   }
 #else

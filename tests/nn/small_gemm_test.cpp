@@ -6,6 +6,9 @@
 #include <cmath>
 #include <cstdint>
 #include <vector>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 import sac.nn;
 
@@ -222,4 +225,34 @@ TEST_CASE("gemm_dot computes A^T B for narrow outputs") {
       }
     }
   }
+}
+
+// gemm_dot runs eight rows side by side (the last 1-7 in a narrower block) and keeps B's column
+// in registers when k is 64 or 256: every entry must still be the documented chain, 16 lane sums
+// by fused multiply-adds over k in order and then _mm512_reduce_add_ps, or act's output would
+// depend on the layer's width and height.
+TEST_CASE("gemm_dot gives each entry the bits of 16 lane fma chains and the fixed reduction, for every row block and k") {
+#if defined(__AVX512F__)
+  sac::Rng rng(12);
+  for (auto [m, k, n] : {std::array<Index, 3>{256, 256, 1}, {2, 256, 1}, {12, 64, 3}, {23, 16, 2}, {9, 512, 1}, {64, 64, 5}, {15, 128, 2}}) {
+    const std::vector<float> a = random_floats(std::size_t(k * m), rng);
+    const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+    std::vector<float> c(std::size_t(m * n));
+    sac::nn::gemm_dot(m, a.data(), b.data(), k, c.data(), n);
+    std::size_t mismatches = 0;
+    for (Index j = 0; j < n; ++j) {
+      for (Index i = 0; i < m; ++i) {
+        alignas(64) float lanes[16];
+        for (Index l = 0; l < 16; ++l) {
+          lanes[l] = a[std::size_t(i * k + l)] * b[std::size_t(j * k + l)];
+          for (Index kk = 16 + l; kk < k; kk += 16) lanes[l] = std::fma(a[std::size_t(i * k + kk)], b[std::size_t(j * k + kk)], lanes[l]);
+        }
+        const float expected = _mm512_reduce_add_ps(_mm512_load_ps(lanes));
+        mismatches += std::bit_cast<std::uint32_t>(expected) != std::bit_cast<std::uint32_t>(c[std::size_t(j * m + i)]) ? 1 : 0;
+      }
+    }
+    INFO("m " << m << " k " << k << " n " << n);
+    CHECK(mismatches == 0);
+  }
+#endif
 }
