@@ -114,8 +114,7 @@ inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index
 // rows of A stream from L2 at once. Each entry is its own chain: a 16-lane product, fused
 // multiply-adds over k in order, then _mm512_reduce_add_ps, so its bits depend on neither R nor
 // KV. KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read
-// as it goes. (For act's 256 x 256 layer, eight rows with b in registers read A at about 1.3x
-// the rate of Eigen's product or of one row at a time.)
+// as it goes. (act at hidden 256 runs 7-8% faster this way than through Eigen's product.)
 template <int R, int KV>
 inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k, float* c) {
   __m512 acc[R];
