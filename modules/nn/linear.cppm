@@ -55,7 +55,7 @@ struct LinearKernel {
 
   /// Whether forward() can compute a batch of one column as one dot product per row of W as it is
   /// (gemm_dot, eight rows at once): the input has a multiple of 16 features (and the build has
-  /// AVX-512). act's single state runs 7-8% faster so than through Eigen's product, with the same bits.
+  /// AVX-512). act's single state runs 7-8% faster this way than through Eigen's product, with the same bits.
   static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
 
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
