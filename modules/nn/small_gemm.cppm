@@ -12,6 +12,7 @@
 // critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
 module;
 #include <Eigen/Core>
+#include <array>
 #include <cstddef>
 #include <type_traits>
 #if defined(__AVX512F__)
@@ -116,7 +117,10 @@ inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index
 // KV. KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read
 // as it goes. (act at hidden 256 runs 7-8% faster this way than through Eigen's product.)
 template <int R, int KV>
-inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k, float* c) {
+inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k_given, float* c) {
+  // With KV > 0 the row stride is a constant, so that the R rows' loads take fixed displacements
+  // from one base register: with k read at run time act's 256 x 256 layer runs 20% slower.
+  const Index k = KV > 0 ? Index{16 * KV} : k_given;
   __m512 acc[R];
   const __m512 b0 = KV > 0 ? bv[0] : _mm512_loadu_ps(b);
   for (int r = 0; r < R; ++r) acc[r] = _mm512_mul_ps(_mm512_loadu_ps(a + r * k), b0);
@@ -135,7 +139,8 @@ inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k, 
 
 // One column of gemm_dot: rows eight at a time, then the last 1 to 7.
 template <int KV>
-inline void dot_column(Index m, const float* a, const float* b, Index k, float* c) {
+inline void dot_column(Index m, const float* a, const float* b, Index k_given, float* c) {
+  const Index k = KV > 0 ? Index{16 * KV} : k_given;  // a constant stride, as in dot_rows
   __m512 bv[KV > 0 ? KV : 1];
   for (int v = 0; v < KV; ++v) bv[v] = _mm512_loadu_ps(b + 16 * v);
   Index i = 0;
@@ -180,6 +185,51 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo) {
   for (int i = 0; i < 16; ++i) {  // the 64-bit step leaves columns 1 and 2 (mod 4) swapped
     const int column = (i & 3) == 1 ? i + 1 : (i & 3) == 2 ? i - 1 : i;
     _mm512_storeu_ps(out + column * ldo, r[i]);
+  }
+}
+
+// Where column j of a block of 16 rows of C entries (row-major, so C vectors of 16 floats) finds
+// its lanes: lane r is entry p = j + r C, held in vector p / 16 at lane p % 16. The pair of
+// vectors (2q, 2q + 1) serves the lanes whose p lies in [32 q, 32 q + 32), at index p % 32.
+template <int C>
+struct Deinterleave {
+  static constexpr int pairs = (C + 1) / 2;            ///< pairs of vectors, the last one short when C is odd
+  std::array<std::array<std::array<int, 16>, pairs>, C> index{};  ///< vpermt2ps indices per column and pair
+  std::array<std::array<unsigned, pairs>, C> lanes{};  ///< the lanes each pair serves, per column
+};
+template <int C>
+constexpr Deinterleave<C> deinterleave = [] {
+  Deinterleave<C> d;
+  for (int j = 0; j < C; ++j) {
+    for (int q = 0; q < Deinterleave<C>::pairs; ++q) {
+      for (int r = 0; r < 16; ++r) {
+        const int p = j + r * C - 32 * q;
+        d.index[j][q][r] = p & 31;
+        if (p >= 0 && p < 32) d.lanes[j][q] |= 1u << r;
+      }
+    }
+  }
+  return d;
+}();
+
+// to_column_major for rows a multiple of 16 and C columns (2 to 8: the input layers of 3 and 4
+// features): each block of 16 rows is C contiguous vectors, sorted into C columns by permutes in
+// registers. Six times faster than 16-lane gathers at 256 x 3 (34 against 195 ns).
+template <int C>
+inline void columns_by_permutes(Index rows, const float* in, float* out) {
+  constexpr Deinterleave<C> const& d = deinterleave<C>;
+  for (Index i = 0; i < rows; i += 16) {
+    __m512 v[C];
+    for (int q = 0; q < C; ++q) v[q] = _mm512_loadu_ps(in + i * C + 16 * q);
+    for (int j = 0; j < C; ++j) {
+      __m512 column = _mm512_setzero_ps();
+      for (int q = 0; q < Deinterleave<C>::pairs; ++q) {
+        const __m512i index = _mm512_loadu_si512(d.index[j][q].data());
+        const __m512 sorted = _mm512_permutex2var_ps(v[2 * q], index, v[2 * q + 1 < C ? 2 * q + 1 : 2 * q]);
+        column = _mm512_mask_mov_ps(column, __mmask16(d.lanes[j][q]), sorted);
+      }
+      _mm512_storeu_ps(out + j * rows + i, column);
+    }
   }
 }
 #endif
@@ -257,8 +307,8 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 }
 
 /// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
-/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16, else
-/// gathers of 16 rows when rows is).
+/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16; when rows
+/// is, permutes of 16 rows in registers for 2 to 8 columns, else gathers of 16 rows).
 void to_column_major(Index rows, Index cols, const float* in, float* out) {
 #if defined(__AVX512F__)
   if (rows % 16 == 0 && cols % 16 == 0) {
@@ -267,7 +317,17 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
     }
     return;
   }
-  if (rows % 16 == 0) {  // e.g. an input layer of 3, 17 or 23 features: gather 16 rows' entry j at a time
+  if (rows % 16 == 0) {
+    switch (cols) {  // an input layer of 3 or 4 features (or up to 8): permutes in registers
+      case 2: tiled::columns_by_permutes<2>(rows, in, out); return;
+      case 3: tiled::columns_by_permutes<3>(rows, in, out); return;
+      case 4: tiled::columns_by_permutes<4>(rows, in, out); return;
+      case 5: tiled::columns_by_permutes<5>(rows, in, out); return;
+      case 6: tiled::columns_by_permutes<6>(rows, in, out); return;
+      case 7: tiled::columns_by_permutes<7>(rows, in, out); return;
+      case 8: tiled::columns_by_permutes<8>(rows, in, out); return;
+      default: break;  // e.g. an input layer of 17 or 23 features: gather 16 rows' entry j at a time
+    }
     const __m512i row_starts = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
                                                   _mm512_set1_epi32(int(cols)));
     for (Index j = 0; j < cols; ++j) {
