@@ -167,5 +167,5 @@ BENCHMARK(BM_MlpForwardBackward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
 BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
-BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 4})->Args({512, 512});
+BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->Args({256, 4})->Args({256, 17})->Args({4, 256})->Args({23, 256})->Args({512, 512});
 BENCHMARK_MAIN();

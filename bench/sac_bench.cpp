@@ -104,10 +104,12 @@ void BM_UpdateSteps(benchmark::State& state) {
   state.counters["q1_share"] = q1_columns / (double(B) * double(state.iterations()));
 }
 
-template <sac::rl::ActMode Mode>
+// One action for one state at hidden 256: Pendulum sizes (3, 1) or HalfCheetah sizes (17, 6).
+template <sac::rl::ActMode Mode, int S = 3, int A = 1>
 void BM_Act(benchmark::State& state) {
-  auto agent = sac::rl::Agent<3, 1>::create({}, 1).value();
-  const sac::rl::Observation<3> s(0.1f, -0.9f, 0.3f);
+  auto agent = sac::rl::Agent<S, A>::create({}, 1).value();
+  sac::rl::Observation<S> s;
+  for (int i = 0; i < S; ++i) s(i) = i < 3 ? std::array<float, 3>{0.1f, -0.9f, 0.3f}[std::size_t(i)] : 0.1f * float(i % 7) - 0.3f;
   for (auto _ : state) benchmark::DoNotOptimize(agent.act(s, Mode));
 }
 
@@ -161,6 +163,8 @@ BENCHMARK(BM_Update<3, 1, 256, 64>)->Name("Scaling/h256/b64")->Unit(benchmark::k
 BENCHMARK(BM_Update<3, 1, 256, 1024>)->Name("Scaling/h256/b1024")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
+BENCHMARK(BM_Act<sac::rl::ActMode::stochastic, 17, 6>)->Name("Act/stochastic/halfcheetah/h256");
+BENCHMARK(BM_Act<sac::rl::ActMode::deterministic, 17, 6>)->Name("Act/deterministic/halfcheetah/h256");
 BENCHMARK(sac_bench::BM_Gemv<256, 1>)->Name("GemvRoofline/256x256");
 BENCHMARK(sac_bench::BM_Gemv<64, 16>)->Name("GemvRoofline/64x64x16");
 BENCHMARK(BM_PairRunner)->Name("PairRunner/fork_join")->UseRealTime();

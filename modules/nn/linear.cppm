@@ -50,12 +50,14 @@ struct LinearKernel {
   static constexpr bool forward_takes_columns = tiled_gemm_serves<Scalar, Out>();
   /// Whether forward() is better served by the tiled kernel on a column-major copy even for a
   /// single column: an input layer whose width is not a multiple of 16 (3, 4, 17, 23 features),
-  /// which 16-row gathers copy in well under a microsecond and Eigen's row-major product runs slowly.
+  /// whose copy takes well under a microsecond (34 ns at 256 x 3: permutes in registers up to 8
+  /// features, 16 x 16 blocks beyond) and whose row-major product Eigen runs slowly.
   static constexpr bool columns_at_any_batch = forward_takes_columns && !tiled_gemm_serves<Scalar, In>();
 
   /// Whether forward() can compute a batch of one column as one dot product per row of W as it is
   /// (gemm_dot, eight rows at once): the input has a multiple of 16 features (and the build has
-  /// AVX-512). act's single state runs 7-8% faster this way than through Eigen's product, with the same bits.
+  /// AVX-512). act's single state takes less time this way, whole, than Eigen's product of its
+  /// 256 x 256 layer alone, with the same bits.
   static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
 
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W

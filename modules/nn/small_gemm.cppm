@@ -12,6 +12,7 @@
 // critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
 module;
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cstddef>
 #include <type_traits>
@@ -115,7 +116,8 @@ inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index
 // rows of A stream from L2 at once. Each entry is its own chain: a 16-lane product, fused
 // multiply-adds over k in order, then _mm512_reduce_add_ps, so its bits depend on neither R nor
 // KV. KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read
-// as it goes. (act at hidden 256 runs 7-8% faster this way than through Eigen's product.)
+// as it goes. (At hidden 256 the whole of act now takes less time than Eigen's product of its
+// 256 x 256 layer alone: 2.2-2.3 against 2.6-2.8 us in one run of sac_bench.)
 template <int R, int KV>
 inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k_given, float* c) {
   // With KV > 0 the row stride is a constant, so that the R rows' loads take fixed displacements
@@ -157,10 +159,19 @@ inline void dot_column(Index m, const float* a, const float* b, Index k_given, f
   }
 }
 
-// out(j, i) = in(i, j) for one 16 x 16 block (rows of `in` ldi apart, rows of `out` ldo apart).
-inline void transpose16(const float* in, Index ldi, float* out, Index ldo) {
+// out(j, i) = in(i, j) for one block of `in` (rows ldi apart; rows of `out` ldo apart): 16 x 16
+// when Full, else h x w (h, w <= 16), whose masked loads and stores touch the block's entries only.
+template <bool Full>
+inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h = 16, int w = 16) {
   __m512 r[16], t[16];
-  for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(in + i * ldi);
+  const auto lanes = [](int n) { return __mmask16((1u << n) - 1u); };  // the first n of 16 lanes
+  for (int i = 0; i < 16; ++i) {
+    if constexpr (Full) {
+      r[i] = _mm512_loadu_ps(in + i * ldi);
+    } else {
+      r[i] = i < h ? _mm512_maskz_loadu_ps(lanes(w), in + i * ldi) : _mm512_setzero_ps();
+    }
+  }
   for (int i = 0; i < 8; ++i) {  // interleave pairs of rows, 32-bit elements
     t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
     t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
@@ -184,7 +195,11 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo) {
   }
   for (int i = 0; i < 16; ++i) {  // the 64-bit step leaves columns 1 and 2 (mod 4) swapped
     const int column = (i & 3) == 1 ? i + 1 : (i & 3) == 2 ? i - 1 : i;
-    _mm512_storeu_ps(out + column * ldo, r[i]);
+    if constexpr (Full) {
+      _mm512_storeu_ps(out + column * ldo, r[i]);
+    } else if (column < w) {
+      _mm512_mask_storeu_ps(out + column * ldo, lanes(h), r[i]);
+    }
   }
 }
 
@@ -214,7 +229,7 @@ constexpr Deinterleave<C> deinterleave = [] {
 
 // to_column_major for rows a multiple of 16 and C columns (2 to 8: the input layers of 3 and 4
 // features): each block of 16 rows is C contiguous vectors, sorted into C columns by permutes in
-// registers. Six times faster than 16-lane gathers at 256 x 3 (34 against 195 ns).
+// registers. Six times faster than the 16-lane gathers it replaced at 256 x 3 (34 against 195 ns).
 template <int C>
 inline void columns_by_permutes(Index rows, const float* in, float* out) {
   constexpr Deinterleave<C> const& d = deinterleave<C>;
@@ -307,18 +322,24 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 }
 
 /// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
-/// other storage order; 16 x 16 blocks in registers when both sizes are multiples of 16; when rows
-/// is, permutes of 16 rows in registers for 2 to 8 columns, else gathers of 16 rows).
+/// other storage order): when rows is a multiple of 16 and cols 2 to 8 (the input layers of 3 and 4
+/// features), by permutes of 16 rows in registers; otherwise by 16 x 16 blocks in registers, the
+/// blocks at the right and bottom edges through masked loads and stores.
 void to_column_major(Index rows, Index cols, const float* in, float* out) {
+  if (rows == 0 || cols == 0) return;
+  if (rows == 1 || cols == 1) {  // a vector is stored the same in both orders
+    std::copy(in, in + rows * cols, out);
+    return;
+  }
 #if defined(__AVX512F__)
-  if (rows % 16 == 0 && cols % 16 == 0) {
-    for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns: 2x faster at 256 x 256 than across rows
-      for (Index i = 0; i < rows; i += 16) tiled::transpose16(in + i * cols + j, cols, out + j * rows + i, rows);
+  if (rows % 16 == 0 && cols % 16 == 0) {  // whole blocks only: this loop of its own runs 64 x 64 twice as fast
+    for (Index j = 0; j < cols; j += 16) {
+      for (Index i = 0; i < rows; i += 16) tiled::transpose16<true>(in + i * cols + j, cols, out + j * rows + i, rows);
     }
     return;
   }
   if (rows % 16 == 0) {
-    switch (cols) {  // an input layer of 3 or 4 features (or up to 8): permutes in registers
+    switch (cols) {
       case 2: tiled::columns_by_permutes<2>(rows, in, out); return;
       case 3: tiled::columns_by_permutes<3>(rows, in, out); return;
       case 4: tiled::columns_by_permutes<4>(rows, in, out); return;
@@ -326,21 +347,25 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
       case 6: tiled::columns_by_permutes<6>(rows, in, out); return;
       case 7: tiled::columns_by_permutes<7>(rows, in, out); return;
       case 8: tiled::columns_by_permutes<8>(rows, in, out); return;
-      default: break;  // e.g. an input layer of 17 or 23 features: gather 16 rows' entry j at a time
+      default: break;
     }
-    const __m512i row_starts = _mm512_mullo_epi32(_mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-                                                  _mm512_set1_epi32(int(cols)));
-    for (Index j = 0; j < cols; ++j) {
-      for (Index i = 0; i < rows; i += 16) {
-        _mm512_storeu_ps(out + j * rows + i, _mm512_i32gather_ps(row_starts, in + i * cols + j, 4));
+  }
+  for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns (2x faster at 256 x 256 than across rows)
+    const int w = cols - j < 16 ? int(cols - j) : 16;
+    for (Index i = 0; i < rows; i += 16) {
+      const int h = rows - i < 16 ? int(rows - i) : 16;
+      if (w == 16 && h == 16) {
+        tiled::transpose16<true>(in + i * cols + j, cols, out + j * rows + i, rows);
+      } else {  // an edge block: e.g. the 17th to 23rd features of an input layer, or its dW's 3 or 4 rows
+        tiled::transpose16<false>(in + i * cols + j, cols, out + j * rows + i, rows, h, w);
       }
     }
-    return;
   }
-#endif
+#else
   for (Index i = 0; i < rows; ++i) {
     for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
   }
+#endif
 }
 
 }  // namespace sac::nn
