@@ -150,6 +150,51 @@ void BM_ToColumnMajor(benchmark::State& state) {
   }
   state.counters["bytes"] = benchmark::Counter(4.0 * r * c, benchmark::Counter::kIsIterationInvariantRate);
 }
+
+// A layer's bias gradient, db = the sum of dy's columns (rows x batch): column_sums (arg 2 = 1)
+// against Eigen's rowwise().sum() (arg 2 = 0), which give the same bits (bytes of dy per second).
+void BM_BiasGradient(benchmark::State& state) {
+  const auto r = state.range(0), n = state.range(1);
+  const bool ours = state.range(2) == 1;
+  Eigen::MatrixXf dy = Eigen::MatrixXf::Random(r, n);
+  Eigen::VectorXf db(r);
+  for (auto _ : state) {
+    if (ours) {
+      sac::nn::column_sums(r, dy.data(), n, db.data());
+    } else {
+      db.noalias() = dy.rowwise().sum();
+    }
+    benchmark::DoNotOptimize(db.data());
+  }
+  state.counters["bytes"] = benchmark::Counter(4.0 * r * n, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// A hidden layer's dL/dx in backward: g_in = f'(y) * W^T g for ReLU, with f' applied as the tiled
+// kernel stores g_in (arg 2 = 1) or in a second pass, Relu::backward (arg 2 = 0); the same bits.
+template <int H>
+void BM_BackwardInputRelu(benchmark::State& state) {
+  using Kernel = sac::nn::LinearKernel<H, H, float>;
+  const auto batch = static_cast<Eigen::Index>(state.range(0));
+  const bool fused = state.range(1) == 1;
+  sac::Rng rng(1);
+  sac::AlignedBuffer<float> p(Kernel::parameter_count), g(std::size_t(H * batch)), y(std::size_t(H * batch)), g_in(std::size_t(H * batch));
+  Kernel::initialize(p.data(), rng);
+  for (float& v : g.span()) v = rng.normal_float();
+  for (float& v : y.span()) v = std::max(0.0f, rng.normal_float());  // a ReLU's output: about half zeros
+  const sac::nn::ConstBatchMap<H, float> gm = sac::nn::batch_map<H>(std::as_const(g).data(), batch);
+  const sac::nn::ConstBatchMap<H, float> ym = sac::nn::batch_map<H>(std::as_const(y).data(), batch);
+  sac::nn::BatchMap<H, float> out = sac::nn::batch_map<H>(g_in.data(), batch);
+  for (auto _ : state) {
+    if (fused) {
+      Kernel::backward_input_relu(p.data(), gm, out, y.data());
+    } else {
+      Kernel::backward_input(p.data(), gm, out);
+      sac::nn::Relu::backward(out, ym);
+    }
+    benchmark::DoNotOptimize(g_in.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * H * H * double(batch), benchmark::Counter::kIsIterationInvariantRate);
+}
 }  // namespace
 
 BENCHMARK(BM_FmaPeak);
@@ -168,4 +213,7 @@ BENCHMARK(BM_MlpForwardBackward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
 BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
 BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->Args({256, 4})->Args({256, 17})->Args({4, 256})->Args({23, 256})->Args({512, 512});
+BENCHMARK(BM_BiasGradient)->Args({256, 256, 0})->Args({256, 256, 1})->Args({64, 100, 0})->Args({64, 100, 1});
+BENCHMARK(BM_BackwardInputRelu<256>)->Args({256, 0})->Args({256, 1});
+BENCHMARK(BM_BackwardInputRelu<64>)->Args({100, 0})->Args({100, 1});
 BENCHMARK_MAIN();

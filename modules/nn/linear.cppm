@@ -117,7 +117,21 @@ struct LinearKernel {
       Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(g, Out, In);
       dw.noalias() = dy * x.transpose();
     }
-    bias(g).noalias() = dy.rowwise().sum();
+    if constexpr (tiled_gemm_serves<Scalar, Out>()) {
+      column_sums(Out, dy.data(), dy.cols(), g + weight_count);  // db: Eigen's rowwise().sum(), in one pass over dy
+    } else {
+      bias(g).noalias() = dy.rowwise().sum();
+    }
+  }
+  /// Whether backward_input_relu() is there: the tiled kernel computes dx (In a multiple of 16).
+  static constexpr bool fuses_relu_backward = tiled_gemm_serves<Scalar, In>();
+  /// dx = f'(y) * W^T dy for f = ReLU, with f' read off the layer input's activated values y (In x
+  /// n', 64-byte aligned; dx's column j goes by y's column columns[j], or by column j when columns
+  /// is null): Relu::backward's bits, applied as the tiled kernel stores dx instead of in a second pass.
+  static void backward_input_relu(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
+                                  const Index* columns = nullptr) {
+    static_assert(fuses_relu_backward, "backward_input_relu needs the tiled kernel (float, In a multiple of 16, AVX-512)");
+    gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
   }
   /// dx = W^T dy.
   static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {

@@ -344,12 +344,17 @@ class Sequential {
     ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), n);
     if constexpr (l > 0) {
       BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), n);
-      Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
       const ConstBatchMap<ins[l], Scalar> x = batch_map<ins[l]>(layer_input<l>(), batch_);
-      if constexpr (Gathered) {
-        for (Index j = 0; j < n; ++j) Activation::backward(g_in.col(j), x.col(columns[j]));
+      if constexpr (std::is_same_v<Activation, Relu> && Kernel<l>::fuses_relu_backward) {
+        // f'(x_l) applied as the product is stored (the same bits as the second pass below)
+        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr);
       } else {
-        Activation::backward(g_in, x);
+        Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
+        if constexpr (Gathered) {
+          for (Index j = 0; j < n; ++j) Activation::backward(g_in.col(j), x.col(columns[j]));
+        } else {
+          Activation::backward(g_in, x);
+        }
       }
     } else if constexpr (Input) {
       Kernel<0>::backward_input(params_.data(), g, batch_map<in>(grad_x_.data(), n));

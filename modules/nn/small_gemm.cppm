@@ -28,11 +28,16 @@ import :eigen;
 export namespace sac::nn {
 
 /// What gemm_broadcast does to each entry of C before storing it: nothing, + bias(i), or
-/// max(+ bias(i), 0). The sum is rounded first, then the bias added, so the bits are those of
-/// adding the bias (and applying ReLU) afterwards.
+/// max(+ bias(i), 0), then optionally the ReLU derivative's mask. The sum is rounded first, then
+/// the bias added, so the bits are those of adding the bias (and applying ReLU, and the mask) afterwards.
 struct GemmEpilogue {
   const float* bias = nullptr;  ///< m entries added to C's rows, or none
   bool relu = false;            ///< then C <- max(C, 0) as Eigen's cwiseMax(0) does (keeps -0 and NaN)
+  /// Then C(i, j) <- Y(i, j') > 0 ? C(i, j) : 0 (Relu::backward's select; a NaN in Y gives 0), with
+  /// Y m x n' column-major (leading dimension m, the layer's activated output) and j' = j, or
+  /// j' = mask_columns[j] when given; none when null.
+  const float* mask = nullptr;
+  const Index* mask_columns = nullptr;  ///< the column of Y that each column of C is masked by, or null (the same)
 };
 
 /// True where the register-tiled kernels are built (AVX-512F); elsewhere every product uses Eigen.
@@ -89,6 +94,15 @@ inline void block(const float* a, Index lda, const float* b, Index bk, Index bn,
       for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_max_ps(zero, acc[r][j]);  // 0 > x ? 0 : x
     }
   }
+  if (epilogue.mask != nullptr) {  // (rows and columns already offset to this block's)
+    const __m512 zero = _mm512_setzero_ps();
+    for (int j = 0; j < NR; ++j) {
+      const float* y = epilogue.mask + (epilogue.mask_columns != nullptr ? epilogue.mask_columns[j] : Index{j}) * ldc;
+      for (int r = 0; r < MR; ++r) {
+        acc[r][j] = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(_mm512_loadu_ps(y + 16 * r), zero, _CMP_GT_OQ), acc[r][j]);
+      }
+    }
+  }
   for (int j = 0; j < NR; ++j) {
     for (int r = 0; r < MR; ++r) _mm512_storeu_ps(c + j * ldc + 16 * r, acc[r][j]);
   }
@@ -98,10 +112,21 @@ inline void block(const float* a, Index lda, const float* b, Index bk, Index bn,
 template <int MR>
 inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
                       Index n, bool acc, GemmEpilogue e) {
+  // The epilogue of the block at column j reads the mask from column j (or mask_columns[j]) on.
+  auto from = [&e, ldc](Index j) {
+    GemmEpilogue at = e;
+    if (e.mask_columns != nullptr) {
+      at.mask_columns = e.mask_columns + j;
+    } else if (e.mask != nullptr) {
+      at.mask = e.mask + j * ldc;
+    }
+    return at;
+  };
   Index j = 0;
-  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc, acc, e);
+  for (; j + nr <= n; j += nr) block<MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc, acc, from(j));
   const float* bj = b + j * bn;
   float* cj = c + j * ldc;
+  e = from(j);
   switch (n - j) {
     case 5: block<MR, 5>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
     case 4: block<MR, 4>(a, lda, bj, bk, bn, k, cj, ldc, acc, e); break;
@@ -247,6 +272,28 @@ inline void columns_by_permutes(Index rows, const float* in, float* out) {
     }
   }
 }
+
+// column_sums for 16 V rows of C (leading dimension ldc): the V vectors of sums stay in registers
+// while the columns stream past in storage order, four at a time.
+template <int V>
+inline void sum_strip(const float* c, Index ldc, Index n, float* out) {
+  __m512 p[V];
+  for (int v = 0; v < V; ++v) p[v] = _mm512_loadu_ps(c + 16 * v);
+  const Index n4 = (n - 1) & ~Index{3};
+  Index j = 1;
+  for (; j < n4; j += 4) {
+    const float* cj = c + j * ldc;
+    for (int v = 0; v < V; ++v) {
+      const __m512 a = _mm512_add_ps(_mm512_loadu_ps(cj + 16 * v), _mm512_loadu_ps(cj + ldc + 16 * v));
+      const __m512 b = _mm512_add_ps(_mm512_loadu_ps(cj + 2 * ldc + 16 * v), _mm512_loadu_ps(cj + 3 * ldc + 16 * v));
+      p[v] = _mm512_add_ps(p[v], _mm512_add_ps(a, b));
+    }
+  }
+  for (; j < n; ++j) {
+    for (int v = 0; v < V; ++v) p[v] = _mm512_add_ps(p[v], _mm512_loadu_ps(c + j * ldc + 16 * v));
+  }
+  for (int v = 0; v < V; ++v) _mm512_storeu_ps(out + 16 * v, p[v]);
+}
 #endif
 
 }  // namespace sac::nn::tiled
@@ -265,9 +312,11 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
   if (m == 0 || n == 0) return;  // nothing to write (and A or B may hold no data to offset into)
   if (k == 0) {  // an empty sum: C = epilogue(0), and B (possibly empty, with no data) is not read
     for (Index j = 0; j < n; ++j) {
+      const float* y = nullptr;
+      if (epilogue.mask != nullptr) y = epilogue.mask + (epilogue.mask_columns != nullptr ? epilogue.mask_columns[j] : j) * m;
       for (Index i = 0; i < m; ++i) {
-        const float v = 0.0f + (epilogue.bias != nullptr ? epilogue.bias[i] : 0.0f);
-        c[j * m + i] = epilogue.relu ? (0.0f > v ? 0.0f : v) : v;
+        const float v = 0.0f + (epilogue.bias != nullptr ? epilogue.bias[i] : 0.0f), r = epilogue.relu ? (0.0f > v ? 0.0f : v) : v;
+        c[j * m + i] = y == nullptr || y[i] > 0.0f ? r : 0.0f;
       }
     }
     return;
@@ -279,9 +328,13 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
     const bool accumulate = k0 > 0, last = k0 + kb == k;
     const float* ak = a + k0 * lda;
     const float* bk0 = b + k0 * bk;
-    // The epilogue (on the last pass only) of rows r.. reads the bias from entry r on.
+    // The epilogue (on the last pass only) of rows r.. reads the bias and the mask from row r on.
     auto rows_from = [&](Index r) {
-      return last ? GemmEpilogue{epilogue.bias != nullptr ? epilogue.bias + r : nullptr, epilogue.relu} : GemmEpilogue{};
+      return last ? GemmEpilogue{.bias = epilogue.bias != nullptr ? epilogue.bias + r : nullptr,
+                                 .relu = epilogue.relu,
+                                 .mask = epilogue.mask != nullptr ? epilogue.mask + r : nullptr,
+                                 .mask_columns = epilogue.mask_columns}
+                  : GemmEpilogue{};
     };
     Index r = 0;
     for (; r + 64 <= m; r += 64) tiled::row_panel<4>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r));
@@ -364,6 +417,50 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
 #else
   for (Index i = 0; i < rows; ++i) {
     for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
+  }
+#endif
+}
+
+/// out(i) = sum over j of C(i, j) for C m x n (column-major, leading dimension m, m a multiple of
+/// 16): a layer's bias gradient. The sums are Eigen 3.4's `rowwise().sum()` in its order, so with
+/// its bits: column 0, then ((C(i, j) + C(i, j+1)) + (C(i, j+2) + C(i, j+3))) for j = 1, 5, ...
+/// while j < (n - 1) & ~3, then the last columns one by one. Eigen takes each 16 rows across every
+/// column in turn (1 KB strides at 256 rows); this keeps up to 256 rows' sums in registers and reads
+/// C once, in storage order.
+void column_sums(Index m, const float* c, Index n, float* out) {
+  expects(m % 16 == 0 && m >= 0 && n >= 0, "column_sums: m must be a multiple of 16; n must not be negative");
+  if (n == 0) {
+    std::fill(out, out + m, 0.0f);  // an empty sum
+    return;
+  }
+#if defined(__AVX512F__)
+  for (Index r = 0; r < m;) {  // strips of 256, 128, 64, 32 or 16 rows
+    const Index left = m - r;
+    if (left >= 256) {
+      tiled::sum_strip<16>(c + r, m, n, out + r);
+      r += 256;
+    } else if (left >= 128) {
+      tiled::sum_strip<8>(c + r, m, n, out + r);
+      r += 128;
+    } else if (left >= 64) {
+      tiled::sum_strip<4>(c + r, m, n, out + r);
+      r += 64;
+    } else if (left >= 32) {
+      tiled::sum_strip<2>(c + r, m, n, out + r);
+      r += 32;
+    } else {
+      tiled::sum_strip<1>(c + r, m, n, out + r);
+      r += 16;
+    }
+  }
+#else
+  const Index n4 = (n - 1) & ~Index{3};
+  for (Index i = 0; i < m; ++i) {
+    float p = c[i];
+    Index j = 1;
+    for (; j < n4; j += 4) p += (c[j * m + i] + c[(j + 1) * m + i]) + (c[(j + 2) * m + i] + c[(j + 3) * m + i]);
+    for (; j < n; ++j) p += c[j * m + i];
+    out[i] = p;
   }
 #endif
 }

@@ -5,6 +5,8 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <span>
+#include <utility>
 #include <vector>
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -103,6 +105,42 @@ TEST_CASE("to_column_major transposes the storage order exactly") {
   }
 }
 
+TEST_CASE("column_sums gives the bits of Eigen's rowwise().sum(), which another order of the same sums does not") {
+  // strips of 256, 128, 64, 32 and 16 rows (m = 496 takes all five); columns around the groups of four
+  std::size_t orders_differ = 0;
+  for (Index m : {16, 64, 256, 496, 512}) {
+    for (Index n : {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 100, 255, 256, 257}) {
+      sac::Rng rng(std::uint64_t(m * 1000 + n));
+      std::vector<float> c = random_floats(std::size_t(m * n) + 1, rng);  // never empty: Eigen's map of n = 0 columns offsets its pointer
+      for (std::size_t i = 0; i < c.size(); i += 7) c[i] *= 1000.0f;  // magnitudes far apart: the order shows in the bits
+      std::vector<float> out(std::size_t(m) + 1, 7.0f);  // one guard entry past the end
+      sac::nn::column_sums(m, c.data(), n, out.data());
+      const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic>> cm(c.data(), m, n);
+      const Eigen::VectorXf eigen = cm.rowwise().sum();
+      bool same = true;
+      for (Index i = 0; i < m; ++i) {
+        same = same && std::bit_cast<std::uint32_t>(out[std::size_t(i)]) == std::bit_cast<std::uint32_t>(eigen(i));
+        float plain = 0;  // left to right: another order
+        for (Index j = 0; j < n; ++j) plain += c[std::size_t(j * m + i)];
+        orders_differ += std::bit_cast<std::uint32_t>(plain) != std::bit_cast<std::uint32_t>(eigen(i)) ? 1 : 0;
+      }
+      INFO(m << " x " << n);
+      CHECK(same);
+      CHECK(out[std::size_t(m)] == 7.0f);
+    }
+  }
+  CHECK(orders_differ > 1000);  // the check above can tell one order of the sums from another
+  // at a layer's own type: a fixed-row Map, as LinearKernel::backward_parameters sees dy
+  sac::Rng rng(3);
+  sac::AlignedBuffer<float> c(256 * 300);  // the maps' 64-byte alignment
+  for (float& x : c.span()) x = rng.normal_float();
+  const sac::nn::ConstBatchMap<256, float> dy = sac::nn::batch_map<256>(std::as_const(c).data(), 300);
+  const Eigen::Matrix<float, 256, 1> eigen = dy.rowwise().sum();
+  std::vector<float> out(256);
+  sac::nn::column_sums(256, c.data(), 300, out.data());
+  CHECK(sac::nn::bitwise_equal(std::span<const float>(out), std::span<const float>(eigen.data(), 256)));
+}
+
 // A float Mlp at hidden 64 or 256 runs every layer through the tiled kernels once the batch
 // reaches Sequential::tiled_batch (the input layer's forward and backward on copies, the hidden
 // layer, the output layer's backward), and the forward through Eigen below it; the double Mlp
@@ -199,6 +237,44 @@ TEST_CASE("gemm_broadcast's epilogue gives the bits of adding the bias and apply
   CHECK(same_bits(fused_relu, expected));
   CHECK((fused_relu.array() == 0.0f).count() > 0);  // ReLU did cut some entries
   CHECK((fused_relu.array() > 0.0f).count() > 0);
+}
+
+TEST_CASE("gemm_broadcast's mask epilogue gives the bits of Relu::backward afterwards, by column or through a column list") {
+  if (!sac::nn::small_gemm_available) return;
+  sac::Rng rng(8);
+  const Index m = 80, k = 300, n = 13, y_cols = 20;  // two passes over k: the mask applies on the last one only
+  const std::vector<float> a = random_floats(std::size_t(m * k), rng);
+  const std::vector<float> b = random_floats(std::size_t(k * n), rng);
+  sac::nn::Batch<sac::nn::dynamic, float> y(m, y_cols);
+  for (Index i = 0; i < y.size(); ++i) y.data()[i] = rng.normal_float();
+  y(3, 0) = 0.0f;  // not > 0: masked
+  y(4, 1) = std::nanf("");  // NaN: masked, as Relu::backward's select does
+  y(70, 2) = -0.0f;
+  std::vector<Index> columns(static_cast<std::size_t>(n));
+  for (Index j = 0; j < n; ++j) columns[std::size_t(j)] = (7 * j + 3) % y_cols;
+  sac::nn::Batch<sac::nn::dynamic, float> plain(m, n), by_column(m, n), listed(m, n);
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, plain.data(), n);
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, by_column.data(), n, {.mask = y.data()});
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, k, listed.data(), n, {.mask = y.data(), .mask_columns = columns.data()});
+  sac::nn::Batch<sac::nn::dynamic, float> expected = plain, expected_listed = plain;
+  sac::nn::Relu::backward(expected, y.leftCols(n));
+  for (Index j = 0; j < n; ++j) sac::nn::Relu::backward(expected_listed.col(j), y.col(columns[std::size_t(j)]));
+  auto same_bits = [](const auto& x, const auto& e) {
+    for (Index i = 0; i < x.size(); ++i) {
+      if (std::bit_cast<std::uint32_t>(x.data()[i]) != std::bit_cast<std::uint32_t>(e.data()[i])) return false;
+    }
+    return true;
+  };
+  CHECK(same_bits(by_column, expected));
+  CHECK(same_bits(listed, expected_listed));
+  CHECK(by_column(3, 0) == 0.0f);
+  CHECK(by_column(4, 1) == 0.0f);
+  CHECK((by_column.array() == 0.0f).count() > m * n / 4);  // about half the entries cut
+  CHECK((by_column.array() != 0.0f).count() > m * n / 4);
+  CHECK_FALSE(same_bits(listed, expected));  // the column list does change which entries are cut
+  sac::nn::Batch<sac::nn::dynamic, float> empty_k(m, n);  // k = 0: the mask still applies to the zeros
+  sac::nn::gemm_broadcast(m, a.data(), m, b.data(), 1, k, 0, empty_k.data(), n, {.mask = y.data()});
+  CHECK((empty_k.array() == 0.0f).all());
 }
 
 TEST_CASE("gemm_dot computes A^T B for narrow outputs") {
