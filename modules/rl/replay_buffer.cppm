@@ -3,6 +3,7 @@
 // uniformly with the project's RNG into a preallocated batch.
 module;
 #include <Eigen/Core>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -95,8 +96,20 @@ class ReplayBuffer {
   template <class Scalar>
   void sample(Rng& rng, TransitionBatch<S, A, Scalar>& batch) const {
     expects(size_ > 0, "ReplayBuffer::sample: the buffer is empty");
-    for (nn::Index i = 0; i < batch.size(); ++i) {
+    // The indices are drawn in order, `ahead` of the copies, and each one's entries fetched into
+    // the cache when drawn, so that the random reads overlap instead of waiting one by one.
+    constexpr nn::Index ahead = 8;
+    std::array<std::size_t, ahead> drawn{};
+    const nn::Index n = batch.size();
+    auto draw = [&](nn::Index i) {
       const std::size_t k = static_cast<std::size_t>(rng.below(size_));
+      drawn[std::size_t(i % ahead)] = k;
+      prefetch(k);
+    };
+    for (nn::Index i = 0; i < ahead && i < n; ++i) draw(i);
+    for (nn::Index i = 0; i < n; ++i) {
+      const std::size_t k = drawn[std::size_t(i % ahead)];
+      if (i + ahead < n) draw(i + ahead);
       gather(k, batch, i);
     }
   }
@@ -154,6 +167,19 @@ class ReplayBuffer {
   [[nodiscard]] std::span<const std::uint8_t> raw_terminated() const noexcept { return terminated_.span().first(size_); }
 
  private:
+  // Asks for transition k's entries in every array (a hint: no effect on the results).
+  void prefetch(std::size_t k) const noexcept {
+    const auto line = [](const void* first, std::size_t bytes) {
+      __builtin_prefetch(first);
+      __builtin_prefetch(static_cast<const char*>(first) + bytes - 1);  // an entry may straddle two lines
+    };
+    line(states_.data() + k * S, sizeof(float) * S);
+    line(actions_.data() + k * A, sizeof(float) * A);
+    __builtin_prefetch(rewards_.data() + k);
+    line(next_states_.data() + k * S, sizeof(float) * S);
+    __builtin_prefetch(terminated_.data() + k);
+  }
+
   AlignedBuffer<float> states_, actions_, rewards_, next_states_;
   AlignedBuffer<std::uint8_t> terminated_;
   std::size_t capacity_;

@@ -61,6 +61,24 @@ TEST_CASE("sampling is uniform over what is stored, reproducible from the seed")
                                std::span<const float>(again.states().data(), 6000)));
 }
 
+TEST_CASE("column i of a sample is the i-th index drawn, for batches shorter and longer than the draws kept ahead") {
+  Buffer b(1000);
+  for (int k = 0; k < 1000; ++k) add_numbered(b, k);
+  for (sac::nn::Index n : {1, 7, 8, 9, 17, 256}) {
+    sac::rl::TransitionBatch<3, 1> batch(n);
+    sac::Rng rng(9), replay(9);
+    b.sample(rng, batch);
+    bool in_order = true;
+    for (sac::nn::Index i = 0; i < n; ++i) {
+      const float k = float(replay.below(1000));  // what one draw per column, copied at once, gives
+      in_order = in_order && batch.states()(0, i) == k && batch.rewards()(0, i) == -k && batch.dones()(0, i) == (int(k) % 2 == 0 ? 1.0f : 0.0f);
+    }
+    CAPTURE(n);
+    CHECK(in_order);
+    CHECK(rng == replay);  // no draw more or less
+  }
+}
+
 TEST_CASE("sampling an empty buffer is a contract violation") {
   sac::test::ThrowOnContract guard;
   Buffer b(4);
