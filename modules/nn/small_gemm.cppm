@@ -67,9 +67,11 @@ inline constexpr Index kc = 256;  // k per pass: a pass's A (up to 16 MR x 256) 
 // C(r0 .. r0 + 16 MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR), overwriting C (leading dimension ldc),
 // or C += A B when `accumulate`: the sums of an earlier pass over smaller k continue in registers,
 // so splitting k into passes leaves every entry's chain of fused multiply-adds, and its bits, as it was.
+// Always inlined into row_panel: called out of line (as clang chose once the mask epilogue made it
+// longer), each call passes the epilogue through memory: the hidden-64 update read 5-10% slower.
 template <int MR, int NR>
-inline void block(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c, Index ldc,
-                  bool accumulate, GemmEpilogue epilogue) {
+[[gnu::always_inline]] inline void block(const float* a, Index lda, const float* b, Index bk, Index bn, Index k, float* c,
+                                         Index ldc, bool accumulate, GemmEpilogue epilogue) {
   __m512 acc[MR][NR];
   for (int r = 0; r < MR; ++r) {
     for (int j = 0; j < NR; ++j) acc[r][j] = accumulate ? _mm512_loadu_ps(c + j * ldc + 16 * r) : _mm512_setzero_ps();
