@@ -130,6 +130,31 @@ void BM_EigenGemm(benchmark::State& state) {
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
 }
+// A policy's head, 256 -> Out (12: HalfCheetah's mean and log-std of 6 actions) at batch 256:
+// Eigen's product W x + b (0) against LinearKernel::forward on W staged column-major, which runs
+// gemm_few_rows with the same bits (1, the copy of W included, as each load() makes it).
+template <int Out>
+void BM_HeadForward(benchmark::State& state) {
+  using Kernel = sac::nn::LinearKernel<256, Out, float>;
+  const bool few_rows = state.range(1) != 0;
+  const auto batch = static_cast<Eigen::Index>(state.range(0));
+  sac::Rng rng(1);
+  sac::AlignedBuffer<float> p(Kernel::parameter_count), columns(Kernel::weight_count), x(256 * std::size_t(batch)), y(Out * std::size_t(batch));
+  Kernel::initialize(p.data(), rng);
+  for (float& v : x.span()) v = rng.normal_float();
+  const sac::nn::ConstBatchMap<256> xm = sac::nn::batch_map<256>(std::as_const(x).data(), batch);
+  sac::nn::BatchMap<Out> ym = sac::nn::batch_map<Out>(y.data(), batch);
+  for (auto _ : state) {
+    if (few_rows) {
+      sac::nn::to_column_major(Out, 256, p.data(), columns.data());
+      Kernel::forward(p.data(), columns.data(), xm, ym);
+    } else {
+      Kernel::forward(p.data(), nullptr, xm, ym);  // Eigen's product, then the bias
+    }
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * 256 * Out * double(batch), benchmark::Counter::kIsIterationInvariantRate);
+}
 // M, K, N, transposed: forward and input-gradient products (0) and weight gradients (1) at
 // hidden 64 to 512 and batch 64 to 1024.
 void layer_shapes(benchmark::internal::Benchmark* b) {
@@ -216,4 +241,6 @@ BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->A
 BENCHMARK(BM_BiasGradient)->Args({256, 256, 0})->Args({256, 256, 1})->Args({64, 100, 0})->Args({64, 100, 1});
 BENCHMARK(BM_BackwardInputRelu<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_BackwardInputRelu<64>)->Args({100, 0})->Args({100, 1});
+BENCHMARK(BM_HeadForward<12>)->Args({256, 0})->Args({256, 1});
+BENCHMARK(BM_HeadForward<4>)->Args({256, 0})->Args({256, 1});
 BENCHMARK_MAIN();

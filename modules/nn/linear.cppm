@@ -48,6 +48,12 @@ struct LinearKernel {
   /// Whether forward() can take W column-major from the caller (`w_columns`) for the tiled
   /// kernel: the output has a multiple of 16 rows (and the build has AVX-512).
   static constexpr bool forward_takes_columns = tiled_gemm_serves<Scalar, Out>();
+  /// Whether forward() can take W column-major (`w_columns`) for gemm_few_rows instead of Eigen's
+  /// product: a head of 4, 8 or 12 outputs after at least 16 inputs (where Eigen takes its general
+  /// product, whose order and bits gemm_few_rows keeps).
+  static constexpr bool forward_takes_few_rows = few_rows_gemm_serves<Scalar, Out>() && In >= 16;
+  /// Whether forward() reads a column-major copy of W for batches of tiled_batch columns or more.
+  static constexpr bool stages_columns = forward_takes_columns || forward_takes_few_rows;
   /// Whether forward() is better served by the tiled kernel on a column-major copy even for a
   /// single column: an input layer whose width is not a multiple of 16 (3, 4, 17, 23 features),
   /// whose copy takes well under a microsecond (34 ns at 256 x 3: permutes in registers up to 8
@@ -62,7 +68,8 @@ struct LinearKernel {
 
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
   /// column-major (to_column_major of W, Out x In), or null: with it the tiled kernel computes the
-  /// product and applies the bias and a ReLU as each block is stored; without it Eigen reads W as it
+  /// product and applies the bias and a ReLU as each block is stored (or, for a head of 4, 8 or 12
+  /// outputs, gemm_few_rows computes Eigen's product, bit for bit); without it Eigen reads W as it
   /// is (the better choice for a few columns, where the copy would cost more than it saves), or,
   /// when `dots` (a batch of one column, where forward_takes_dots), gemm_dot does.
   template <class Activation = Identity>
@@ -73,6 +80,16 @@ struct LinearKernel {
         constexpr bool relu = std::is_same_v<Activation, Relu>;
         gemm_broadcast(Out, w_columns, Out, x.data(), 1, In, In, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
         if constexpr (!relu) Activation::forward(y);
+        return;
+      }
+    }
+    if constexpr (forward_takes_few_rows) {
+      if (w_columns != nullptr) {
+        // The depth of the passes over k that Eigen's product of these sizes would make.
+        Index kc = In, mc = Out, nc = x.cols();
+        Eigen::internal::computeProductBlockingSizes<Scalar, Scalar, 1>(kc, mc, nc, Index{1});
+        gemm_few_rows(Out, w_columns, x.data(), In, y.data(), x.cols(), kc);
+        add_bias<Activation>(bias(p), y);
         return;
       }
     }

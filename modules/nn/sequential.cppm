@@ -69,7 +69,7 @@ class Sequential {
   /// Where layer l's column-major copy of W starts in the staging workspace (layers whose forward
   /// takes one; the others take no room); column_offsets[L] is its size.
   static constexpr std::array<std::size_t, L + 1> column_offsets = [] {
-    constexpr std::array<bool, L> takes{LinearKernel<Layers::in, Layers::out, Scalar>::forward_takes_columns...};
+    constexpr std::array<bool, L> takes{LinearKernel<Layers::in, Layers::out, Scalar>::stages_columns...};
     std::array<std::size_t, L + 1> o{};
     for (std::size_t l = 0; l < L; ++l) o[l + 1] = o[l] + (takes[l] ? std::size_t(ins[l]) * outs[l] : 0);
     return o;
@@ -270,7 +270,7 @@ class Sequential {
   // one rule both staging and the forward follow.
   template <std::size_t l>
   static constexpr bool uses_columns(bool tiled) {
-    return Kernel<l>::forward_takes_columns && (tiled || Kernel<l>::columns_at_any_batch);
+    return Kernel<l>::stages_columns && (tiled || Kernel<l>::columns_at_any_batch);
   }
   // Columns of load_pair()'s second batch (0 after load()).
   [[nodiscard]] Index second_batch() const noexcept { return loaded_ > batch_ ? loaded_ - pair_offset(batch_) : 0; }
@@ -280,7 +280,7 @@ class Sequential {
   }
   template <std::size_t l>
   void stage_layer(bool tiled) {
-    if constexpr (Kernel<l>::forward_takes_columns) {  // (to_column_major is float-only: not named for other layers)
+    if constexpr (Kernel<l>::stages_columns) {  // (to_column_major is float-only: not named for other layers)
       if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
     }
   }

@@ -55,6 +55,13 @@ template <class Scalar, int M>
   return small_gemm_available && std::is_same_v<Scalar, float> && M % 16 == 0;
 }
 
+/// Whether gemm_few_rows serves a product with M output rows (in Eigen's bits): float, AVX-512
+/// and M 4, 8 or 12, the policy's heads for 2, 4 or 6 actions.
+template <class Scalar, int M>
+[[nodiscard]] constexpr bool few_rows_gemm_serves() {
+  return small_gemm_available && std::is_same_v<Scalar, float> && (M == 4 || M == 8 || M == 12);
+}
+
 }  // namespace sac::nn
 
 namespace sac::nn::tiled {
@@ -296,6 +303,39 @@ inline void sum_strip(const float* c, Index ldc, Index n, float* out) {
   }
   for (int v = 0; v < V; ++v) _mm512_storeu_ps(out + 16 * v, p[v]);
 }
+
+// gemm_few_rows for N columns of C (m rows, the lanes in `rows`), each column a chain per pass
+// over k of at most kc: when Quads (N a multiple of 4, every column in one of Eigen's groups of
+// four), even k of the pass's first multiple of 8 into one accumulator, odd k into another, their
+// sum, then the rest of the pass's k; otherwise one accumulator over the pass. Each pass's sum is
+// added to those of the passes before (to +0 for the first, as Eigen's result starts from zero).
+template <int N, bool Quads>
+inline void few_rows_block(__mmask16 rows, Index m, const float* a, const float* b, Index k, Index kc, float* c) {
+  for (Index k0 = 0; k0 < k; k0 += kc) {
+    const Index end = k - k0 < kc ? k : k0 + kc, peeled_end = Quads ? k0 + ((end - k0) & ~Index{7}) : k0;
+    __m512 even[N], odd[N];
+    for (int j = 0; j < N; ++j) even[j] = odd[j] = _mm512_setzero_ps();
+    Index kk = k0;
+    for (; kk < peeled_end; kk += 2) {
+      const __m512 a0 = _mm512_maskz_loadu_ps(rows, a + kk * m), a1 = _mm512_maskz_loadu_ps(rows, a + (kk + 1) * m);
+      for (int j = 0; j < N; ++j) {
+        even[j] = _mm512_fmadd_ps(a0, _mm512_set1_ps(b[j * k + kk]), even[j]);
+        odd[j] = _mm512_fmadd_ps(a1, _mm512_set1_ps(b[j * k + kk + 1]), odd[j]);
+      }
+    }
+    if constexpr (Quads) {
+      for (int j = 0; j < N; ++j) even[j] = _mm512_add_ps(even[j], odd[j]);
+    }
+    for (; kk < end; ++kk) {
+      const __m512 a0 = _mm512_maskz_loadu_ps(rows, a + kk * m);
+      for (int j = 0; j < N; ++j) even[j] = _mm512_fmadd_ps(a0, _mm512_set1_ps(b[j * k + kk]), even[j]);
+    }
+    for (int j = 0; j < N; ++j) {
+      const __m512 before = k0 == 0 ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(rows, c + j * m);
+      _mm512_mask_storeu_ps(c + j * m, rows, _mm512_add_ps(even[j], before));
+    }
+  }
+}
 #endif
 
 }  // namespace sac::nn::tiled
@@ -372,6 +412,38 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
   }
 #else
   expects(false, "gemm_dot: built without AVX-512 (check small_gemm_available first)");
+  (void)a, (void)b, (void)c;
+#endif
+}
+
+/// C = A B, overwriting C, for C with m = 4, 8 or 12 rows (a policy's mean and log-std heads of 2,
+/// 4 or 6 actions) in Eigen 3.4's order, so with the bits of `C.noalias() = A * B` on Eigen's
+/// general product (its gebp kernel): C is m x n and A m x k (both column-major, leading dimension
+/// m), B k x n (column-major, leading dimension k), kc the depth of Eigen's passes over k for this
+/// product (computeProductBlockingSizes; all of k at the networks' sizes). Per pass, columns in
+/// Eigen's groups of four (all but the last n % 4) sum even and odd k apart over the pass's first
+/// multiple of 8, then add the two and the rest; the last n % 4 sum in one chain; the passes add
+/// up in order. Rows run as the lanes of one vector: Eigen ran the 12 x 256 x 256 head at about
+/// 45 GFLOP/s, through its packing and its 8- and 4-float paths.
+void gemm_few_rows(Index m, const float* a, const float* b, Index k, float* c, Index n, Index kc) {
+  expects((m == 4 || m == 8 || m == 12) && k >= 1 && kc >= 1 && n >= 0,
+          "gemm_few_rows: m must be 4, 8 or 12; k and kc positive; n not negative");
+#if defined(__AVX512F__)
+  const __mmask16 rows = __mmask16((1u << m) - 1u);
+  const Index quads = n / 4 * 4;
+  Index j = 0;
+  for (; j + 12 <= quads; j += 12) tiled::few_rows_block<12, true>(rows, m, a, b + j * k, k, kc, c + j * m);
+  if (quads - j == 8) tiled::few_rows_block<8, true>(rows, m, a, b + j * k, k, kc, c + j * m);
+  if (quads - j == 4) tiled::few_rows_block<4, true>(rows, m, a, b + j * k, k, kc, c + j * m);
+  j = quads;
+  switch (n - quads) {
+    case 3: tiled::few_rows_block<3, false>(rows, m, a, b + j * k, k, kc, c + j * m); break;
+    case 2: tiled::few_rows_block<2, false>(rows, m, a, b + j * k, k, kc, c + j * m); break;
+    case 1: tiled::few_rows_block<1, false>(rows, m, a, b + j * k, k, kc, c + j * m); break;
+    default: break;
+  }
+#else
+  expects(false, "gemm_few_rows: built without AVX-512 (check small_gemm_available first)");
   (void)a, (void)b, (void)c;
 #endif
 }

@@ -141,27 +141,63 @@ TEST_CASE("column_sums gives the bits of Eigen's rowwise().sum(), which another 
   CHECK(sac::nn::bitwise_equal(std::span<const float>(out), std::span<const float>(eigen.data(), 256)));
 }
 
+TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8 and 12 rows") {
+  if (!sac::nn::small_gemm_available) return;
+  // k from the hidden widths to 1000 and 2000 (where Eigen splits k into passes), n around the
+  // groups of four (tails of 1 to 3 columns) and past 12 (blocks of 12, 8 and 4 columns)
+  std::size_t plain_differs = 0;
+  for (Index m : {4, 8, 12}) {
+    for (Index k : {16, 17, 64, 100, 256, 512, 1000, 2000}) {
+      for (Index n : {2, 3, 4, 5, 7, 8, 12, 13, 16, 20, 24, 27, 32, 100, 256}) {
+        sac::Rng rng(std::uint64_t(m * 100000 + k * 1000 + n));
+        const std::vector<float> w = random_floats(std::size_t(m * k), rng);  // row-major, as a layer stores W
+        const std::vector<float> x = random_floats(std::size_t(k * n), rng);
+        const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> wm(w.data(), m, k);
+        const Eigen::Map<const Eigen::MatrixXf> xm(x.data(), k, n);
+        Eigen::MatrixXf eigen(m, n);
+        eigen.noalias() = wm * xm;
+        std::vector<float> columns(std::size_t(m * k)), c(std::size_t(m * n) + 1, 7.0f);  // one guard entry past the end
+        sac::nn::to_column_major(m, k, w.data(), columns.data());
+        Index kc = k, mc = m, nc = n;
+        Eigen::internal::computeProductBlockingSizes<float, float, 1>(kc, mc, nc, Index{1});
+        sac::nn::gemm_few_rows(m, columns.data(), x.data(), k, c.data(), n, kc);
+        bool same = true;
+        for (Index i = 0; i < m * n; ++i) {
+          same = same && std::bit_cast<std::uint32_t>(c[std::size_t(i)]) == std::bit_cast<std::uint32_t>(eigen.data()[i]);
+          float plain = 0;  // one chain over k: another order
+          for (Index kk = 0; kk < k; ++kk) plain = std::fma(w[std::size_t((i % m) * k + kk)], x[std::size_t((i / m) * k + kk)], plain);
+          plain_differs += std::bit_cast<std::uint32_t>(plain) != std::bit_cast<std::uint32_t>(eigen.data()[i]) ? 1 : 0;
+        }
+        INFO(m << " x " << k << " x " << n << " (Eigen's passes over k: " << kc << ")");
+        CHECK(same);
+        CHECK(c[std::size_t(m * n)] == 7.0f);
+      }
+    }
+  }
+  CHECK(plain_differs > 10000);  // the check above can tell Eigen's order from another
+}
+
 // A float Mlp at hidden 64 or 256 runs every layer through the tiled kernels once the batch
 // reaches Sequential::tiled_batch (the input layer's forward and backward on copies, the hidden
 // layer, the output layer's backward), and the forward through Eigen below it; the double Mlp
 // runs through Eigen. Same parameters and inputs: outputs, parameter gradients and input gradients
 // agree to float rounding. A batch of 300 makes the weight gradients' k (the batch) take two passes.
-template <int H, int In = 4>
+template <int H, int In = 4, int Out = 2>
 void check_float_mlp_against_double(Index batch) {
-  using FloatNet = sac::nn::Mlp<In, 2, sac::nn::Hidden<H, H>, float>;
-  using DoubleNet = sac::nn::Mlp<In, 2, sac::nn::Hidden<H, H>, double>;
+  using FloatNet = sac::nn::Mlp<In, Out, sac::nn::Hidden<H, H>, float>;
+  using DoubleNet = sac::nn::Mlp<In, Out, sac::nn::Hidden<H, H>, double>;
   sac::Rng rng(11);
   FloatNet f(rng, batch);
   DoubleNet d(rng, batch);
   for (std::size_t i = 0; i < FloatNet::parameter_count; ++i) d.parameters()[i] = double(f.parameters()[i]);
   sac::nn::Batch<In, float> x(In, batch);
-  sac::nn::Batch<2, float> dy(2, batch);
+  sac::nn::Batch<Out, float> dy(Out, batch);
   for (Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
   for (Index i = 0; i < dy.size(); ++i) dy.data()[i] = rng.normal_float();
-  const sac::nn::Batch<2, float> yf = f.forward(x);
-  const sac::nn::Batch<2, double> yd = d.forward(x.template cast<double>());
+  const sac::nn::Batch<Out, float> yf = f.forward(x);
+  const sac::nn::Batch<Out, double> yd = d.forward(x.template cast<double>());
   const sac::nn::Batch<In, float> dxf = f.backward_with_input(dy);
-  const sac::nn::Batch<In, double> dxd = d.backward_with_input(dy.cast<double>());
+  const sac::nn::Batch<In, double> dxd = d.backward_with_input(dy.template cast<double>());
   // the largest difference relative to the largest entry (entries near zero come from cancellation)
   auto worst = [](const auto* a, const auto* b, std::size_t n) {
     double diff = 0, size = 0;
@@ -171,7 +207,7 @@ void check_float_mlp_against_double(Index batch) {
     }
     return diff / size;
   };
-  INFO("inputs " << In << " hidden " << H << " batch " << batch);
+  INFO("inputs " << In << " hidden " << H << " outputs " << Out << " batch " << batch);
   CHECK(worst(yf.data(), yd.data(), std::size_t(yf.size())) < 1e-5);
   CHECK(worst(dxf.data(), dxd.data(), std::size_t(dxf.size())) < 1e-5);
   CHECK(worst(f.gradients().data(), d.gradients().data(), FloatNet::parameter_count) < 1e-5);
@@ -187,6 +223,33 @@ TEST_CASE("float Mlps (tiled kernels) agree with double Mlps (Eigen) at hidden 6
     check_float_mlp_against_double<64>(batch);
     check_float_mlp_against_double<256>(batch);
     check_float_mlp_against_double<256, 23>(batch);  // a HalfCheetah critic's input: gathers, 23-row dot products
+    check_float_mlp_against_double<256, 17, 12>(batch);  // a HalfCheetah policy: its head through gemm_few_rows
+  }
+}
+
+// A head alone (one Dense layer of 256 inputs) against Eigen's W x + b computed here.
+template <int Out>
+void check_head_against_eigen(Index batch) {
+  using Net = sac::nn::Sequential<float, sac::nn::Relu, sac::nn::Dense<256, Out>>;
+  sac::Rng rng(std::uint64_t(Out * 1000 + batch));
+  Net net(rng, batch);
+  sac::nn::Batch<256, float> x(256, batch);
+  for (Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
+  const sac::nn::Batch<Out, float> y = net.forward(x);
+  sac::nn::Batch<Out, float> eigen(Out, batch);
+  eigen.noalias() = net.template weight<0>() * x;
+  for (Index j = 0; j < batch; ++j) eigen.col(j) += net.template bias<0>();
+  INFO("outputs " << Out << " batch " << batch);
+  CHECK(sac::nn::bitwise_equal(std::span<const float>(y.data(), std::size_t(y.size())),
+                               std::span<const float>(eigen.data(), std::size_t(eigen.size()))));
+}
+
+TEST_CASE("a head of 4 or 12 outputs keeps the bits of Eigen's W x + b at every batch") {
+  // Sequential stages W column-major for gemm_few_rows from tiled_batch columns on; Eigen's
+  // product serves below. The same bits either way, and the same as Eigen's here.
+  for (Index batch : {Index{2}, Index{31}, Index{32}, Index{33}, Index{100}, Index{256}, Index{257}}) {
+    check_head_against_eigen<12>(batch);
+    check_head_against_eigen<4>(batch);
   }
 }
 
