@@ -169,9 +169,10 @@ class ReplayBuffer {
  private:
   // Asks for transition k's entries in every array (a hint: no effect on the results).
   void prefetch(std::size_t k) const noexcept {
-    const auto line = [](const void* first, std::size_t bytes) {
-      __builtin_prefetch(first);
-      __builtin_prefetch(static_cast<const char*>(first) + bytes - 1);  // an entry may straddle two lines
+    const auto line = [](const void* first, std::size_t bytes) {  // every 64-byte line the entry touches
+      const auto* p = static_cast<const char*>(first);
+      const std::size_t skew = reinterpret_cast<std::uintptr_t>(p) % 64;
+      for (std::size_t at = 0; at < skew + bytes; at += 64) __builtin_prefetch(p - skew + at);
     };
     line(states_.data() + k * S, sizeof(float) * S);
     line(actions_.data() + k * A, sizeof(float) * A);
