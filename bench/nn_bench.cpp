@@ -155,6 +155,30 @@ void BM_HeadForward(benchmark::State& state) {
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * 256 * Out * double(batch), benchmark::Counter::kIsIterationInvariantRate);
 }
+// A critic's Q head, In -> 1 at a batch: Eigen's product W x + b (0, its matrix-vector product)
+// against LinearKernel::forward (1), which runs gemm_dot over the batch with the same bits.
+template <int In>
+void BM_QHeadForward(benchmark::State& state) {
+  using Kernel = sac::nn::LinearKernel<In, 1, float>;
+  const bool dots = state.range(1) != 0;
+  const auto batch = static_cast<Eigen::Index>(state.range(0));
+  sac::Rng rng(1);
+  sac::AlignedBuffer<float> p(Kernel::parameter_count), x(In * std::size_t(batch)), y{std::size_t(batch)};
+  Kernel::initialize(p.data(), rng);
+  for (float& v : x.span()) v = rng.normal_float();
+  const sac::nn::ConstBatchMap<In> xm = sac::nn::batch_map<In>(std::as_const(x).data(), batch);
+  sac::nn::BatchMap<1> ym = sac::nn::batch_map<1>(y.data(), batch);
+  for (auto _ : state) {
+    if (dots) {
+      Kernel::forward(p.data(), nullptr, xm, ym);
+    } else {
+      ym.noalias() = Kernel::weight(std::as_const(p).data()) * xm;
+      Kernel::add_bias(Kernel::bias(std::as_const(p).data()), ym);
+    }
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * In * double(batch), benchmark::Counter::kIsIterationInvariantRate);
+}
 // M, K, N, transposed: forward and input-gradient products (0) and weight gradients (1) at
 // hidden 64 to 512 and batch 64 to 1024.
 void layer_shapes(benchmark::internal::Benchmark* b) {
@@ -243,4 +267,6 @@ BENCHMARK(BM_BackwardInputRelu<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_BackwardInputRelu<64>)->Args({100, 0})->Args({100, 1});
 BENCHMARK(BM_HeadForward<12>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_HeadForward<4>)->Args({256, 0})->Args({256, 1});
+BENCHMARK(BM_QHeadForward<64>)->Args({100, 0})->Args({100, 1});
+BENCHMARK(BM_QHeadForward<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK_MAIN();

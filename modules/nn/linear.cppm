@@ -65,6 +65,12 @@ struct LinearKernel {
   /// AVX-512). act's single state takes less time this way, whole, than Eigen's product of its
   /// 256 x 256 layer alone, with the same bits.
   static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
+  /// Whether forward() computes a one-output layer (a critic's Q head) as one dot product per
+  /// column at every batch: gemm_dot with x's columns as its rows and W's one row as its column.
+  /// These are the bits of Eigen's matrix-vector product, which Eigen takes for W x from two
+  /// columns on, in less time: 140 against 184 ns at 64 inputs and batch 100, 1.76 against 2.41 us
+  /// at 256 and 256 (nn_bench QHeadForward).
+  static constexpr bool forward_dots_columns = Out == 1 && forward_takes_dots;
 
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
   /// column-major (to_column_major of W, Out x In), or null: with it the tiled kernel computes the
@@ -92,6 +98,11 @@ struct LinearKernel {
         add_bias<Activation>(bias(p), y);
         return;
       }
+    }
+    if constexpr (forward_dots_columns) {
+      gemm_dot(x.cols(), x.data(), p, In, y.data(), 1);  // y(0, j) = x(:, j) . W(0, :), y's columns contiguous
+      add_bias<Activation>(bias(p), y);
+      return;
     }
     if constexpr (forward_takes_dots) {
       if (dots) {

@@ -147,19 +147,22 @@ inline void row_panel(const float* a, Index lda, const float* b, Index bk, Index
 }
 
 // c[0 .. R) = A(:, i0 .. i0 + R)^T b for one column b: R dot products side by side, so that R
-// rows of A stream from L2 at once. Each entry is its own chain: a 16-lane product, fused
-// multiply-adds over k in order, then _mm512_reduce_add_ps, so its bits depend on neither R nor
-// KV. KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read
-// as it goes. (At hidden 256 the whole of act now takes less time than Eigen's product of its
-// 256 x 256 layer alone: 2.2-2.3 against 2.6-2.8 us in one run of sac_bench.)
+// rows of A stream from L2 at once. Each entry is its own chain, Eigen 3.4's row-major
+// matrix-vector product's (general_matrix_vector_product<RowMajor> for k a multiple of 16): 16
+// lane sums by fused multiply-adds over k in order from +0, _mm512_reduce_add_ps (Eigen's predux
+// tree), then added to +0 (Eigen's zeroed destination); so its bits depend on neither R nor KV.
+// KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read as it
+// goes. (At hidden 256 the whole of act now takes less time than Eigen's product of its 256 x 256
+// layer alone: 2.2-2.3 against 2.6-2.8 us in one run of sac_bench.)
 template <int R, int KV>
 inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k_given, float* c) {
   // With KV > 0 the row stride is a constant, so that the R rows' loads take fixed displacements
   // from one base register: with k read at run time act's 256 x 256 layer runs 20% slower.
   const Index k = KV > 0 ? Index{16 * KV} : k_given;
   __m512 acc[R];
-  const __m512 b0 = KV > 0 ? bv[0] : _mm512_loadu_ps(b);
-  for (int r = 0; r < R; ++r) acc[r] = _mm512_mul_ps(_mm512_loadu_ps(a + r * k), b0);
+  const __m512 b0 = KV > 0 ? bv[0] : _mm512_loadu_ps(b), zero = _mm512_setzero_ps();
+  // From +0, as Eigen's accumulators: fma(a, b, +0) is a product of -0 made +0 (a plain product keeps -0).
+  for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k), b0, zero);
   if constexpr (KV > 0) {
     for (int v = 1; v < KV; ++v) {
       for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k + 16 * v), bv[v], acc[r]);
@@ -170,7 +173,7 @@ inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k_g
       for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k + kk), bk, acc[r]);
     }
   }
-  for (int r = 0; r < R; ++r) c[r] = _mm512_reduce_add_ps(acc[r]);
+  for (int r = 0; r < R; ++r) c[r] = 0.0f + _mm512_reduce_add_ps(acc[r]);  // Eigen's res += sum on a zeroed res
 }
 
 // One column of gemm_dot: rows eight at a time, then the last 1 to 7.
@@ -397,8 +400,9 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
 /// dimension m, any m), A is k x m (column-major: column i, A's k entries for row i of C, starts at
 /// a + i * k; that is a row-major m x k matrix as it is), B is k x n (column-major, leading
 /// dimension k) and k a positive multiple of 16. Each entry is one dot product: 16 lane sums by
-/// fused multiply-adds over k in order, then a fixed reduction tree; eight rows run side by side,
-/// and each entry has the bits it has when computed alone (m = 1).
+/// fused multiply-adds over k in order from +0, then a fixed reduction tree, then + 0; eight rows
+/// run side by side, and each entry has the bits it has when computed alone (m = 1). These are the
+/// bits of Eigen 3.4's matrix-vector product `A^T b` for each column b (A^T row-major, k a multiple of 16).
 void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index n) {
   expects(k >= 16 && k % 16 == 0 && m >= 0 && n >= 0,
           "gemm_dot: k must be a positive multiple of 16; m and n must not be negative");

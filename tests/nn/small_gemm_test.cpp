@@ -227,29 +227,33 @@ TEST_CASE("float Mlps (tiled kernels) agree with double Mlps (Eigen) at hidden 6
   }
 }
 
-// A head alone (one Dense layer of 256 inputs) against Eigen's W x + b computed here.
-template <int Out>
+// A head alone (one Dense layer of In inputs) against Eigen's W x + b computed here.
+template <int Out, int In = 256>
 void check_head_against_eigen(Index batch) {
-  using Net = sac::nn::Sequential<float, sac::nn::Relu, sac::nn::Dense<256, Out>>;
+  using Net = sac::nn::Sequential<float, sac::nn::Relu, sac::nn::Dense<In, Out>>;
   sac::Rng rng(std::uint64_t(Out * 1000 + batch));
   Net net(rng, batch);
-  sac::nn::Batch<256, float> x(256, batch);
+  sac::nn::Batch<In, float> x(In, batch);
   for (Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
   const sac::nn::Batch<Out, float> y = net.forward(x);
   sac::nn::Batch<Out, float> eigen(Out, batch);
   eigen.noalias() = net.template weight<0>() * x;
   for (Index j = 0; j < batch; ++j) eigen.col(j) += net.template bias<0>();
-  INFO("outputs " << Out << " batch " << batch);
+  INFO("outputs " << Out << " inputs " << In << " batch " << batch);
   CHECK(sac::nn::bitwise_equal(std::span<const float>(y.data(), std::size_t(y.size())),
                                std::span<const float>(eigen.data(), std::size_t(eigen.size()))));
 }
 
-TEST_CASE("a head of 4 or 12 outputs keeps the bits of Eigen's W x + b at every batch") {
+TEST_CASE("a head of 1, 4 or 12 outputs keeps the bits of Eigen's W x + b at every batch") {
   // Sequential stages W column-major for gemm_few_rows from tiled_batch columns on; Eigen's
-  // product serves below. The same bits either way, and the same as Eigen's here.
+  // product serves below. The same bits either way, and the same as Eigen's here. A critic's
+  // one-output head goes through gemm_dot at every batch, in the bits of Eigen's matrix-vector
+  // product (which Eigen takes from two columns on).
   for (Index batch : {Index{2}, Index{31}, Index{32}, Index{33}, Index{100}, Index{256}, Index{257}}) {
     check_head_against_eigen<12>(batch);
     check_head_against_eigen<4>(batch);
+    check_head_against_eigen<1>(batch);
+    check_head_against_eigen<1, 64>(batch);
   }
 }
 
@@ -372,8 +376,8 @@ TEST_CASE("gemm_dot computes A^T B for narrow outputs") {
 
 // gemm_dot runs eight rows side by side (the last 1-7 in a narrower block) and keeps B's column
 // in registers when k is 64 or 256: every entry must still be the documented chain, 16 lane sums
-// by fused multiply-adds over k in order and then _mm512_reduce_add_ps, or act's output would
-// depend on the layer's width and height.
+// by fused multiply-adds over k in order from +0, _mm512_reduce_add_ps and + 0, or act's output
+// would depend on the layer's width and height.
 TEST_CASE("gemm_dot gives each entry the bits of 16 lane fma chains and the fixed reduction, for every row block and k") {
 #if defined(__AVX512F__)
   sac::Rng rng(12);
@@ -387,10 +391,10 @@ TEST_CASE("gemm_dot gives each entry the bits of 16 lane fma chains and the fixe
       for (Index i = 0; i < m; ++i) {
         alignas(64) float lanes[16];
         for (Index l = 0; l < 16; ++l) {
-          lanes[l] = a[std::size_t(i * k + l)] * b[std::size_t(j * k + l)];
-          for (Index kk = 16 + l; kk < k; kk += 16) lanes[l] = std::fma(a[std::size_t(i * k + kk)], b[std::size_t(j * k + kk)], lanes[l]);
+          lanes[l] = 0.0f;
+          for (Index kk = l; kk < k; kk += 16) lanes[l] = std::fma(a[std::size_t(i * k + kk)], b[std::size_t(j * k + kk)], lanes[l]);
         }
-        const float expected = _mm512_reduce_add_ps(_mm512_load_ps(lanes));
+        const float expected = 0.0f + _mm512_reduce_add_ps(_mm512_load_ps(lanes));
         mismatches += std::bit_cast<std::uint32_t>(expected) != std::bit_cast<std::uint32_t>(c[std::size_t(j * m + i)]) ? 1 : 0;
       }
     }
@@ -398,4 +402,35 @@ TEST_CASE("gemm_dot gives each entry the bits of 16 lane fma chains and the fixe
     CHECK(mismatches == 0);
   }
 #endif
+}
+
+// gemm_dot serves act's single column (W x, W row-major) and a critic's one-output head over a
+// batch (x^T w, the columns of x as rows): Eigen computes both with its row-major matrix-vector
+// product, and gemm_dot must give its bits. The zero cases differ from a plain product's chain:
+// with b = 0 and A < 0 every product is -0, which a chain started by a product would keep and Eigen's turns into +0.
+TEST_CASE("gemm_dot gives the bits of Eigen's matrix-vector product, signed zeros included") {
+  if (!sac::nn::small_gemm_available) return;
+  sac::Rng rng(31);
+  using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  for (auto [m, k] : {std::array<Index, 2>{2, 64}, {8, 256}, {9, 16}, {100, 64}, {257, 256}, {3, 512}}) {
+    for (int zeros = 0; zeros < 2; ++zeros) {
+      RowMajor a(m, k);  // gemm_dot's A (k x m column-major) is this row-major m x k matrix
+      Eigen::VectorXf b(k);
+      for (Index i = 0; i < a.size(); ++i) a.data()[i] = zeros != 0 ? -1.0f - rng.uniform_float() : rng.normal_float();
+      for (Index i = 0; i < k; ++i) b(i) = zeros != 0 ? 0.0f : rng.normal_float();
+      Eigen::VectorXf eigen(m), dots(m);
+      eigen.noalias() = a * b;  // general_matrix_vector_product<RowMajor>
+      sac::nn::gemm_dot(m, a.data(), b.data(), k, dots.data(), 1);
+      // the other orientation, as a critic's head: one row w (1 x k) times the m columns of a^T
+      Eigen::Matrix<float, 1, Eigen::Dynamic> eigen_head(1, m), head(1, m);
+      const Eigen::Matrix<float, 1, Eigen::Dynamic> w = b.transpose();
+      const Eigen::MatrixXf columns = a.transpose();  // k x m, column-major: the batch
+      eigen_head.noalias() = w * columns;
+      sac::nn::gemm_dot(m, columns.data(), w.data(), k, head.data(), 1);
+      INFO("m " << m << " k " << k << " zeros " << zeros);
+      CHECK(sac::nn::bitwise_equal(std::span<const float>(dots.data(), std::size_t(m)), std::span<const float>(eigen.data(), std::size_t(m))));
+      CHECK(sac::nn::bitwise_equal(std::span<const float>(head.data(), std::size_t(m)), std::span<const float>(eigen_head.data(), std::size_t(m))));
+      if (zeros != 0) CHECK(!std::signbit(dots(0)));  // Eigen's +0, not the products' -0
+    }
+  }
 }
