@@ -130,9 +130,10 @@ void BM_EigenGemm(benchmark::State& state) {
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
 }
-// A policy's head, 256 -> Out (12: HalfCheetah's mean and log-std of 6 actions) at batch 256:
-// Eigen's product W x + b (0) against LinearKernel::forward on W staged column-major, which runs
-// gemm_few_rows with the same bits (1, the copy of W included, as each load() makes it).
+// A policy's head, 256 -> Out (12: HalfCheetah's mean and log-std of 6 actions, 2: Pendulum's)
+// at batch 256: Eigen's product W x + b (0) against LinearKernel::forward (1) with the same bits:
+// gemm_few_rows on W staged column-major (the copy of W included, as each load() makes it), or
+// for 2 outputs gemm_under_four_rows on W as it is.
 template <int Out>
 void BM_HeadForward(benchmark::State& state) {
   using Kernel = sac::nn::LinearKernel<256, Out, float>;
@@ -145,11 +146,14 @@ void BM_HeadForward(benchmark::State& state) {
   const sac::nn::ConstBatchMap<256> xm = sac::nn::batch_map<256>(std::as_const(x).data(), batch);
   sac::nn::BatchMap<Out> ym = sac::nn::batch_map<Out>(y.data(), batch);
   for (auto _ : state) {
-    if (few_rows) {
+    if (few_rows && Kernel::stages_columns) {
       sac::nn::to_column_major(Out, 256, p.data(), columns.data());
       Kernel::forward(p.data(), columns.data(), xm, ym);
+    } else if (few_rows) {
+      Kernel::forward(p.data(), nullptr, xm, ym);  // a head of 2: gemm_under_four_rows on W as it is
     } else {
-      Kernel::forward(p.data(), nullptr, xm, ym);  // Eigen's product, then the bias
+      ym.noalias() = Kernel::weight(std::as_const(p).data()) * xm;  // Eigen's product, then the bias
+      Kernel::add_bias(Kernel::bias(std::as_const(p).data()), ym);
     }
     benchmark::DoNotOptimize(y.data());
   }
@@ -267,6 +271,7 @@ BENCHMARK(BM_BackwardInputRelu<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_BackwardInputRelu<64>)->Args({100, 0})->Args({100, 1});
 BENCHMARK(BM_HeadForward<12>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_HeadForward<4>)->Args({256, 0})->Args({256, 1});
+BENCHMARK(BM_HeadForward<2>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_QHeadForward<64>)->Args({100, 0})->Args({100, 1});
 BENCHMARK(BM_QHeadForward<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK_MAIN();

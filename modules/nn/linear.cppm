@@ -52,6 +52,10 @@ struct LinearKernel {
   /// product: a head of 4, 8 or 12 outputs after at least 16 inputs (where Eigen takes its general
   /// product, whose order and bits gemm_few_rows keeps).
   static constexpr bool forward_takes_few_rows = few_rows_gemm_serves<Scalar, Out>() && In >= 16;
+  /// Whether forward() computes a head of 2 or 3 outputs after at least 16 inputs (Pendulum's
+  /// policy head) by gemm_under_four_rows on W as it is, for two columns or more: Eigen's general
+  /// product, bit for bit, without its packing of x.
+  static constexpr bool forward_takes_under_four = under_four_rows_gemm_serves<Scalar, Out>() && In >= 16;
   /// Whether forward() reads a column-major copy of W for batches of tiled_batch columns or more.
   static constexpr bool stages_columns = forward_takes_columns || forward_takes_few_rows;
   /// Whether forward() is better served by the tiled kernel on a column-major copy even for a
@@ -95,6 +99,15 @@ struct LinearKernel {
         Index kc = In, mc = Out, nc = x.cols();
         Eigen::internal::computeProductBlockingSizes<Scalar, Scalar, 1>(kc, mc, nc, Index{1});
         gemm_few_rows(Out, w_columns, x.data(), In, y.data(), x.cols(), kc);
+        add_bias<Activation>(bias(p), y);
+        return;
+      }
+    }
+    if constexpr (forward_takes_under_four) {
+      if (!dots && x.cols() >= 2) {  // one column: Eigen's matrix-vector product (or gemm_dot), other bits
+        Index kc = In, mc = Out, nc = x.cols();  // the depth of Eigen's passes over k, as for gemm_few_rows
+        Eigen::internal::computeProductBlockingSizes<Scalar, Scalar, 1>(kc, mc, nc, Index{1});
+        gemm_under_four_rows(Out, p, x.data(), In, y.data(), x.cols(), kc);
         add_bias<Activation>(bias(p), y);
         return;
       }

@@ -14,6 +14,7 @@ module;
 #include <Eigen/Core>
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <type_traits>
 #if defined(__AVX512F__)
@@ -60,6 +61,13 @@ template <class Scalar, int M>
 template <class Scalar, int M>
 [[nodiscard]] constexpr bool few_rows_gemm_serves() {
   return small_gemm_available && std::is_same_v<Scalar, float> && (M == 4 || M == 8 || M == 12);
+}
+
+/// Whether gemm_under_four_rows serves a product with M output rows (in Eigen's bits): float,
+/// AVX-512 and M 2 or 3, as Pendulum's policy head (the mean and log-std of one action).
+template <class Scalar, int M>
+[[nodiscard]] constexpr bool under_four_rows_gemm_serves() {
+  return small_gemm_available && std::is_same_v<Scalar, float> && (M == 2 || M == 3);
 }
 
 }  // namespace sac::nn
@@ -339,6 +347,60 @@ inline void few_rows_block(__mmask16 rows, Index m, const float* a, const float*
     }
   }
 }
+
+// gemm_under_four_rows for four columns of C that form one of Eigen's groups of four, M rows.
+// Eigen's gebp runs a row of fewer than four with the columns as lanes: lane 4q + c of
+// accumulator s (s, q < 4) sums k = 16t + 4s + q of column c over t, from +0. Here each column has
+// its own 16 lanes r = 4s + q instead, the same chains. Per pass over k of at most kc (the pass's
+// k relative to its start): the 16-lane chains over its first multiple of 16, the accumulators
+// added as Eigen adds them, ((s0 + s1) + (s2 + s3)), then its next multiples of 4 into that sum,
+// the reduction over q, ((q0 + q2) + (q1 + q3)), then its last 1 to 3 k one by one; the pass's
+// sum is added to those of the passes before (to +0 for the first, as Eigen's result starts from zero).
+template <int M>
+inline void under_four_quad(const float* a, const float* b, Index k, Index kc, float* c) {
+  for (Index k0 = 0; k0 < k; k0 += kc) {
+    const Index d = k - k0 < kc ? k - k0 : kc, end16 = k0 + d / 16 * 16, end4 = k0 + d / 4 * 4, end = k0 + d;
+    for (int col = 0; col < 4; ++col) {
+      const float* bc = b + col * k;
+      __m512 lanes[M];
+      for (int i = 0; i < M; ++i) lanes[i] = _mm512_setzero_ps();
+      for (Index kk = k0; kk < end16; kk += 16) {
+        const __m512 x = _mm512_loadu_ps(bc + kk);
+        for (int i = 0; i < M; ++i) lanes[i] = _mm512_fmadd_ps(_mm512_loadu_ps(a + i * k + kk), x, lanes[i]);
+      }
+      for (int i = 0; i < M; ++i) {
+        const __m512 v = lanes[i];
+        __m128 e = _mm_add_ps(_mm_add_ps(_mm512_extractf32x4_ps(v, 0), _mm512_extractf32x4_ps(v, 1)),
+                              _mm_add_ps(_mm512_extractf32x4_ps(v, 2), _mm512_extractf32x4_ps(v, 3)));
+        for (Index kk = end16; kk < end4; kk += 4) e = _mm_fmadd_ps(_mm_loadu_ps(a + i * k + kk), _mm_loadu_ps(bc + kk), e);
+        const __m128 h = _mm_add_ps(e, _mm_movehl_ps(e, e));  // q0 + q2, q1 + q3
+        float sum = _mm_cvtss_f32(_mm_add_ss(h, _mm_shuffle_ps(h, h, 1)));
+        for (Index kk = end4; kk < end; ++kk) sum = std::fma(bc[kk], a[i * k + kk], sum);
+        float& out = c[col * M + i];
+        out = (k0 == 0 ? 0.0f : out) + sum;
+      }
+    }
+  }
+}
+// gemm_under_four_rows for a column after the last group of four: one chain per pass, from +0.
+template <int M>
+inline void under_four_single(const float* a, const float* b, Index k, Index kc, float* c) {
+  for (Index k0 = 0; k0 < k; k0 += kc) {
+    const Index end = k - k0 < kc ? k : k0 + kc;
+    for (int i = 0; i < M; ++i) {
+      float sum = 0.0f;
+      for (Index kk = k0; kk < end; ++kk) sum = std::fma(a[i * k + kk], b[kk], sum);
+      c[i] = (k0 == 0 ? 0.0f : c[i]) + sum;
+    }
+  }
+}
+template <int M>
+inline void under_four_rows(const float* a, const float* b, Index k, float* c, Index n, Index kc) {
+  const Index quads = n / 4 * 4;
+  Index j = 0;
+  for (; j < quads; j += 4) under_four_quad<M>(a, b + j * k, k, kc, c + j * M);
+  for (; j < n; ++j) under_four_single<M>(a, b + j * k, k, kc, c + j * M);
+}
 #endif
 
 }  // namespace sac::nn::tiled
@@ -448,6 +510,27 @@ void gemm_few_rows(Index m, const float* a, const float* b, Index k, float* c, I
   }
 #else
   expects(false, "gemm_few_rows: built without AVX-512 (check small_gemm_available first)");
+  (void)a, (void)b, (void)c;
+#endif
+}
+
+/// C = A B, overwriting C, for C with m = 2 or 3 rows (Pendulum's policy head: the mean and log-std
+/// of one action) in Eigen 3.4's order, so with the bits of `C.noalias() = A * B` on Eigen's general
+/// product for two columns or more (its gebp kernel's path for rows under four): C is m x n
+/// (column-major, leading dimension m), A m x k row-major (W as it is, which is how Eigen packs
+/// these rows), B k x n (column-major, leading dimension k), kc the depth of Eigen's passes over k
+/// (computeProductBlockingSizes). Columns in Eigen's groups of four (all but the last n % 4) sum k
+/// in 16 lanes and reduce them in Eigen's order; the last n % 4 sum in one chain.
+void gemm_under_four_rows(Index m, const float* a, const float* b, Index k, float* c, Index n, Index kc) {
+  expects((m == 2 || m == 3) && k >= 1 && kc >= 1 && n >= 0, "gemm_under_four_rows: m must be 2 or 3; k and kc positive; n not negative");
+#if defined(__AVX512F__)
+  if (m == 2) {
+    tiled::under_four_rows<2>(a, b, k, c, n, kc);
+  } else {
+    tiled::under_four_rows<3>(a, b, k, c, n, kc);
+  }
+#else
+  expects(false, "gemm_under_four_rows: built without AVX-512 (check small_gemm_available first)");
   (void)a, (void)b, (void)c;
 #endif
 }

@@ -177,6 +177,41 @@ TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8
   CHECK(plain_differs > 10000);  // the check above can tell Eigen's order from another
 }
 
+TEST_CASE("gemm_under_four_rows gives the bits of Eigen's product W x for heads of 2 and 3 rows") {
+  if (!sac::nn::small_gemm_available) return;
+  // k with every remainder modulo 16 and 4 (Eigen's 16-lane steps, then 4-lane steps, then single
+  // k), up to 2000 (passes over k), n around the groups of four (tails of 1 to 3 columns)
+  std::size_t plain_differs = 0;
+  for (Index m : {2, 3}) {
+    for (Index k : {16, 17, 18, 20, 23, 36, 64, 100, 256, 300, 512, 777, 2000}) {
+      for (Index n : {2, 3, 4, 5, 7, 8, 13, 32, 100, 256, 257}) {
+        sac::Rng rng(std::uint64_t(m * 100000 + k * 1000 + n));
+        const std::vector<float> w = random_floats(std::size_t(m * k), rng);  // row-major, as a layer stores W
+        const std::vector<float> x = random_floats(std::size_t(k * n), rng);
+        const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> wm(w.data(), m, k);
+        const Eigen::Map<const Eigen::MatrixXf> xm(x.data(), k, n);
+        Eigen::MatrixXf eigen(m, n);
+        eigen.noalias() = wm * xm;
+        std::vector<float> c(std::size_t(m * n) + 1, 7.0f);  // one guard entry past the end
+        Index kc = k, mc = m, nc = n;
+        Eigen::internal::computeProductBlockingSizes<float, float, 1>(kc, mc, nc, Index{1});
+        sac::nn::gemm_under_four_rows(m, w.data(), x.data(), k, c.data(), n, kc);
+        bool same = true;
+        for (Index i = 0; i < m * n; ++i) {
+          same = same && std::bit_cast<std::uint32_t>(c[std::size_t(i)]) == std::bit_cast<std::uint32_t>(eigen.data()[i]);
+          float plain = 0;  // one chain over k: another order
+          for (Index kk = 0; kk < k; ++kk) plain = std::fma(w[std::size_t((i % m) * k + kk)], x[std::size_t((i / m) * k + kk)], plain);
+          plain_differs += std::bit_cast<std::uint32_t>(plain) != std::bit_cast<std::uint32_t>(eigen.data()[i]) ? 1 : 0;
+        }
+        INFO(m << " x " << k << " x " << n << " (Eigen's passes over k: " << kc << ")");
+        CHECK(same);
+        CHECK(c[std::size_t(m * n)] == 7.0f);
+      }
+    }
+  }
+  CHECK(plain_differs > 3000);  // the check above can tell Eigen's order from another
+}
+
 // A float Mlp at hidden 64 or 256 runs every layer through the tiled kernels once the batch
 // reaches Sequential::tiled_batch (the input layer's forward and backward on copies, the hidden
 // layer, the output layer's backward), and the forward through Eigen below it; the double Mlp
@@ -244,16 +279,19 @@ void check_head_against_eigen(Index batch) {
                                std::span<const float>(eigen.data(), std::size_t(eigen.size()))));
 }
 
-TEST_CASE("a head of 1, 4 or 12 outputs keeps the bits of Eigen's W x + b at every batch") {
+TEST_CASE("a head of 1, 2, 4 or 12 outputs keeps the bits of Eigen's W x + b at every batch") {
   // Sequential stages W column-major for gemm_few_rows from tiled_batch columns on; Eigen's
   // product serves below. The same bits either way, and the same as Eigen's here. A critic's
   // one-output head goes through gemm_dot at every batch, in the bits of Eigen's matrix-vector
-  // product (which Eigen takes from two columns on).
+  // product (which Eigen takes from two columns on); one of 2 outputs through gemm_under_four_rows
+  // on W as it is, in the bits of Eigen's general product.
   for (Index batch : {Index{2}, Index{31}, Index{32}, Index{33}, Index{100}, Index{256}, Index{257}}) {
     check_head_against_eigen<12>(batch);
     check_head_against_eigen<4>(batch);
     check_head_against_eigen<1>(batch);
     check_head_against_eigen<1, 64>(batch);
+    check_head_against_eigen<2>(batch);
+    check_head_against_eigen<2, 64>(batch);
   }
 }
 
