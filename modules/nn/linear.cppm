@@ -67,7 +67,7 @@ struct LinearKernel {
   /// Whether forward() can compute a batch of one column as one dot product per row of W as it is
   /// (gemm_dot, eight rows at once): the input has a multiple of 16 features (and the build has
   /// AVX-512). act's single state takes less time this way, whole, than Eigen's product of its
-  /// 256 x 256 layer alone, with the same bits.
+  /// 256 x 256 layer alone, with that product's bits (Eigen's row-major matrix-vector product).
   static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
   /// Whether forward() computes a one-output layer (a critic's Q head) as one dot product per
   /// column at every batch: gemm_dot with x's columns as its rows and W's one row as its column.
@@ -79,9 +79,11 @@ struct LinearKernel {
   /// y = f(W x + b) for every column, with f an activation (Identity: none). `w_columns` is W
   /// column-major (to_column_major of W, Out x In), or null: with it the tiled kernel computes the
   /// product and applies the bias and a ReLU as each block is stored (or, for a head of 4, 8 or 12
-  /// outputs, gemm_few_rows computes Eigen's product, bit for bit); without it Eigen reads W as it
-  /// is (the better choice for a few columns, where the copy would cost more than it saves), or,
-  /// when `dots` (a batch of one column, where forward_takes_dots), gemm_dot does.
+  /// outputs, gemm_few_rows computes Eigen's product, bit for bit); without it W is read as it is:
+  /// for a head of 2 or 3 outputs by gemm_under_four_rows (two columns or more), for one output by
+  /// gemm_dot, when `dots` (a batch of one column, where forward_takes_dots) by gemm_dot, each in
+  /// the bits of Eigen's product, and otherwise by Eigen (the better choice for a few columns, where
+  /// the copy would cost more than it saves).
   template <class Activation = Identity>
   static void forward(const Scalar* p, const Scalar* w_columns, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y,
                       bool dots = false) {

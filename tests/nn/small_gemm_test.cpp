@@ -141,75 +141,72 @@ TEST_CASE("column_sums gives the bits of Eigen's rowwise().sum(), which another 
   CHECK(sac::nn::bitwise_equal(std::span<const float>(out), std::span<const float>(eigen.data(), 256)));
 }
 
+// A head's product W x (W m x k row-major, as a layer stores it; x k x n) by `kernel(w, x, kc, c)`
+// against Eigen's general product, kc being the depth of Eigen's passes over k: counts in
+// `mismatches` the entries without Eigen's bits and in `plain_differs` those that one chain over k
+// (another order) would have got wrong; checks that C's guard entry past the end is untouched.
+template <class Kernel>
+void check_head_product(Index m, Index k, Index n, Kernel kernel, std::size_t& mismatches, std::size_t& plain_differs) {
+  sac::Rng rng(std::uint64_t(m * 100000 + k * 1000 + n));
+  const std::vector<float> w = random_floats(std::size_t(m * k), rng);
+  const std::vector<float> x = random_floats(std::size_t(k * n), rng);
+  const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> wm(w.data(), m, k);
+  const Eigen::Map<const Eigen::MatrixXf> xm(x.data(), k, n);
+  Eigen::MatrixXf eigen(m, n);
+  eigen.noalias() = wm * xm;
+  std::vector<float> c(std::size_t(m * n) + 1, 7.0f);  // one guard entry past the end
+  Index kc = k, mc = m, nc = n;
+  Eigen::internal::computeProductBlockingSizes<float, float, 1>(kc, mc, nc, Index{1});
+  kernel(w, x, kc, c.data());
+  std::size_t wrong = 0;
+  for (Index i = 0; i < m * n; ++i) {
+    wrong += std::bit_cast<std::uint32_t>(c[std::size_t(i)]) != std::bit_cast<std::uint32_t>(eigen.data()[i]) ? 1 : 0;
+    float plain = 0;  // one chain over k: another order
+    for (Index kk = 0; kk < k; ++kk) plain = std::fma(w[std::size_t((i % m) * k + kk)], x[std::size_t((i / m) * k + kk)], plain);
+    plain_differs += std::bit_cast<std::uint32_t>(plain) != std::bit_cast<std::uint32_t>(eigen.data()[i]) ? 1 : 0;
+  }
+  INFO(m << " x " << k << " x " << n << " (Eigen's passes over k: " << kc << ")");
+  CHECK(wrong == 0);
+  CHECK(c[std::size_t(m * n)] == 7.0f);
+  mismatches += wrong;
+}
+
 TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8 and 12 rows") {
   if (!sac::nn::small_gemm_available) return;
   // k from the hidden widths to 1000 and 2000 (where Eigen splits k into passes), n around the
   // groups of four (tails of 1 to 3 columns) and past 12 (blocks of 12, 8 and 4 columns)
-  std::size_t plain_differs = 0;
+  std::size_t mismatches = 0, plain_differs = 0;
   for (Index m : {4, 8, 12}) {
     for (Index k : {16, 17, 64, 100, 256, 512, 1000, 2000}) {
       for (Index n : {2, 3, 4, 5, 7, 8, 12, 13, 16, 20, 24, 27, 32, 100, 256}) {
-        sac::Rng rng(std::uint64_t(m * 100000 + k * 1000 + n));
-        const std::vector<float> w = random_floats(std::size_t(m * k), rng);  // row-major, as a layer stores W
-        const std::vector<float> x = random_floats(std::size_t(k * n), rng);
-        const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> wm(w.data(), m, k);
-        const Eigen::Map<const Eigen::MatrixXf> xm(x.data(), k, n);
-        Eigen::MatrixXf eigen(m, n);
-        eigen.noalias() = wm * xm;
-        std::vector<float> columns(std::size_t(m * k)), c(std::size_t(m * n) + 1, 7.0f);  // one guard entry past the end
-        sac::nn::to_column_major(m, k, w.data(), columns.data());
-        Index kc = k, mc = m, nc = n;
-        Eigen::internal::computeProductBlockingSizes<float, float, 1>(kc, mc, nc, Index{1});
-        sac::nn::gemm_few_rows(m, columns.data(), x.data(), k, c.data(), n, kc);
-        bool same = true;
-        for (Index i = 0; i < m * n; ++i) {
-          same = same && std::bit_cast<std::uint32_t>(c[std::size_t(i)]) == std::bit_cast<std::uint32_t>(eigen.data()[i]);
-          float plain = 0;  // one chain over k: another order
-          for (Index kk = 0; kk < k; ++kk) plain = std::fma(w[std::size_t((i % m) * k + kk)], x[std::size_t((i / m) * k + kk)], plain);
-          plain_differs += std::bit_cast<std::uint32_t>(plain) != std::bit_cast<std::uint32_t>(eigen.data()[i]) ? 1 : 0;
-        }
-        INFO(m << " x " << k << " x " << n << " (Eigen's passes over k: " << kc << ")");
-        CHECK(same);
-        CHECK(c[std::size_t(m * n)] == 7.0f);
+        check_head_product(m, k, n, [m, k, n](const std::vector<float>& w, const std::vector<float>& x, Index kc, float* c) {
+          std::vector<float> columns(std::size_t(m * k));
+          sac::nn::to_column_major(m, k, w.data(), columns.data());
+          sac::nn::gemm_few_rows(m, columns.data(), x.data(), k, c, n, kc);
+        }, mismatches, plain_differs);
       }
     }
   }
-  CHECK(plain_differs > 10000);  // the check above can tell Eigen's order from another
+  CHECK(mismatches == 0);
+  CHECK(plain_differs > 10000);  // the check can tell Eigen's order from another
 }
 
 TEST_CASE("gemm_under_four_rows gives the bits of Eigen's product W x for heads of 2 and 3 rows") {
   if (!sac::nn::small_gemm_available) return;
   // k with every remainder modulo 16 and 4 (Eigen's 16-lane steps, then 4-lane steps, then single
   // k), up to 2000 (passes over k), n around the groups of four (tails of 1 to 3 columns)
-  std::size_t plain_differs = 0;
+  std::size_t mismatches = 0, plain_differs = 0;
   for (Index m : {2, 3}) {
     for (Index k : {16, 17, 18, 20, 23, 36, 64, 100, 256, 300, 512, 777, 2000}) {
       for (Index n : {2, 3, 4, 5, 7, 8, 13, 32, 100, 256, 257}) {
-        sac::Rng rng(std::uint64_t(m * 100000 + k * 1000 + n));
-        const std::vector<float> w = random_floats(std::size_t(m * k), rng);  // row-major, as a layer stores W
-        const std::vector<float> x = random_floats(std::size_t(k * n), rng);
-        const Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> wm(w.data(), m, k);
-        const Eigen::Map<const Eigen::MatrixXf> xm(x.data(), k, n);
-        Eigen::MatrixXf eigen(m, n);
-        eigen.noalias() = wm * xm;
-        std::vector<float> c(std::size_t(m * n) + 1, 7.0f);  // one guard entry past the end
-        Index kc = k, mc = m, nc = n;
-        Eigen::internal::computeProductBlockingSizes<float, float, 1>(kc, mc, nc, Index{1});
-        sac::nn::gemm_under_four_rows(m, w.data(), x.data(), k, c.data(), n, kc);
-        bool same = true;
-        for (Index i = 0; i < m * n; ++i) {
-          same = same && std::bit_cast<std::uint32_t>(c[std::size_t(i)]) == std::bit_cast<std::uint32_t>(eigen.data()[i]);
-          float plain = 0;  // one chain over k: another order
-          for (Index kk = 0; kk < k; ++kk) plain = std::fma(w[std::size_t((i % m) * k + kk)], x[std::size_t((i / m) * k + kk)], plain);
-          plain_differs += std::bit_cast<std::uint32_t>(plain) != std::bit_cast<std::uint32_t>(eigen.data()[i]) ? 1 : 0;
-        }
-        INFO(m << " x " << k << " x " << n << " (Eigen's passes over k: " << kc << ")");
-        CHECK(same);
-        CHECK(c[std::size_t(m * n)] == 7.0f);
+        check_head_product(m, k, n, [m, k, n](const std::vector<float>& w, const std::vector<float>& x, Index kc, float* c) {
+          sac::nn::gemm_under_four_rows(m, w.data(), x.data(), k, c, n, kc);  // W as it is
+        }, mismatches, plain_differs);
       }
     }
   }
-  CHECK(plain_differs > 3000);  // the check above can tell Eigen's order from another
+  CHECK(mismatches == 0);
+  CHECK(plain_differs > 3000);  // the check can tell Eigen's order from another
 }
 
 // A float Mlp at hidden 64 or 256 runs every layer through the tiled kernels once the batch
