@@ -97,19 +97,14 @@ struct LinearKernel {
     }
     if constexpr (forward_takes_few_rows) {
       if (w_columns != nullptr) {
-        // The depth of the passes over k that Eigen's product of these sizes would make.
-        Index kc = In, mc = Out, nc = x.cols();
-        Eigen::internal::computeProductBlockingSizes<Scalar, Scalar, 1>(kc, mc, nc, Index{1});
-        gemm_few_rows(Out, w_columns, x.data(), In, y.data(), x.cols(), kc);
+        gemm_few_rows(Out, w_columns, x.data(), In, y.data(), x.cols(), eigen_pass_depth(x.cols()));
         add_bias<Activation>(bias(p), y);
         return;
       }
     }
     if constexpr (forward_takes_under_four) {
       if (!dots && x.cols() >= 2) {  // one column: Eigen's matrix-vector product (or gemm_dot), other bits
-        Index kc = In, mc = Out, nc = x.cols();  // the depth of Eigen's passes over k, as for gemm_few_rows
-        Eigen::internal::computeProductBlockingSizes<Scalar, Scalar, 1>(kc, mc, nc, Index{1});
-        gemm_under_four_rows(Out, p, x.data(), In, y.data(), x.cols(), kc);
+        gemm_under_four_rows(Out, p, x.data(), In, y.data(), x.cols(), eigen_pass_depth(x.cols()));
         add_bias<Activation>(bias(p), y);
         return;
       }
@@ -193,6 +188,13 @@ struct LinearKernel {
   }
 
  private:
+  // The depth of the passes over k that Eigen's general product W x of n columns makes (its
+  // blocking, computeProductBlockingSizes): the heads that keep Eigen's bits take k in those passes.
+  static Index eigen_pass_depth(Index n) {
+    Index kc = In, mc = Out, nc = n;
+    Eigen::internal::computeProductBlockingSizes<Scalar, Scalar, 1>(kc, mc, nc, Index{1});
+    return kc;
+  }
   // An input layer whose width is not a multiple of 16 but whose output is, small enough for a
   // copy of W on the stack (at most 32 KB): its products go through the tiled kernels on a copy.
   static constexpr bool narrow_input =

@@ -142,11 +142,11 @@ TEST_CASE("column_sums gives the bits of Eigen's rowwise().sum(), which another 
 }
 
 // A head's product W x (W m x k row-major, as a layer stores it; x k x n) by `kernel(w, x, kc, c)`
-// against Eigen's general product, kc being the depth of Eigen's passes over k: counts in
-// `mismatches` the entries without Eigen's bits and in `plain_differs` those that one chain over k
-// (another order) would have got wrong; checks that C's guard entry past the end is untouched.
+// against Eigen's general product, kc being the depth of Eigen's passes over k: checks that every
+// entry has Eigen's bits and that C's guard entry past the end is untouched, and counts in
+// `plain_differs` the entries that one chain over k (another order) would have got wrong.
 template <class Kernel>
-void check_head_product(Index m, Index k, Index n, Kernel kernel, std::size_t& mismatches, std::size_t& plain_differs) {
+void check_head_product(Index m, Index k, Index n, Kernel kernel, std::size_t& plain_differs) {
   sac::Rng rng(std::uint64_t(m * 100000 + k * 1000 + n));
   const std::vector<float> w = random_floats(std::size_t(m * k), rng);
   const std::vector<float> x = random_floats(std::size_t(k * n), rng);
@@ -168,14 +168,13 @@ void check_head_product(Index m, Index k, Index n, Kernel kernel, std::size_t& m
   INFO(m << " x " << k << " x " << n << " (Eigen's passes over k: " << kc << ")");
   CHECK(wrong == 0);
   CHECK(c[std::size_t(m * n)] == 7.0f);
-  mismatches += wrong;
 }
 
 TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8 and 12 rows") {
   if (!sac::nn::small_gemm_available) return;
   // k from the hidden widths to 1000 and 2000 (where Eigen splits k into passes), n around the
   // groups of four (tails of 1 to 3 columns) and past 12 (blocks of 12, 8 and 4 columns)
-  std::size_t mismatches = 0, plain_differs = 0;
+  std::size_t plain_differs = 0;
   for (Index m : {4, 8, 12}) {
     for (Index k : {16, 17, 64, 100, 256, 512, 1000, 2000}) {
       for (Index n : {2, 3, 4, 5, 7, 8, 12, 13, 16, 20, 24, 27, 32, 100, 256}) {
@@ -183,11 +182,10 @@ TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8
           std::vector<float> columns(std::size_t(m * k));
           sac::nn::to_column_major(m, k, w.data(), columns.data());
           sac::nn::gemm_few_rows(m, columns.data(), x.data(), k, c, n, kc);
-        }, mismatches, plain_differs);
+        }, plain_differs);
       }
     }
   }
-  CHECK(mismatches == 0);
   CHECK(plain_differs > 10000);  // the check can tell Eigen's order from another
 }
 
@@ -195,17 +193,16 @@ TEST_CASE("gemm_under_four_rows gives the bits of Eigen's product W x for heads 
   if (!sac::nn::small_gemm_available) return;
   // k with every remainder modulo 16 and 4 (Eigen's 16-lane steps, then 4-lane steps, then single
   // k), up to 2000 (passes over k), n around the groups of four (tails of 1 to 3 columns)
-  std::size_t mismatches = 0, plain_differs = 0;
+  std::size_t plain_differs = 0;
   for (Index m : {2, 3}) {
     for (Index k : {16, 17, 18, 20, 23, 36, 64, 100, 256, 300, 512, 777, 2000}) {
       for (Index n : {2, 3, 4, 5, 7, 8, 13, 32, 100, 256, 257}) {
         check_head_product(m, k, n, [m, k, n](const std::vector<float>& w, const std::vector<float>& x, Index kc, float* c) {
           sac::nn::gemm_under_four_rows(m, w.data(), x.data(), k, c, n, kc);  // W as it is
-        }, mismatches, plain_differs);
+        }, plain_differs);
       }
     }
   }
-  CHECK(mismatches == 0);
   CHECK(plain_differs > 3000);  // the check can tell Eigen's order from another
 }
 
