@@ -5,6 +5,7 @@
 #include <benchmark/benchmark.h>
 
 #include <array>
+#include <atomic>
 #include <chrono>
 
 #include "gemm_roofline.hpp"
@@ -113,13 +114,34 @@ void BM_Act(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(agent.act(s, Mode));
 }
 
-// One fork/join of the two-thread runner with empty tasks: the cost of a hand-over.
+// One fork/join of the two-thread runner with empty tasks: the caller usually finishes its own
+// before the helper has seen the request, and then runs the second task itself.
 void BM_PairRunner(benchmark::State& state) {
   sac::PairRunner runner(2);
   int a = 0, b = 0;
   for (auto _ : state) {
     runner.run([&] { benchmark::DoNotOptimize(++a); }, [&] { benchmark::DoNotOptimize(++b); });
   }
+}
+
+// One hand-over and back: the first task waits (up to 1 s) until the helper has run the second,
+// so each iteration is a round trip between the cores, the least a split task costs.
+void BM_PairRunnerHandOver(benchmark::State& state) {
+  sac::PairRunner runner(2);
+  std::atomic<std::uint64_t> done{0};
+  std::uint64_t n = 0, taken_back = 0;
+  for (auto _ : state) {
+    ++n;
+    runner.run(
+        [&] {
+          const auto start = std::chrono::steady_clock::now();
+          while (done.load(std::memory_order_acquire) != n && std::chrono::steady_clock::now() - start < std::chrono::seconds(1)) {
+          }
+          if (done.load(std::memory_order_acquire) != n) ++taken_back;
+        },
+        [&] { done.store(n, std::memory_order_release); });
+  }
+  state.counters["taken_back"] = double(taken_back);  // runs the helper missed for a whole second: 0 expected
 }
 
 template <class Env>
@@ -168,6 +190,7 @@ BENCHMARK(BM_Act<sac::rl::ActMode::deterministic, 17, 6>)->Name("Act/determinist
 BENCHMARK(sac_bench::BM_Gemv<256, 1>)->Name("GemvRoofline/256x256");
 BENCHMARK(sac_bench::BM_Gemv<64, 16>)->Name("GemvRoofline/64x64x16");
 BENCHMARK(BM_PairRunner)->Name("PairRunner/fork_join")->UseRealTime();
+BENCHMARK(BM_PairRunnerHandOver)->Name("PairRunner/hand_over")->UseRealTime();
 BENCHMARK(BM_EnvStep<sac::envs::Pendulum>)->Name("EnvStep/Pendulum");
 BENCHMARK(BM_EnvStep<sac::envs::PointReach>)->Name("EnvStep/PointReach");
 BENCHMARK(BM_EnvStep<sac::envs::Box2dPendulum>)->Name("EnvStep/Box2dPendulum");

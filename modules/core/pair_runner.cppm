@@ -3,10 +3,16 @@
 // caller, in order. Tasks must not throw. Results do not depend on the thread count when the two
 // tasks touch disjoint data, which is how the agent uses it.
 //
+// The second task goes to whichever thread takes it first: the helper when it is awake and on a
+// core, otherwise the caller, once its own task is done. So a helper that is asleep, or waiting for a
+// core that other processes hold, costs the caller no wait; the tasks run there one after the other,
+// as with one thread, and the results are the same.
+//
 // Each side spins on an atomic for up to kSpinBudget, then sleeps on a condition variable. A
-// fork/join costs about 0.8 us on this machine kind (sac_bench PairRunner/fork_join), twice a bare
-// cache-line round trip between its two cores: the seq_cst stores that keep the sleeping path
-// from losing a wake-up each wait for the line. The sleeping path is a mutex and a
+// hand-over and back costs 0.2-1.3 us on this machine kind (sac_bench PairRunner/hand_over; the
+// cost of moving a cache line between its two cores varies that much from hour to hour), about
+// twice a bare cache-line round trip: the seq_cst stores that keep the sleeping path from losing a
+// wake-up each wait for the line. The sleeping path is a mutex and a
 // condition variable, not std::atomic::wait: libstdc++ 12's atomic wait can lose a wake-up, and
 // did here (both threads asleep in futex_wait until a debugger's signal woke them).
 module;
@@ -72,6 +78,10 @@ class PairRunner {
     s.context = &second;
     s.publish(s.requested, n);
     first();
+    if (s.claim(n)) {  // the helper has not taken it (asleep, or off the core): run it here
+      second();
+      return;
+    }
     (void)s.await(s.finished, [n](std::uint64_t f) { return f == n; });
   }
 
@@ -79,19 +89,27 @@ class PairRunner {
   static constexpr std::uint64_t kStop = std::uint64_t{1} << 63;  // in `requested`: the helper returns
   static constexpr std::chrono::microseconds kSpinBudget{200};
 
-  // Each direction has its own cache line, written by one side only: the caller's line carries the
-  // request count and the task (one miss on the helper brings both), the helper's the finished
-  // count. A hand-over is then one line transfer each way, the least two cores can do.
+  // Each direction has its own cache line: the caller's line carries the request count and the
+  // task (one miss on the helper brings both), the helper's the claim and finished counts. The
+  // helper claims a task in its own line, so a hand-over stays one line transfer each way; the
+  // caller writes that line only when it comes to claim the task itself, after its own task.
   struct State {
     alignas(64) std::atomic<std::uint64_t> requested{0};  // tasks handed over (| kStop: stop)
     void (*task)(void*) = nullptr;
     void* context = nullptr;
-    alignas(64) std::atomic<std::uint64_t> finished{0};  // tasks done by the helper
+    alignas(64) std::atomic<std::uint64_t> claimed{0};   // the last task taken, by either thread
+    std::atomic<std::uint64_t> finished{0};              // tasks done by the helper
     alignas(64) std::atomic<int> sleepers{0};            // threads asleep (or about to be) on `woken`
     std::mutex mutex;
     std::condition_variable woken;
     std::thread thread;
 
+    // Takes task n for the calling thread, unless the other thread took it first. Task n - 1 was
+    // taken before task n was handed over, so `claimed` is n - 1 until one of the two takes n.
+    bool claim(std::uint64_t n) {
+      std::uint64_t expected = n - 1;
+      return claimed.compare_exchange_strong(expected, n, std::memory_order_acq_rel, std::memory_order_relaxed);
+    }
     // Publishes a count and wakes a sleeping waiter. With seq_cst on the count and on sleepers,
     // either the waiter sees the new count before it sleeps or this side sees the sleeper (and
     // then notifies under the mutex, after the waiter has started waiting or before it checks again).
@@ -137,6 +155,7 @@ class PairRunner {
       const std::uint64_t r = s.await(s.requested, [seen](std::uint64_t v) { return v != seen; });
       if ((r & kStop) != 0) return;
       seen = r;
+      if (!s.claim(r)) continue;  // the caller ran it (and may already have handed over the next)
       s.task(s.context);
       s.publish(s.finished, r);
     }

@@ -1,5 +1,7 @@
 #include <doctest/doctest.h>
+#include <sched.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <thread>
@@ -17,15 +19,71 @@ TEST_CASE("one thread runs both tasks on the caller, first then second") {
   CHECK(order == std::vector<int>{1, 2});
 }
 
+// The first task waits (up to 10 s) for the second to be done: the helper takes it, on another
+// thread, while the first runs. (Were the helper never to take a task, the caller would run the
+// second itself once the wait is over, and the ids would be equal.)
 TEST_CASE("two threads: the second task runs on another thread, and run() returns after both") {
   sac::PairRunner runner(2);
   CHECK(runner.threads() == 2);
   std::thread::id first, second;
+  std::atomic<bool> second_done{false};
   int a = 0, b = 0;
-  runner.run([&] { first = std::this_thread::get_id(); a = 1; }, [&] { second = std::this_thread::get_id(); b = 2; });
+  runner.run(
+      [&] {
+        first = std::this_thread::get_id();
+        const auto start = std::chrono::steady_clock::now();
+        while (!second_done.load() && std::chrono::steady_clock::now() - start < std::chrono::seconds(10)) {
+        }
+        a = 1;
+      },
+      [&] {
+        second = std::this_thread::get_id();
+        b = 2;
+        second_done.store(true);
+      });
   CHECK(first == std::this_thread::get_id());
   CHECK(second != first);
   CHECK(a + b == 3);
+}
+
+// This thread is pinned to one CPU before the runner starts its helper, which inherits the mask:
+// while this thread runs its task the helper cannot, so run() often finds the second task not
+// taken and runs it here. Every second task must run exactly once, on one thread or the other,
+// and be done when run() returns.
+TEST_CASE("a second task the helper has not taken runs on the caller, exactly once") {
+  cpu_set_t before;
+  REQUIRE(sched_getaffinity(0, sizeof before, &before) == 0);
+  int cpu = 0;
+  while (!CPU_ISSET(cpu, &before)) ++cpu;
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(cpu, &one);
+  REQUIRE(sched_setaffinity(0, sizeof one, &one) == 0);
+  {
+    sac::PairRunner runner(2);
+    const std::thread::id caller = std::this_thread::get_id();
+    volatile double sink = 0;
+    int on_caller = 0, on_helper = 0;
+    std::uint64_t sum = 0;
+    constexpr int n = 2000;
+    for (int i = 0; i < n; ++i) {
+      runner.run(
+          [&] {
+            double x = 1.0;
+            for (int k = 0; k < 2000; ++k) x = x * 1.0000001 + 1e-9;
+            sink = sink + x;
+          },
+          [&] {
+            (std::this_thread::get_id() == caller ? on_caller : on_helper) += 1;
+            sum += std::uint64_t(i);
+          });
+      CHECK(on_caller + on_helper == i + 1);
+    }
+    CHECK(sum == std::uint64_t(n) * (n - 1) / 2);
+    CHECK(on_caller > 0);
+    MESSAGE("second tasks run on the caller: " << on_caller << ", on the helper: " << on_helper);
+  }
+  REQUIRE(sched_setaffinity(0, sizeof before, &before) == 0);
 }
 
 // The hand-over spins for a while and then sleeps: mix quick calls with pauses longer than the
