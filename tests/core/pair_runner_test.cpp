@@ -62,21 +62,22 @@ TEST_CASE("a second task the helper has not taken runs on the caller, exactly on
   {
     sac::PairRunner runner(2);
     const std::thread::id caller = std::this_thread::get_id();
-    volatile double sink = 0;
+    volatile double sink_first = 0, sink_second = 0;
+    auto busy = [](volatile double& sink) {
+      double x = 1.0;
+      for (int k = 0; k < 2000; ++k) x = x * 1.0000001 + 1e-9;
+      sink = sink + x;
+    };
     int on_caller = 0, on_helper = 0;
     std::uint64_t sum = 0;
     constexpr int n = 2000;
     for (int i = 0; i < n; ++i) {
-      runner.run(
-          [&] {
-            double x = 1.0;
-            for (int k = 0; k < 2000; ++k) x = x * 1.0000001 + 1e-9;
-            sink = sink + x;
-          },
-          [&] {
-            (std::this_thread::get_id() == caller ? on_caller : on_helper) += 1;
-            sum += std::uint64_t(i);
-          });
+      runner.run([&] { busy(sink_first); },
+                 [&] {  // long enough that the caller is often preempted while it runs this (a second run would show)
+                   busy(sink_second);
+                   (std::this_thread::get_id() == caller ? on_caller : on_helper) += 1;
+                   sum += std::uint64_t(i);
+                 });
       CHECK(on_caller + on_helper == i + 1);
     }
     CHECK(sum == std::uint64_t(n) * (n - 1) / 2);
