@@ -33,7 +33,7 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   cmd.add_option("--eval-episodes", t.eval_episodes, "episodes per evaluation")->check(CLI::PositiveNumber)->capture_default_str();
   cmd.add_option("--log-every", t.log_interval, "log losses every N updates")->check(CLI::PositiveNumber)->capture_default_str();
   cmd.add_option("--batch-size", s.batch_size, "transitions per update")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--threads", s.threads, "1, or 2 to split each update over two cores (same results)")->check(CLI::IsMember({1, 2}))->capture_default_str();
+  cmd.add_option("--threads", s.threads, "1, or 2 to split each update over two cores (same results; 1 for runs side by side)")->check(CLI::IsMember({1, 2}))->capture_default_str();
   cmd.add_option("--actor-lr", s.actor_lr, "policy learning rate")->capture_default_str();
   cmd.add_option("--critic-lr", s.critic_lr, "critic learning rate")->capture_default_str();
   cmd.add_option("--alpha-lr", s.alpha_lr, "temperature learning rate")->capture_default_str();
