@@ -117,8 +117,8 @@ TEST_CASE("many hand-overs, with pauses past the spin budget on either side, all
 TEST_CASE("uneven busy tasks of a few microseconds hand over without loss") {
   sac::PairRunner runner(2);
   sac::Rng rng(7);
-  volatile double sink = 0;
-  auto busy = [&](std::uint64_t iterations) {
+  volatile double sink_first = 0, sink_second = 0;  // one per side: the two tasks share no data
+  auto busy = [](std::uint64_t iterations, volatile double& sink) {
     double x = 1.0;
     for (std::uint64_t k = 0; k < iterations; ++k) x = x * 1.0000001 + 1e-9;
     sink = sink + x;
@@ -126,7 +126,7 @@ TEST_CASE("uneven busy tasks of a few microseconds hand over without loss") {
   std::uint64_t done_first = 0, done_second = 0;
   for (int i = 0; i < 20000; ++i) {
     const std::uint64_t a = rng.below(20000), b = rng.below(20000);
-    runner.run([&] { busy(a); ++done_first; }, [&] { busy(b); ++done_second; });
+    runner.run([&] { busy(a, sink_first); ++done_first; }, [&] { busy(b, sink_second); ++done_second; });
   }
   CHECK(done_first == 20000);
   CHECK(done_second == 20000);
