@@ -64,7 +64,8 @@ class PairRunner {
   /// 1 or 2.
   [[nodiscard]] int threads() const noexcept { return state_ ? 2 : 1; }
 
-  /// Runs `first` on this thread and `second` on the helper, returning when both are done.
+  /// Runs `first` on this thread and `second` on the helper (or here after `first`, when the
+  /// helper has not taken it by then), returning when both are done.
   template <class First, class Second>
   void run(First&& first, Second&& second) {
     if (!state_) {
