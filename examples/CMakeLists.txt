@@ -42,12 +42,13 @@ if(SAC_BUILD_TESTS)
   add_test(NAME cli_ablate
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2
             --eval-episodes 2 --out ${CMAKE_BINARY_DIR}/cli-ablate)
-  # 80 runs at once with 2 threads each outnumber the CPUs of any machine under 160: ablate says so on stderr.
+  # 80 runs at once with 2 threads each outnumber the CPUs of any machine under 160: ablate says so on stderr
+  # (counting the CPUs the process may run on, as taskset or a cgroup leaves them).
   add_test(NAME cli_ablate_threads_warning
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 120 --start-steps 100 --seeds 20
             --jobs 80 --threads 2 --eval-episodes 1 --quiet --out ${CMAKE_BINARY_DIR}/cli-ablate-threads)
   set_tests_properties(cli_ablate_threads_warning PROPERTIES LABELS cli
-    PASS_REGULAR_EXPRESSION "80 runs at once x 2 threads outnumber the [0-9]+ CPUs")
+    PASS_REGULAR_EXPRESSION "80 runs at once x 2 threads outnumber the CPUs this process may use \\([0-9]+\\)")
   # The checkpoint opens with Python's standard library alone (the safetensors layout).
   find_package(Python3 COMPONENTS Interpreter)
   if(Python3_Interpreter_FOUND)

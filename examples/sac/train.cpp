@@ -1,5 +1,6 @@
 // `sac train`, `sac eval` and `sac ablate`: the templated runs behind the command line.
 #include <Eigen/Core>
+#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -288,9 +289,10 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   // Runs at once with two threads each that outnumber the cores wait for each other's cores: two
   // runs of --threads 2 on two cores took 8.6 s, two of --threads 1 6.6 s (docs/benchmarks.md).
   const int runs_at_once = std::min(std::max(1, jobs), int(queue.size()));
-  const unsigned cpus = std::thread::hardware_concurrency();
+  cpu_set_t allowed;  // the CPUs this process may run on (taskset, cgroups), else the machine's
+  const unsigned cpus = sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? unsigned(CPU_COUNT(&allowed)) : std::thread::hardware_concurrency();
   if (base.sac.threads > 1 && cpus > 0 && unsigned(runs_at_once * base.sac.threads) > cpus) {
-    std::fprintf(stderr, "sac ablate: %d runs at once x %d threads outnumber the %u CPUs; --threads 1 is faster here\n",
+    std::fprintf(stderr, "sac ablate: %d runs at once x %d threads outnumber the CPUs this process may use (%u); --threads 1 is faster here\n",
                  runs_at_once, base.sac.threads, cpus);
   }
   std::atomic<std::size_t> next{0};
