@@ -11,6 +11,15 @@
 
 import sac.core;
 
+namespace {
+// Busy work of about `iterations` dependent multiply-adds, kept from being optimised away through `sink`.
+void busy(std::uint64_t iterations, volatile double& sink) {
+  double x = 1.0;
+  for (std::uint64_t k = 0; k < iterations; ++k) x = x * 1.0000001 + 1e-9;
+  sink = sink + x;
+}
+}  // namespace
+
 TEST_CASE("one thread runs both tasks on the caller, first then second") {
   sac::PairRunner runner(1);
   CHECK(runner.threads() == 1);
@@ -63,18 +72,13 @@ TEST_CASE("a second task the helper has not taken runs on the caller, exactly on
     sac::PairRunner runner(2);
     const std::thread::id caller = std::this_thread::get_id();
     volatile double sink_first = 0, sink_second = 0;
-    auto busy = [](volatile double& sink) {
-      double x = 1.0;
-      for (int k = 0; k < 2000; ++k) x = x * 1.0000001 + 1e-9;
-      sink = sink + x;
-    };
     int on_caller = 0, on_helper = 0;
     std::uint64_t sum = 0;
     constexpr int n = 2000;
     for (int i = 0; i < n; ++i) {
-      runner.run([&] { busy(sink_first); },
+      runner.run([&] { busy(2000, sink_first); },
                  [&] {  // long enough that the caller is often preempted while it runs this (a second run would show)
-                   busy(sink_second);
+                   busy(2000, sink_second);
                    (std::this_thread::get_id() == caller ? on_caller : on_helper) += 1;
                    sum += std::uint64_t(i);
                  });
@@ -118,11 +122,6 @@ TEST_CASE("uneven busy tasks of a few microseconds hand over without loss") {
   sac::PairRunner runner(2);
   sac::Rng rng(7);
   volatile double sink_first = 0, sink_second = 0;  // one per side: the two tasks share no data
-  auto busy = [](std::uint64_t iterations, volatile double& sink) {
-    double x = 1.0;
-    for (std::uint64_t k = 0; k < iterations; ++k) x = x * 1.0000001 + 1e-9;
-    sink = sink + x;
-  };
   std::uint64_t done_first = 0, done_second = 0;
   for (int i = 0; i < 20000; ++i) {
     const std::uint64_t a = rng.below(20000), b = rng.below(20000);
