@@ -223,10 +223,16 @@ def cmd_train(a):
         if step >= a.start_steps and buf.size >= a.batch:
             agent.update(buf.sample(a.batch))
     wall = time.perf_counter() - start
-    mean, std = evaluate(agent, a.seed + 1000)
-    return {"wall_s": wall, "final_return": mean, "final_std": std,
-            "last10_train_return": float(np.mean(returns[-10:])),
-            "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    mean, std = evaluate(agent, a.seed + 1000)  # 10 episodes, as sac train's final evaluation
+    out = {"wall_s": wall, "final_return": mean, "final_std": std, "last10_train_return": float(np.mean(returns[-10:]))}
+    if a.eval_episodes != 10:
+        # More episodes from the same seed (the first 10 starts are the ones above), timed apart so
+        # that a caller timing the whole process can take this extra evaluation back out.
+        extra_start = time.perf_counter()
+        out["final_return_n"], out["final_std_n"] = evaluate(agent, a.seed + 1000, a.eval_episodes)
+        out.update({"eval_episodes_n": a.eval_episodes, "extra_eval_s": time.perf_counter() - extra_start})
+    out["max_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
 
 
 def main():
@@ -250,6 +256,7 @@ def main():
     t.add_argument("--lr", type=float, default=3e-4)
     t.add_argument("--tau", type=float, default=0.005)
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--eval-episodes", type=int, default=10, help="deterministic episodes of the final evaluation")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     out = {"updates": cmd_updates, "act": cmd_act, "train": cmd_train}[a.cmd](a)
