@@ -15,13 +15,14 @@ REFERENCE_TRAIN = ["train", "--steps", "10000", "--start-steps", "100", "--hidde
                    "--tau", "0.01", "--seed", "0"]
 
 
-# Episodes of the fixed-start evaluation.
-FIXED_STARTS = 100
+# Episodes and seed of the fixed-start evaluation (the reference's script draws the same starts:
+# sac_reference.py's sac_eval_starts).
+FIXED_STARTS, FIXED_SEED = 100, 777
 
 
 def fixed_start_return(sac, checkpoint):
     """Mean deterministic return of a checkpoint's policy on one fixed set of FIXED_STARTS starts
     (the same for every run): `sac eval --episodes 100 --seed 777`."""
-    text = subprocess.run([sac, "eval", "--checkpoint", checkpoint, "--episodes", str(FIXED_STARTS), "--seed", "777"],
+    text = subprocess.run([sac, "eval", "--checkpoint", checkpoint, "--episodes", str(FIXED_STARTS), "--seed", str(FIXED_SEED)],
                           check=True, capture_output=True, text=True).stdout
     return float(text.split()[2])  # "mean return R +- S over 100 episodes ..."

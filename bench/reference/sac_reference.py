@@ -151,6 +151,10 @@ class Pendulum:
         self.t = 0
         return self._obs()
 
+    def reset_to(self, th, thdot):
+        self.th, self.thdot, self.t = th, thdot, 0
+        return self._obs()
+
     def _obs(self):
         return np.array([np.cos(self.th), np.sin(self.th), self.thdot], dtype=np.float32)
 
@@ -165,10 +169,72 @@ class Pendulum:
         return self._obs(), -costs, False, self.t >= 200
 
 
-def evaluate(agent, seed, episodes=10):
-    env, returns = Pendulum(seed), []
+MASK64 = (1 << 64) - 1
+
+
+class SacRng:
+    """sac's own generator (modules/core/rng.cppm): xoshiro256++ seeded through splitmix64, stream
+    k k jumps of 2^128 draws on; uniform(low, high) = low + (high - low) u with u the top 53 bits
+    (sac builds with -ffp-contract=off, so this double arithmetic is its arithmetic)."""
+    JUMP = (0x180EC6D33CFD0ABA, 0xD5A61266F0C9392C, 0xA9582618E03FC9AA, 0x39ABDC4529B1661C)
+
+    def __init__(self, seed, stream=0):
+        self.s, sm = [], seed
+        for _ in range(4):
+            sm = (sm + 0x9E3779B97F4A7C15) & MASK64
+            z = ((sm ^ (sm >> 30)) * 0xBF58476D1CE4E5B9) & MASK64
+            z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK64
+            self.s.append(z ^ (z >> 31))
+        for _ in range(stream):
+            self.jump()
+
+    @staticmethod
+    def _rotl(x, k):
+        return ((x << k) | (x >> (64 - k))) & MASK64
+
+    def next_u64(self):
+        s = self.s
+        result = (self._rotl((s[0] + s[3]) & MASK64, 23) + s[0]) & MASK64
+        t = (s[1] << 17) & MASK64
+        s[2] ^= s[0]
+        s[3] ^= s[1]
+        s[1] ^= s[2]
+        s[0] ^= s[3]
+        s[2] ^= t
+        s[3] = self._rotl(s[3], 45)
+        return result
+
+    def jump(self):
+        acc = [0, 0, 0, 0]
+        for word in self.JUMP:
+            for b in range(64):
+                if (word >> b) & 1:
+                    acc = [a ^ x for a, x in zip(acc, self.s)]
+                self.next_u64()
+        self.s = acc
+
+    def uniform(self, low, high):
+        return low + (high - low) * (float(self.next_u64() >> 11) * 2.0 ** -53)
+
+
+def sac_eval_starts(seed, episodes):
+    """The Pendulum starts (th, thdot) of `sac eval --seed SEED` (examples/sac/train.cpp, envs/
+    pendulum.cppm): episode k resets with the k-th draw of Rng(seed, stream 3) as the seed of an
+    Rng that gives th ~ U(-pi, pi), then thdot ~ U(-1, 1)."""
+    seeds, starts = SacRng(seed, 3), []
     for _ in range(episodes):
-        s, ret, done = env.reset(), 0.0, False
+        r = SacRng(seeds.next_u64())
+        th = r.uniform(-np.pi, np.pi)
+        starts.append((th, r.uniform(-1.0, 1.0)))
+    return starts
+
+
+def evaluate(agent, seed, episodes=10, starts=None):
+    """Mean and std of the deterministic return over `episodes` episodes: from the starts of
+    Pendulum(seed), or from `starts` (a list of (th, thdot)) when given."""
+    env, returns = Pendulum(seed), []
+    for k in range(episodes):
+        s, ret, done = (env.reset() if starts is None else env.reset_to(*starts[k])), 0.0, False
         while not done:
             s, r, term, trunc = env.step(agent.select_action(s, deterministic=True) * 2.0)
             ret += r
@@ -225,14 +291,59 @@ def cmd_train(a):
     wall = time.perf_counter() - start
     mean, std = evaluate(agent, a.seed + 1000)  # 10 episodes, as sac train's final evaluation
     out = {"wall_s": wall, "final_return": mean, "final_std": std, "last10_train_return": float(np.mean(returns[-10:]))}
-    if a.eval_episodes != 10:
-        # More episodes from the same seed (the first 10 starts are the ones above), timed apart so
-        # that a caller timing the whole process can take this extra evaluation back out.
+    if a.sac_starts is not None:
+        # The starts of `sac eval --seed SAC_STARTS`, so that both implementations' policies are
+        # scored on the same states; timed apart, so that a caller timing the whole process can
+        # take this extra evaluation back out.
         extra_start = time.perf_counter()
-        out["final_return_n"], out["final_std_n"] = evaluate(agent, a.seed + 1000, a.eval_episodes)
-        out.update({"eval_episodes_n": a.eval_episodes, "extra_eval_s": time.perf_counter() - extra_start})
+        starts = sac_eval_starts(a.sac_starts, a.eval_episodes)
+        out["sac_starts_return"], out["sac_starts_std"] = evaluate(agent, 0, a.eval_episodes, starts)
+        out.update({"sac_starts_seed": a.sac_starts, "sac_starts_episodes": a.eval_episodes,
+                    "extra_eval_s": time.perf_counter() - extra_start})
     out["max_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return out
+
+
+def read_safetensors(path):
+    """The F32 tensors and the metadata of a safetensors file: an 8-byte little-endian header
+    size, a JSON header (name -> dtype, shape, data_offsets), then the data."""
+    with open(path, "rb") as f:
+        blob = f.read()
+    n = int.from_bytes(blob[:8], "little")
+    header, data = json.loads(blob[8:8 + n]), blob[8 + n:]
+    tensors = {name: np.frombuffer(data[t["data_offsets"][0]:t["data_offsets"][1]], dtype="<f4").reshape(t["shape"])
+               for name, t in header.items() if name != "__metadata__" and t["dtype"] == "F32"}
+    return tensors, header.get("__metadata__", {})
+
+
+class CheckpointPolicy:
+    """A sac checkpoint's policy (policy.l0 .. l2, [out, in]; the head's rows [0, A) the mean and
+    [A, 2A) the log-std) in this file's GaussianActor, for its deterministic action tanh(mean)."""
+
+    def __init__(self, path):
+        tensors, meta = read_safetensors(path)
+        s, a, hidden = int(meta["state_size"]), int(meta["action_size"]), [int(h) for h in meta["hidden"].split(",")]
+        if len(hidden) != 2 or hidden[0] != hidden[1]:
+            raise SystemExit(f"eval-checkpoint: hidden ({meta['hidden']}) is not the tutorial's two equal layers")
+        self.actor = GaussianActor(s, a, hidden[0])
+        t = {k: torch.from_numpy(v.copy()) for k, v in tensors.items()}
+        with torch.no_grad():
+            for layer, name in ((self.actor.net[0], "policy.l0"), (self.actor.net[2], "policy.l1")):
+                layer.weight.copy_(t[name + ".weight"])
+                layer.bias.copy_(t[name + ".bias"])
+            self.actor.mean_head.weight.copy_(t["policy.l2.weight"][:a])
+            self.actor.mean_head.bias.copy_(t["policy.l2.bias"][:a])
+            self.actor.log_std_head.weight.copy_(t["policy.l2.weight"][a:])
+            self.actor.log_std_head.bias.copy_(t["policy.l2.bias"][a:])
+
+    def select_action(self, state, deterministic=True):
+        with torch.no_grad():
+            return self.actor.deterministic_action(torch.as_tensor(state).unsqueeze(0))[0].numpy()
+
+
+def cmd_eval_checkpoint(a):
+    mean, std = evaluate(CheckpointPolicy(a.checkpoint), 0, a.episodes, sac_eval_starts(a.seed, a.episodes))
+    return {"mean_return": mean, "std_return": std, "episodes": a.episodes, "seed": a.seed}
 
 
 def main():
@@ -256,10 +367,15 @@ def main():
     t.add_argument("--lr", type=float, default=3e-4)
     t.add_argument("--tau", type=float, default=0.005)
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--eval-episodes", type=int, default=10, help="deterministic episodes of the final evaluation")
+    t.add_argument("--sac-starts", type=int, help="also evaluate the final policy on the starts of `sac eval --seed SAC_STARTS`")
+    t.add_argument("--eval-episodes", type=int, default=100, help="episodes of that evaluation")
+    e = sub.add_parser("eval-checkpoint", help="evaluate a sac checkpoint's Pendulum policy on the starts of `sac eval`")
+    e.add_argument("--checkpoint", required=True)
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--seed", type=int, default=777)
     a = p.parse_args()
     torch.set_num_threads(a.threads)
-    out = {"updates": cmd_updates, "act": cmd_act, "train": cmd_train}[a.cmd](a)
+    out = {"updates": cmd_updates, "act": cmd_act, "train": cmd_train, "eval-checkpoint": cmd_eval_checkpoint}[a.cmd](a)
     out.update({"impl": "pytorch", "cmd": a.cmd, "threads": a.threads, "torch": torch.__version__})
     print(json.dumps(out))
 
