@@ -183,6 +183,13 @@ BENCHMARK(BM_Update<3, 1, 256, 256>)->Name("Scaling/h256/b256")->Unit(benchmark:
 BENCHMARK(BM_Update<3, 1, 512, 256>)->Name("Scaling/h512/b256")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Update<3, 1, 256, 64>)->Name("Scaling/h256/b64")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Update<3, 1, 256, 1024>)->Name("Scaling/h256/b1024")->Unit(benchmark::kMicrosecond);
+// The same with two threads (SacOptions::threads = 2), in wall time.
+BENCHMARK(BM_Update<3, 1, 64, 256, 2>)->Name("Scaling/h64/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 128, 256, 2>)->Name("Scaling/h128/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Scaling/h256/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 512, 256, 2>)->Name("Scaling/h512/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 256, 64, 2>)->Name("Scaling/h256/b64/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 256, 1024, 2>)->Name("Scaling/h256/b1024/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic, 17, 6>)->Name("Act/stochastic/halfcheetah/h256");
