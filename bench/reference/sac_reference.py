@@ -5,7 +5,8 @@ It is the reference side of bench/compare; the tests never need it.
 
   sac_reference.py updates --state 3 --action 1 --hidden 256 --batch 256 --threads 1 --seconds 5
   sac_reference.py act --mode stochastic --seconds 3
-  sac_reference.py train --steps 20000 --seed 0
+  sac_reference.py train --steps 20000 --seed 0 [--sac-starts 777 --eval-episodes 100]
+  sac_reference.py eval-checkpoint --checkpoint run/checkpoint.safetensors --episodes 100 --seed 777
 
 Each prints one JSON line with its measurements.
 """
@@ -309,10 +310,13 @@ def read_safetensors(path):
     size, a JSON header (name -> dtype, shape, data_offsets), then the data."""
     with open(path, "rb") as f:
         blob = f.read()
-    n = int.from_bytes(blob[:8], "little")
-    header, data = json.loads(blob[8:8 + n]), blob[8 + n:]
-    tensors = {name: np.frombuffer(data[t["data_offsets"][0]:t["data_offsets"][1]], dtype="<f4").reshape(t["shape"])
-               for name, t in header.items() if name != "__metadata__" and t["dtype"] == "F32"}
+    try:
+        n = int.from_bytes(blob[:8], "little")
+        header, data = json.loads(blob[8:8 + n]), blob[8 + n:]
+        tensors = {name: np.frombuffer(data[t["data_offsets"][0]:t["data_offsets"][1]], dtype="<f4").reshape(t["shape"])
+                   for name, t in header.items() if name != "__metadata__" and t["dtype"] == "F32"}
+    except (ValueError, KeyError, TypeError) as e:  # a bad header, or data shorter than its offsets
+        raise SystemExit(f"{path}: not a readable safetensors file ({e})")
     return tensors, header.get("__metadata__", {})
 
 
@@ -323,6 +327,8 @@ class CheckpointPolicy:
     def __init__(self, path):
         tensors, meta = read_safetensors(path)
         s, a, hidden = int(meta["state_size"]), int(meta["action_size"]), [int(h) for h in meta["hidden"].split(",")]
+        if (s, a) != (3, 1):
+            raise SystemExit(f"eval-checkpoint: {path} holds a policy for {s} observations and {a} actions, not Pendulum's 3 and 1")
         if len(hidden) != 2 or hidden[0] != hidden[1]:
             raise SystemExit(f"eval-checkpoint: hidden ({meta['hidden']}) is not the tutorial's two equal layers")
         self.actor = GaussianActor(s, a, hidden[0])
