@@ -10,7 +10,7 @@ sac_example(custom_env sac::sac)
 
 # The command-line application.
 find_package(CLI11 REQUIRED)
-add_executable(sac_cli sac/main.cpp sac/train.cpp sac/plot.cpp)
+add_executable(sac_cli sac/main.cpp sac/train.cpp sac/runs_h64.cpp sac/runs_h256.cpp sac/plot.cpp)
 set_target_properties(sac_cli PROPERTIES OUTPUT_NAME sac)
 target_link_libraries(sac_cli PRIVATE sac::sac CLI11::CLI11 Threads::Threads sac_warnings)
 if(SAC_BUILD_TESTS)

@@ -1,7 +1,6 @@
-// `sac train`, `sac eval` and `sac ablate`: the templated runs behind the command line.
-#include <Eigen/Core>
+// `sac train`, `sac eval` and `sac ablate`: the dispatch to the sized runs (runs.hpp), the options
+// file, and the ablation.
 #include <sched.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -17,200 +16,14 @@
 #include <vector>
 
 #include "config.hpp"
+#include "runs.hpp"
 
 import sac;
 
 namespace sac_cli {
-namespace {
 namespace fs = std::filesystem;
 
-std::string g17(double x) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.10g", x);
-  return buf;
-}
-
-// Live progress: a rewritten line on a terminal, plain periodic lines otherwise, nothing if quiet.
-class Progress {
- public:
-  Progress(long long total, bool quiet) : total_(total), quiet_(quiet), tty_(::isatty(STDOUT_FILENO) != 0) {}
-  void episode(long long step, double ret) {
-    last_ = ret;
-    recent_[n_++ % 10] = ret;
-    show(step, false);
-  }
-  void update(const sac::rl::UpdateStats& s) {
-    alpha_ = s.alpha;
-    entropy_ = s.entropy;
-  }
-  void show(long long step, bool force) {
-    if (quiet_) return;
-    const auto now = std::chrono::steady_clock::now();
-    const double since = std::chrono::duration<double>(now - shown_).count();
-    if (!force && ((tty_ && since < 0.25) || (!tty_ && step < next_plain_))) return;
-    shown_ = now;
-    next_plain_ = (step / 1000 + 1) * 1000;
-    const double elapsed = std::chrono::duration<double>(now - start_).count();
-    const double rate = double(step - first_step_) / std::max(elapsed, 1e-9);
-    const double mean = n_ == 0 ? 0.0 : [&] {
-      double s = 0;
-      const int k = int(std::min<long long>(n_, 10));
-      for (int i = 0; i < k; ++i) s += recent_[i];
-      return s / k;
-    }();
-    const double eta = rate > 0 ? double(total_ - step) / rate : 0.0;
-    std::printf("%sstep %lld/%lld  %.0f steps/s  return last %.1f mean(10) %.1f  alpha %.3f  entropy %.2f  ETA %.0fs%s",
-                tty_ ? "\r\033[K" : "", step, total_, rate, last_, mean, alpha_, entropy_, eta, tty_ ? "" : "\n");
-    std::fflush(stdout);
-  }
-  void done() {
-    if (!quiet_ && tty_) std::printf("\n");
-  }
-  void set_first_step(long long s) { first_step_ = s; }
-
- private:
-  long long total_;
-  bool quiet_, tty_;
-  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now(), shown_{};
-  long long next_plain_ = 0, first_step_ = 0, n_ = 0;
-  double recent_[10] = {};
-  double last_ = 0, alpha_ = 0, entropy_ = 0;
-};
-
-template <class Env, class H>
-int train_on(const RunConfig& c) {
-  constexpr int S = Env::observation_size, A = Env::action_size;
-  using Agent = sac::rl::Agent<S, A, H>;
-  auto agent = Agent::create(c.sac, c.train.seed);
-  if (!agent) {
-    std::fprintf(stderr, "sac train: %s\n", agent.error().message().c_str());
-    return 2;
-  }
-  Env env, eval_env;
-  sac::rl::Trainer<Env, S, A, H> trainer(*agent, env, eval_env, c.train);
-  const fs::path out = c.out;
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  if (ec) {
-    std::fprintf(stderr, "sac train: cannot create %s: %s\n", out.c_str(), ec.message().c_str());
-    return 1;
-  }
-  const bool resuming = !c.resume.empty();
-  if (resuming) {
-    if (auto r = sac::rl::load_checkpoint(c.resume, trainer); !r) {
-      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
-      return 1;
-    }
-  }
-  const auto mode = resuming ? std::ios::app : std::ios::trunc;
-  std::ofstream metrics(out / "metrics.csv", mode), evals(out / "eval.csv", mode);
-  if (!metrics || !evals) {
-    std::fprintf(stderr, "sac train: cannot write in %s\n", out.c_str());
-    return 1;
-  }
-  if (!resuming) {
-    metrics << "kind,step,return,length,critic_loss,actor_loss,alpha,entropy,mean_q\n";
-    evals << "step,mean_return,std_return,success_rate\n";
-  }
-  std::ofstream(out / "options.ini") << config_text(c);
-
-  Progress progress(c.train.total_steps, c.quiet);
-  progress.set_first_step(trainer.steps());
-  sac::rl::TrainCallbacks cb;
-  cb.on_episode = [&](const sac::rl::EpisodeRecord& e) {
-    metrics << "episode," << e.step << ',' << g17(e.episode_return) << ',' << e.length << ",,,,,\n";
-    progress.episode(e.step, e.episode_return);
-  };
-  cb.on_update = [&](long long step, const sac::rl::UpdateStats& s) {
-    metrics << "update," << step << ",,," << g17(s.critic_loss) << ',' << g17(s.actor_loss) << ',' << g17(s.alpha) << ','
-            << g17(s.entropy) << ',' << g17(s.mean_q) << '\n';
-    progress.update(s);
-  };
-  cb.on_eval = [&](const sac::rl::EvalRecord& e) {
-    evals << e.step << ',' << g17(e.mean_return) << ',' << g17(e.std_return) << ',' << g17(e.success_rate) << '\n';
-  };
-  const auto start = std::chrono::steady_clock::now();
-  const fs::path checkpoint = out / "checkpoint.safetensors";
-  while (trainer.steps() < c.train.total_steps) {
-    const long long until = c.checkpoint_every > 0 ? std::min(c.train.total_steps, trainer.steps() + c.checkpoint_every)
-                                                   : c.train.total_steps;
-    if (auto r = trainer.run(until, cb); !r) {
-      progress.done();
-      std::fprintf(stderr, "sac train: %s\n", r.error().message().c_str());
-      return 1;
-    }
-    if (auto r = sac::rl::save_checkpoint(checkpoint, trainer, c.save_buffer, {{"env", c.env}}); !r) {
-      std::fprintf(stderr, "sac train: %s\n", r.error().message().c_str());
-      return 1;
-    }
-    metrics.flush();
-  }
-  progress.show(trainer.steps(), true);
-  progress.done();
-  auto final_eval = trainer.evaluate_now();
-  if (!final_eval) {
-    std::fprintf(stderr, "sac train: evaluation failed: %s\n", final_eval.error().message().c_str());
-    return 1;
-  }
-  cb.on_eval(*final_eval);
-  evals.flush();
-  metrics.flush();
-  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  if (!c.quiet) {
-    std::printf("%s: %lld steps, %lld updates in %.1f s; final deterministic return %.1f +- %.1f over %d episodes",
-                c.env.c_str(), trainer.steps(), trainer.updates(), secs, final_eval->mean_return, final_eval->std_return,
-                c.train.eval_episodes);
-    if (c.env == "point-reach") std::printf(", %.0f%% reached the target", 100 * final_eval->success_rate);
-    std::printf("\nwrote %s/{metrics.csv,eval.csv,options.ini,checkpoint.safetensors}\n", out.c_str());
-  }
-  if (c.plot) (void)run_plot({c.out}, (out / "learning_curve").string(), 10, c.env);
-  return 0;
-}
-
-template <class H>
-int train_hidden(const RunConfig& c) {
-  if (c.env == "pendulum") return train_on<sac::envs::Pendulum, H>(c);
-  if (c.env == "point-reach") return train_on<sac::envs::PointReach, H>(c);
-  if (c.env == "box2d-pendulum") return train_on<sac::envs::Box2dPendulum, H>(c);
-  if (c.env == "box2d-reacher") return train_on<sac::envs::Box2dReacher, H>(c);
-  std::fprintf(stderr, "sac: unknown environment '%s' (sac list-envs shows the names)\n", c.env.c_str());
-  return 2;
-}
-
-template <class Env, class H>
-int eval_on(const std::string& path, int episodes, std::uint64_t seed, bool quiet) {
-  constexpr int S = Env::observation_size, A = Env::action_size;
-  auto agent = sac::rl::Agent<S, A, H>::create({}, 0).value();
-  if (auto r = sac::rl::load_agent(path, agent); !r) {
-    std::fprintf(stderr, "sac eval: %s\n", r.error().message().c_str());
-    return 1;
-  }
-  Env env;
-  sac::Rng seeds(seed, 3);
-  auto e = sac::rl::evaluate(agent, env, episodes, seeds);
-  if (!e) {
-    std::fprintf(stderr, "sac eval: %s\n", e.error().message().c_str());
-    return 1;
-  }
-  if (!quiet) std::printf("mean return %.2f +- %.2f over %d episodes (success rate %.2f)\n", e->mean_return, e->std_return, episodes, e->success_rate);
-  return 0;
-}
-
-template <class H>
-int eval_hidden(const std::string& env, const std::string& path, int episodes, std::uint64_t seed, bool quiet) {
-  if (env == "pendulum") return eval_on<sac::envs::Pendulum, H>(path, episodes, seed, quiet);
-  if (env == "point-reach") return eval_on<sac::envs::PointReach, H>(path, episodes, seed, quiet);
-  if (env == "box2d-pendulum") return eval_on<sac::envs::Box2dPendulum, H>(path, episodes, seed, quiet);
-  if (env == "box2d-reacher") return eval_on<sac::envs::Box2dReacher, H>(path, episodes, seed, quiet);
-  std::fprintf(stderr, "sac eval: the checkpoint names an unknown environment '%s'\n", env.c_str());
-  return 1;
-}
-}  // namespace
-
-int run_train(const RunConfig& c) {
-  if (c.hidden == 256) return train_hidden<sac::nn::Hidden<256, 256>>(c);
-  return train_hidden<sac::nn::Hidden<64, 64>>(c);
-}
+int run_train(const RunConfig& c) { return c.hidden == 256 ? train_h256(c) : train_h64(c); }
 
 int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet) {
   auto file = sac::TensorFile::read(checkpoint);
@@ -224,8 +37,8 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     std::fprintf(stderr, "sac eval: %s was not written by `sac train` (no env in its metadata)\n", checkpoint.c_str());
     return 1;
   }
-  if (*hidden == "256,256") return eval_hidden<sac::nn::Hidden<256, 256>>(*env, checkpoint, episodes, seed, quiet);
-  if (*hidden == "64,64") return eval_hidden<sac::nn::Hidden<64, 64>>(*env, checkpoint, episodes, seed, quiet);
+  if (*hidden == "256,256") return eval_h256(*env, checkpoint, episodes, seed, quiet);
+  if (*hidden == "64,64") return eval_h64(*env, checkpoint, episodes, seed, quiet);
   std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", hidden->c_str());
   return 1;
 }
