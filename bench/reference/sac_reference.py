@@ -219,7 +219,7 @@ class SacRng:
 
 
 def sac_eval_starts(seed, episodes):
-    """The Pendulum starts (th, thdot) of `sac eval --seed SEED` (examples/sac/train.cpp, envs/
+    """The Pendulum starts (th, thdot) of `sac eval --seed SEED` (examples/sac/runs.hpp, envs/
     pendulum.cppm): episode k resets with the k-th draw of Rng(seed, stream 3) as the seed of an
     Rng that gives th ~ U(-pi, pi), then thdot ~ U(-1, 1)."""
     seeds, starts = SacRng(seed, 3), []
