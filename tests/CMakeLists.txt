@@ -1,5 +1,6 @@
-# Test executables (one per layer, doctest's main shared), compile-fail checks and the install
-# consumer check. Labels: unit, allocation, compile_fail, consumer (and later determinism, learning).
+# Test executables (one per layer, doctest's main shared), compile-fail checks, the install
+# consumer check and, under ASan, the symbolizer probe. Labels: unit, allocation, compile_fail,
+# consumer, determinism, learning.
 add_library(sac_doctest_main OBJECT doctest_main.cpp)
 target_link_libraries(sac_doctest_main PUBLIC doctest::doctest)
 
@@ -66,3 +67,13 @@ sac_test(box2d_tests LABELS unit SOURCES envs/box2d_test.cpp LIBS sac::box2d)
 sac_test(golden_tests LABELS "determinism" SOURCES envs/golden_test.cpp LIBS sac::box2d)
 target_compile_definitions(golden_tests PRIVATE SAC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/envs/golden")
 sac_test(point_reach_learning_tests LABELS learning SOURCES envs/point_reach_learning_test.cpp LIBS sac::envs)
+
+# Under AddressSanitizer (the asan preset): a probe that reads one past a vector's end. Its report
+# must name the function, file and line; bare addresses mean the symbolizer is missing.
+if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=[^ ]*address")
+  add_executable(sanitizer_probe support/sanitizer_probe.cpp)
+  add_test(NAME sanitizer_report_symbolized COMMAND sanitizer_probe)
+  # An exit (code 1) rather than the preset's abort: CTest fails an aborted test whatever it printed.
+  set_tests_properties(sanitizer_report_symbolized PROPERTIES LABELS unit ENVIRONMENT "ASAN_OPTIONS=abort_on_error=0"
+    PASS_REGULAR_EXPRESSION "heap-buffer-overflow.*in overflow_by_one.*sanitizer_probe\\.cpp:[0-9]+")
+endif()
