@@ -326,7 +326,14 @@ class CheckpointPolicy:
 
     def __init__(self, path):
         tensors, meta = read_safetensors(path)
-        s, a, hidden = int(meta["state_size"]), int(meta["action_size"]), [int(h) for h in meta["hidden"].split(",")]
+        try:
+            s, a, hidden = int(meta["state_size"]), int(meta["action_size"]), [int(h) for h in meta["hidden"].split(",")]
+        except (KeyError, ValueError, AttributeError) as e:  # a safetensors file that `sac train` did not write
+            raise SystemExit(f"eval-checkpoint: {path} is not a sac checkpoint (its metadata lacks or garbles {e})")
+        missing = [n for n in ("policy.l0.weight", "policy.l0.bias", "policy.l1.weight", "policy.l1.bias",
+                               "policy.l2.weight", "policy.l2.bias") if n not in tensors]
+        if missing:
+            raise SystemExit(f"eval-checkpoint: {path} has no policy tensors {', '.join(missing)}")
         if (s, a) != (3, 1):
             raise SystemExit(f"eval-checkpoint: {path} holds a policy for {s} observations and {a} actions, not Pendulum's 3 and 1")
         if len(hidden) != 2 or hidden[0] != hidden[1]:
