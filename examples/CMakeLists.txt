@@ -49,6 +49,12 @@ if(SAC_BUILD_TESTS)
             --jobs 80 --threads 2 --eval-episodes 1 --quiet --out ${CMAKE_BINARY_DIR}/cli-ablate-threads)
   set_tests_properties(cli_ablate_threads_warning PROPERTIES LABELS cli
     PASS_REGULAR_EXPRESSION "80 runs at once x 2 threads outnumber the CPUs this process may use \\([0-9]+\\)")
+  # sac train's default thread count follows the CPUs the process may use (taskset, from util-linux).
+  find_program(SAC_TASKSET taskset REQUIRED)
+  add_test(NAME cli_default_threads
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DTASKSET=${SAC_TASKSET} -DWORK=${CMAKE_BINARY_DIR}/cli-default-threads
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/default_threads.cmake)
+  set_tests_properties(cli_default_threads PROPERTIES LABELS cli)
   # The checkpoint opens with Python's standard library alone (the safetensors layout).
   find_package(Python3 COMPONENTS Interpreter)
   if(Python3_Interpreter_FOUND)

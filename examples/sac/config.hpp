@@ -45,6 +45,12 @@ inline const std::vector<TaskInfo>& tasks() {
 /// The options as a config file that --config reads back (INI: key = value).
 std::string config_text(const RunConfig& c);
 
+/// The CPUs this process may run on (as taskset or a cgroup leaves them), else the machine's count.
+unsigned usable_cpus();
+/// `sac train`'s default thread count: 2 when this process may use two CPUs or more, else 1.
+/// (`sac ablate` runs side by side and defaults to 1 per run.)
+inline int default_train_threads() { return usable_cpus() >= 2 ? 2 : 1; }
+
 /// `sac train`: 0 on success, 1 on a runtime error (printed).
 int run_train(const RunConfig& c);
 /// `sac eval`: 0 on success.

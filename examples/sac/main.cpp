@@ -15,7 +15,7 @@ import sac;
 namespace {
 
 void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mode, std::string& log_prob, bool& single_q,
-                     double& target_entropy) {
+                     double& target_entropy, const char* threads_help) {
   auto& s = c.sac;
   auto& t = c.train;
   cmd.option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // a flag after --config wins
@@ -33,7 +33,7 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   cmd.add_option("--eval-episodes", t.eval_episodes, "episodes per evaluation")->check(CLI::PositiveNumber)->capture_default_str();
   cmd.add_option("--log-every", t.log_interval, "log losses every N updates")->check(CLI::PositiveNumber)->capture_default_str();
   cmd.add_option("--batch-size", s.batch_size, "transitions per update")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--threads", s.threads, "1, or 2 to split each update over two cores (same results; 1 for runs side by side)")->check(CLI::IsMember({1, 2}))->capture_default_str();
+  cmd.add_option("--threads", s.threads, threads_help)->check(CLI::IsMember({1, 2}))->capture_default_str();
   cmd.add_option("--actor-lr", s.actor_lr, "policy learning rate")->capture_default_str();
   cmd.add_option("--critic-lr", s.critic_lr, "critic learning rate")->capture_default_str();
   cmd.add_option("--alpha-lr", s.alpha_lr, "temperature learning rate")->capture_default_str();
@@ -119,11 +119,14 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   sac_cli::RunConfig run;
+  run.sac.threads = sac_cli::default_train_threads();  // both cores when there are two: the same bits as one
   std::string alpha_mode = "auto", log_prob = "tutorial";
   bool single_q = false;
   double target_entropy = 0;
   CLI::App* train = app.add_subcommand("train", "train a policy; writes metrics.csv, eval.csv, options.ini, a checkpoint and the plot");
-  add_run_options(*train, run, alpha_mode, log_prob, single_q, target_entropy);
+  add_run_options(*train, run, alpha_mode, log_prob, single_q, target_entropy,
+                  "1, or 2 to split each update over two cores (same results); default 2 when this process may use two CPUs, "
+                  "1 for runs side by side");
   train->add_option("--resume", run.resume, "continue from this checkpoint (exact with its replay buffer)");
   train->add_option("--checkpoint-every", run.checkpoint_every, "also save every N steps")->check(CLI::NonNegativeNumber);
   train->add_flag("!--no-buffer", run.save_buffer, "leave the replay buffer out of the checkpoint (smaller; resume not exact)");
@@ -154,7 +157,8 @@ int main(int argc, char** argv) {
   double ab_target_entropy = 0;
   int seeds = 3, jobs = 2;
   CLI::App* ablate = app.add_subcommand("ablate", "the tutorial's exercise 3: auto alpha, fixed 0.2, alpha 0, single Q over seeds");
-  add_run_options(*ablate, ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, ab_target_entropy);
+  add_run_options(*ablate, ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, ab_target_entropy,
+                  "threads per run: 1 (its runs go side by side, --jobs of them), or 2 to split each update over two cores");
   ablate->add_option("--seeds", seeds, "seeds per mode")->check(CLI::PositiveNumber)->capture_default_str();
   ablate->add_option("--jobs", jobs, "runs in parallel")->check(CLI::PositiveNumber)->capture_default_str();
 

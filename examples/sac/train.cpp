@@ -23,6 +23,12 @@ import sac;
 namespace sac_cli {
 namespace fs = std::filesystem;
 
+unsigned usable_cpus() {
+  cpu_set_t allowed;
+  if (sched_getaffinity(0, sizeof allowed, &allowed) == 0) return unsigned(CPU_COUNT(&allowed));
+  return std::thread::hardware_concurrency();
+}
+
 int run_train(const RunConfig& c) { return c.hidden == 256 ? train_h256(c) : train_h64(c); }
 
 int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet) {
@@ -102,8 +108,7 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   // Runs at once with two threads each that outnumber the cores wait for each other's cores: two
   // runs of --threads 2 on two cores took 8.6 s, two of --threads 1 6.6 s (docs/benchmarks.md).
   const int runs_at_once = std::min(std::max(1, jobs), int(queue.size()));
-  cpu_set_t allowed;  // the CPUs this process may run on (taskset, cgroups), else the machine's
-  const unsigned cpus = sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? unsigned(CPU_COUNT(&allowed)) : std::thread::hardware_concurrency();
+  const unsigned cpus = usable_cpus();
   if (base.sac.threads > 1 && cpus > 0 && unsigned(runs_at_once * base.sac.threads) > cpus) {
     std::fprintf(stderr, "sac ablate: %d runs at once x %d threads outnumber the CPUs this process may use (%u); --threads 1 is faster here\n",
                  runs_at_once, base.sac.threads, cpus);

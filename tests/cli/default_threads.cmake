@@ -1,0 +1,46 @@
+# Run by CTest: `sac train` without --threads uses both cores when the process may run on two or
+# more CPUs, and one thread when it may run on one (taskset -c 0); options.ini records the count.
+# `sac ablate` keeps one thread per run. An explicit --threads wins.
+set(common --env point-reach --hidden 64 --batch-size 32 --steps 40 --start-steps 40 --eval-episodes 1 -q --no-plot)
+file(REMOVE_RECURSE ${WORK})
+
+function(expect_threads what expected dir)
+  file(STRINGS ${dir}/options.ini line REGEX "^threads = ")
+  if(NOT line STREQUAL "threads = ${expected}")
+    message(FATAL_ERROR "${what}: expected 'threads = ${expected}' in ${dir}/options.ini, found '${line}'")
+  endif()
+endfunction()
+
+execute_process(COMMAND nproc OUTPUT_VARIABLE cpus OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "nproc failed: ${rc}")
+endif()
+if(cpus GREATER_EQUAL 2)
+  set(expected 2)
+else()
+  set(expected 1)
+endif()
+execute_process(COMMAND ${SAC} train ${common} --out ${WORK}/default RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "sac train failed: ${rc}")
+endif()
+expect_threads("default on ${cpus} CPUs" ${expected} ${WORK}/default)
+
+execute_process(COMMAND ${TASKSET} -c 0 ${SAC} train ${common} --out ${WORK}/one-cpu RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "taskset -c 0 sac train failed: ${rc}")
+endif()
+expect_threads("default on one CPU (taskset -c 0)" 1 ${WORK}/one-cpu)
+
+execute_process(COMMAND ${TASKSET} -c 0 ${SAC} train ${common} --threads 2 --out ${WORK}/explicit RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "taskset -c 0 sac train --threads 2 failed: ${rc}")
+endif()
+expect_threads("explicit --threads 2 on one CPU" 2 ${WORK}/explicit)
+
+execute_process(COMMAND ${SAC} ablate ${common} --seeds 1 --out ${WORK}/ablate RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "sac ablate failed: ${rc}")
+endif()
+expect_threads("ablate's runs" 1 ${WORK}/ablate/auto-alpha-seed0)
+message(STATUS "default threads: ${expected} on ${cpus} CPUs, 1 under taskset -c 0, 1 per ablate run")
