@@ -8,7 +8,12 @@
 // core that other processes hold, costs the caller no wait; the tasks run there one after the other,
 // as with one thread, and the results are the same.
 //
-// Each side spins on an atomic for up to kSpinBudget, then sleeps on a condition variable. A
+// Each side spins on an atomic for up to kSpinBudget, then sleeps on a condition variable. After
+// the first kPauseSpins rounds (about 37 us of pauses here) each round yields the core instead:
+// alone on the machine that returns at once, but when other processes' threads wait for the core
+// (two `sac train --threads 2` runs at once on two cores) they get it instead of a spinning
+// thread. Two such runs then took 5.7 s instead of 7.4, and two of --threads 1 5.5 s
+// (docs/benchmarks.md, fifteenth session; yielding after 4.6 us cost the hidden-64 update 2.5%). A
 // hand-over and back costs 0.2-1.3 us on this machine kind (sac_bench PairRunner/hand_over; the
 // cost of moving a cache line between its two cores varies that much from hour to hour), about
 // twice a bare cache-line round trip: the seq_cst stores that keep the sleeping path from losing a
@@ -89,6 +94,7 @@ class PairRunner {
  private:
   static constexpr std::uint64_t kStop = std::uint64_t{1} << 63;  // in `requested`: the helper returns
   static constexpr std::chrono::microseconds kSpinBudget{200};
+  static constexpr unsigned kPauseSpins = 2048;  // spin rounds with a pause, before the rounds that yield
 
   // Each direction has its own cache line: the caller's line carries the request count and the
   // task (one miss on the helper brings both), the helper's the claim and finished counts. The
@@ -128,8 +134,14 @@ class PairRunner {
       for (unsigned spin = 1;; ++spin) {
         const std::uint64_t v = word.load(std::memory_order_acquire);
         if (done(v)) return v;
-        relax();
-        if ((spin & 63) == 0 && std::chrono::steady_clock::now() - start > kSpinBudget) break;
+        const bool yielding = spin >= kPauseSpins;
+        if (yielding) {
+          std::this_thread::yield();  // sched_yield: the core goes to another runnable thread, if any
+        } else {
+          relax();
+        }
+        // The clock every 64 pauses; after every yield, which may have given the core away for a while.
+        if ((yielding || (spin & 63) == 0) && std::chrono::steady_clock::now() - start > kSpinBudget) break;
       }
       sleepers.fetch_add(1, std::memory_order_seq_cst);
       std::unique_lock<std::mutex> lock(mutex);
