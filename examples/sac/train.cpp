@@ -106,7 +106,8 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
     }
   }
   // Runs at once with two threads each that outnumber the cores wait for each other's cores: two
-  // runs of --threads 2 on two cores took 8.6 s, two of --threads 1 6.6 s (docs/benchmarks.md).
+  // runs of --threads 2 on two cores took 5.7 s, two of --threads 1 5.5 s (docs/benchmarks.md,
+  // fifteenth session; 8.6 and 6.6 s before the runner yielded its core while waiting).
   const int runs_at_once = std::min(std::max(1, jobs), int(queue.size()));
   const unsigned cpus = usable_cpus();
   if (base.sac.threads > 1 && cpus > 0 && unsigned(runs_at_once * base.sac.threads) > cpus) {

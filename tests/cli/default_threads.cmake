@@ -1,5 +1,5 @@
 # Run by CTest: `sac train` without --threads uses both cores when the process may run on two or
-# more CPUs, and one thread when it may run on one (taskset -c 0); options.ini records the count.
+# more CPUs, and one thread when it may run on one (taskset -c N); options.ini records the count.
 # `sac ablate` keeps one thread per run. An explicit --threads wins.
 set(common --env point-reach --hidden 64 --batch-size 32 --steps 40 --start-steps 40 --eval-episodes 1 -q --no-plot)
 file(REMOVE_RECURSE ${WORK})
@@ -26,15 +26,21 @@ if(rc)
 endif()
 expect_threads("default on ${cpus} CPUs" ${expected} ${WORK}/default)
 
-execute_process(COMMAND ${TASKSET} -c 0 ${SAC} train ${common} --out ${WORK}/one-cpu RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "taskset -c 0 sac train failed: ${rc}")
+# One CPU of those this process may use (CPU 0 need not be one of them, in a container).
+execute_process(COMMAND sh -c "${TASKSET} -cp $$" OUTPUT_VARIABLE affinity RESULT_VARIABLE rc)
+if(rc OR NOT affinity MATCHES "list: ([0-9]+)")
+  message(FATAL_ERROR "taskset -cp failed (${rc}): ${affinity}")
 endif()
-expect_threads("default on one CPU (taskset -c 0)" 1 ${WORK}/one-cpu)
-
-execute_process(COMMAND ${TASKSET} -c 0 ${SAC} train ${common} --threads 2 --out ${WORK}/explicit RESULT_VARIABLE rc)
+set(cpu ${CMAKE_MATCH_1})
+execute_process(COMMAND ${TASKSET} -c ${cpu} ${SAC} train ${common} --out ${WORK}/one-cpu RESULT_VARIABLE rc)
 if(rc)
-  message(FATAL_ERROR "taskset -c 0 sac train --threads 2 failed: ${rc}")
+  message(FATAL_ERROR "taskset -c ${cpu} sac train failed: ${rc}")
+endif()
+expect_threads("default on one CPU (taskset -c ${cpu})" 1 ${WORK}/one-cpu)
+
+execute_process(COMMAND ${TASKSET} -c ${cpu} ${SAC} train ${common} --threads 2 --out ${WORK}/explicit RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "taskset -c ${cpu} sac train --threads 2 failed: ${rc}")
 endif()
 expect_threads("explicit --threads 2 on one CPU" 2 ${WORK}/explicit)
 
@@ -43,4 +49,4 @@ if(rc)
   message(FATAL_ERROR "sac ablate failed: ${rc}")
 endif()
 expect_threads("ablate's runs" 1 ${WORK}/ablate/auto-alpha-seed0)
-message(STATUS "default threads: ${expected} on ${cpus} CPUs, 1 under taskset -c 0, 1 per ablate run")
+message(STATUS "default threads: ${expected} on ${cpus} CPUs, 1 under taskset -c ${cpu}, 1 per ablate run")
