@@ -59,6 +59,7 @@ class Agent {
   using Policy = SquashedGaussianPolicy<S, A, H, Scalar>;  ///< pi
   using Critic = TwinCritic<S, A, H, Scalar>;              ///< Q1, Q2
   using Batch = TransitionBatch<S, A, Scalar>;             ///< what update() reads
+  using HiddenLayers = H;                                  ///< the hidden layer sizes of every network
   static constexpr int state_size = S;                     ///< dim(S)
   static constexpr int action_size = A;                    ///< dim(A)
 

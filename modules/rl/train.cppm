@@ -4,11 +4,13 @@
 // bootstraps through time limits; updates_per_step gradient steps per environment step once the
 // buffer holds a batch; periodic evaluation of the deterministic policy on a separate task
 // instance with its own seed stream. The library prints nothing: callbacks receive the records.
+// The agent is SAC's Agent or any other TrainableAgent (Td3Agent: TD3 and DDPG).
 module;
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <concepts>
 #include <functional>
 #include <span>
 #include <string>
@@ -24,6 +26,16 @@ import :replay_buffer;
 import :agent;
 
 export namespace sac::rl {
+
+/// What the loop needs of an agent: its sizes, act(), update() and options().batch_size (SAC's
+/// Agent and Td3Agent are two).
+template <class T>
+concept TrainableAgent = requires(T agent, const Observation<T::state_size>& obs, const typename T::Batch& batch) {
+  typename T::HiddenLayers;
+  { agent.act(obs, ActMode::deterministic) } -> std::same_as<Action<T::action_size>>;
+  { agent.update(batch) } -> std::same_as<UpdateStats>;
+  { agent.options().batch_size } -> std::convertible_to<int>;
+};
 
 /// The loop's settings; defaults are the tutorial's train_sac.
 struct TrainOptions {
@@ -78,8 +90,9 @@ struct TrainSummary {
 };
 
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`).
-template <Environment E, int S, int A, class H>
-Expected<EvalRecord> evaluate(Agent<S, A, H>& agent, E& env, int episodes, Rng& seeds) {
+template <Environment E, TrainableAgent Ag>
+Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
+  constexpr int S = Ag::state_size, A = Ag::action_size;
   require_environment_fits<E, S, A>();
   const Action<A> low = env.action_low(), high = env.action_high();
   double sum = 0, sum_sq = 0;
@@ -115,11 +128,12 @@ concept StatefulEnvironment = Environment<E> && requires(E env, const E& cenv, s
 
 /// The training loop as an object: every piece of its state (replay buffer, the four seed
 /// streams, counters, the episode in progress) lives here, so it can be checkpointed and resumed
-/// exactly. `train()` below is the one-call form.
-template <Environment E, int S, int A, class H>
+/// exactly. `train()` below is the one-call form. AgentT is SAC's Agent<S, A, H> unless given
+/// (Td3Agent<S, A, H>); checkpoints take the SAC form only.
+template <Environment E, int S, int A, class H, class AgentT = Agent<S, A, H>>
 class Trainer {
  public:
-  using AgentType = Agent<S, A, H>;  ///< the agent it trains
+  using AgentType = AgentT;  ///< the agent it trains
 
   /// A trainer for `agent` on `env`, evaluating on `eval_env` (all three must outlive it);
   /// precondition: options.validate() succeeds (use make_trainer for an Expected).
@@ -254,12 +268,13 @@ class Trainer {
 
 /// Trains `agent` on `env` for options.total_steps steps, evaluating on `eval_env` every
 /// eval_interval steps and at the end. Invalid options and environment errors are Errors.
-template <Environment E, int S, int A, class H>
-Expected<TrainSummary> train(Agent<S, A, H>& agent, E& env, E& eval_env, const TrainOptions& options,
+template <Environment E, TrainableAgent Ag>
+Expected<TrainSummary> train(Ag& agent, E& env, E& eval_env, const TrainOptions& options,
                              const TrainCallbacks& callbacks = {}) {
+  constexpr int S = Ag::state_size, A = Ag::action_size;
   require_environment_fits<E, S, A>();
   if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-  Trainer<E, S, A, H> trainer(agent, env, eval_env, options);
+  Trainer<E, S, A, typename Ag::HiddenLayers, Ag> trainer(agent, env, eval_env, options);
   if (Expected<void> r = trainer.run(options.total_steps, callbacks); !r) return Unexpected<Error>(r.error());
   Expected<EvalRecord> e = trainer.evaluate_now();
   if (!e) return Unexpected<Error>(e.error());
