@@ -1,5 +1,5 @@
 // sac.rl: the environment concept and wrappers, the replay buffer, the squashed-Gaussian policy,
-// the twin critics and the SAC agent.
+// the twin critics, the SAC agent, and TD3/DDPG for the comparison.
 export module sac.rl;
 
 export import sac.core;
@@ -11,5 +11,6 @@ export import :policy;
 export import :critic;
 export import :options;
 export import :agent;
+export import :td3;
 export import :train;
 export import :checkpoint;

@@ -36,3 +36,29 @@ TEST_CASE("act, replay sampling and update allocate nothing after construction, 
     CHECK(allocations == 0);
   }
 }
+
+TEST_CASE("TD3 and DDPG: act and update allocate nothing after construction, on 1 and 2 threads") {
+  for (const auto [threads, ddpg] : {std::pair{1, false}, std::pair{1, true}, std::pair{2, false}, std::pair{2, true}}) {
+    sac::rl::Td3Options options = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
+    options.threads = threads;
+    auto agent = sac::rl::Td3Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
+    sac::rl::ReplayBuffer<3, 1> buffer(1000);
+    sac::rl::TransitionBatch<3, 1> batch(256);
+    sac::Rng rng(2);
+    const sac::rl::Observation<3> s(0.1f, 0.2f, 0.3f);
+    for (int k = 0; k < 300; ++k) buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
+    buffer.sample(rng, batch);
+    (void)agent.update(batch);
+    sac::test::AllocationScope scope;
+    for (int i = 0; i < 4; ++i) {  // both kinds of TD3 update: critics only, and critics, actor and targets
+      (void)agent.act(s, sac::rl::ActMode::stochastic);
+      (void)agent.act(s, sac::rl::ActMode::deterministic);
+      buffer.sample(rng, batch);
+      (void)agent.update(batch);
+    }
+    const std::size_t allocations = scope.count();  // read before doctest's CAPTURE, which allocates
+    CAPTURE(ddpg);
+    CAPTURE(threads);
+    CHECK(allocations == 0);
+  }
+}

@@ -1,5 +1,5 @@
 // Labelled `learning`: SAC really learns a trivial continuous task in every ablation mode that
-// should solve it (bounded steps, no wall-clock thresholds).
+// should solve it, and so do TD3 and DDPG (bounded steps, no wall-clock thresholds).
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
@@ -10,10 +10,8 @@ import sac.rl;
 namespace {
 // One-step episodes (terminated every step, so the target is the reward): the optimum is 0 and a
 // uniform random policy scores about -0.42.
-double train_and_evaluate(sac::rl::SacOptions options, std::uint64_t seed) {
-  options.batch_size = 64;
-  options.actor_lr = options.critic_lr = options.alpha_lr = 1e-3;
-  auto agent = sac::rl::Agent<2, 1, sac::nn::Hidden<64, 64>>::create(options, seed).value();
+template <class AgentT>
+double run_bandit(AgentT& agent, std::uint64_t seed) {
   sac::test::TargetBandit env;
   sac::rl::ReplayBuffer<2, 1> buffer(10000);
   sac::rl::TransitionBatch<2, 1> batch(64);
@@ -39,6 +37,12 @@ double train_and_evaluate(sac::rl::SacOptions options, std::uint64_t seed) {
   }
   return total / 500;
 }
+double train_and_evaluate(sac::rl::SacOptions options, std::uint64_t seed) {
+  options.batch_size = 64;
+  options.actor_lr = options.critic_lr = options.alpha_lr = 1e-3;
+  auto agent = sac::rl::Agent<2, 1, sac::nn::Hidden<64, 64>>::create(options, seed).value();
+  return run_bandit(agent, seed);
+}
 }  // namespace
 
 TEST_CASE("SAC reaches near-optimal reward on a one-step continuous task in every ablation mode") {
@@ -54,6 +58,17 @@ TEST_CASE("SAC reaches near-optimal reward on a one-step continuous task in ever
   for (auto [name, options] : {std::pair{"auto", automatic}, std::pair{"fixed 0.2", fixed},
                                std::pair{"alpha 0", no_entropy}, std::pair{"single Q", single_q}}) {
     const double reward = train_and_evaluate(options, 1);
+    CAPTURE(name);
+    CHECK(reward > -0.01);  // random: about -0.42; optimum 0
+  }
+}
+
+TEST_CASE("TD3 and DDPG reach near-optimal reward on the same one-step task") {
+  for (auto [name, options] : {std::pair{"td3", sac::rl::Td3Options{}}, std::pair{"ddpg", sac::rl::ddpg_options()}}) {
+    options.batch_size = 64;
+    options.actor_lr = options.critic_lr = 1e-3;
+    auto agent = sac::rl::Td3Agent<2, 1, sac::nn::Hidden<64, 64>>::create(options, 1).value();
+    const double reward = run_bandit(agent, 1);
     CAPTURE(name);
     CHECK(reward > -0.01);  // random: about -0.42; optimum 0
   }

@@ -1,0 +1,332 @@
+// Td3Agent: TD3's and DDPG's update, each piece against its equation or central differences in
+// double precision, the policy delay, the target networks, and bitwise determinism.
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "../support/gradcheck.hpp"
+
+import sac.rl;
+
+namespace {
+using sac::nn::Hidden;
+using sac::rl::Td3Options;
+using SmallTd3 = sac::rl::Td3Agent<3, 2, Hidden<7, 5>, double>;
+
+Td3Options small_options() {
+  Td3Options o;
+  o.batch_size = 6;
+  return o;
+}
+
+void fill_batch(SmallTd3::Batch& batch, std::uint64_t seed) {
+  sac::Rng rng(seed);
+  for (int i = 0; i < batch.size(); ++i) {
+    for (int j = 0; j < 3; ++j) {
+      batch.states()(j, i) = rng.normal_double();
+      batch.next_states()(j, i) = rng.normal_double();
+    }
+    for (int j = 0; j < 2; ++j) batch.actions()(j, i) = rng.uniform(-0.9, 0.9);
+    batch.rewards()(0, i) = rng.normal_double();
+    batch.dones()(0, i) = i % 3 == 0 ? 1.0 : 0.0;
+  }
+}
+
+template <class Span>
+std::vector<double> copy(Span s) {
+  return std::vector<double>(s.begin(), s.end());
+}
+
+// f(x) of a copy of `net` for one column, through the network's own forward.
+template <class Net>
+Eigen::Matrix<double, Net::out, 1> output_of(Net net, const Eigen::Matrix<double, Net::in, 1>& x) {
+  return net.forward(x).col(0);
+}
+}  // namespace
+
+TEST_CASE("TD3: every invalid option is refused with an error naming its field; DDPG's preset") {
+  CHECK(Td3Options{}.validate().has_value());
+  struct Case {
+    const char* field;
+    Td3Options options;
+  };
+  std::vector<Case> cases;
+  auto with = [](auto change) {
+    Td3Options o;
+    change(o);
+    return o;
+  };
+  cases.push_back({"actor_lr", with([](Td3Options& o) { o.actor_lr = 0; })});
+  cases.push_back({"critic_lr", with([](Td3Options& o) { o.critic_lr = std::nan(""); })});
+  cases.push_back({"gamma", with([](Td3Options& o) { o.gamma = 1.5; })});
+  cases.push_back({"tau", with([](Td3Options& o) { o.tau = 0; })});
+  cases.push_back({"batch_size", with([](Td3Options& o) { o.batch_size = 0; })});
+  cases.push_back({"policy_delay", with([](Td3Options& o) { o.policy_delay = 0; })});
+  cases.push_back({"target_noise", with([](Td3Options& o) { o.target_noise = -0.1; })});
+  cases.push_back({"target_noise_clip", with([](Td3Options& o) { o.target_noise_clip = INFINITY; })});
+  cases.push_back({"exploration_noise", with([](Td3Options& o) { o.exploration_noise = -1; })});
+  cases.push_back({"adam_beta1", with([](Td3Options& o) { o.adam_beta1 = 1; })});
+  cases.push_back({"adam_beta2", with([](Td3Options& o) { o.adam_beta2 = -0.1; })});
+  cases.push_back({"adam_eps", with([](Td3Options& o) { o.adam_eps = -1; })});
+  cases.push_back({"threads", with([](Td3Options& o) { o.threads = 3; })});
+  for (const Case& c : cases) {
+    CAPTURE(c.field);
+    const auto r = c.options.validate();
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::invalid_options);
+    CHECK(r.error().detail.find(c.field) != std::string::npos);
+    CHECK_FALSE(sac::rl::Td3Agent<3, 1, Hidden<8, 8>>::create(c.options, 0).has_value());
+  }
+  const Td3Options ddpg = sac::rl::ddpg_options();
+  CHECK(ddpg.validate().has_value());
+  CHECK_FALSE(ddpg.twin_critics);
+  CHECK(ddpg.policy_delay == 1);
+  CHECK(ddpg.target_noise == 0.0);
+}
+
+TEST_CASE("TD3 target: a' = clip(mu'(s') + clip(eps, -c, c), -1, 1), y = r + gamma (1 - d) min Q'(s', a')") {
+  for (const bool twin : {true, false}) {
+    CAPTURE(twin);
+    Td3Options o = small_options();
+    o.twin_critics = twin;
+    o.target_noise = 0.7;  // wide enough that the clip at c = 0.5 and at the action bounds both happen
+    auto agent = SmallTd3::create(o, 11).value();
+    SmallTd3::Batch batch(6);
+    fill_batch(batch, 12);
+    sac::Rng noise = agent.rng();  // the draws compute_target will make, in the same order
+    agent.compute_target(batch);
+    int clipped_noise = 0;
+    for (int i = 0; i < 6; ++i) {
+      const Eigen::Vector2d f = output_of(agent.target_actor(), batch.next_states().col(i));
+      Eigen::Vector2d a;
+      for (int j = 0; j < 2; ++j) {
+        const double eps = 0.7 * noise.normal_double();
+        clipped_noise += std::abs(eps) > 0.5 ? 1 : 0;
+        a[j] = std::clamp(std::tanh(f[j]) + std::clamp(eps, -0.5, 0.5), -1.0, 1.0);
+        CHECK(agent.next_actions()(j, i) == doctest::Approx(a[j]).epsilon(1e-12));
+      }
+      Eigen::Matrix<double, 5, 1> x;
+      x << batch.next_states().col(i), a;
+      const double q1 = output_of(agent.target_critic().q1_network(), x)[0];
+      const double q2 = output_of(agent.target_critic().q2_network(), x)[0];
+      const double q = twin ? std::min(q1, q2) : q1;
+      const double y = batch.rewards()(0, i) + 0.99 * (1.0 - batch.dones()(0, i)) * q;
+      CHECK(agent.target_values()(0, i) == doctest::Approx(y).epsilon(1e-12));
+    }
+    CHECK(clipped_noise > 0);
+  }
+}
+
+TEST_CASE("DDPG target has no smoothing noise and draws nothing: a' = mu'(s')") {
+  auto agent = SmallTd3::create([] {
+    Td3Options o = sac::rl::ddpg_options();
+    o.batch_size = 6;
+    return o;
+  }(), 13).value();
+  SmallTd3::Batch batch(6);
+  fill_batch(batch, 14);
+  const sac::RngState before = agent.rng().state();
+  agent.compute_target(batch);
+  CHECK(agent.rng().state() == before);
+  for (int i = 0; i < 6; ++i) {
+    const Eigen::Vector2d f = output_of(agent.target_actor(), batch.next_states().col(i));
+    for (int j = 0; j < 2; ++j) CHECK(agent.next_actions()(j, i) == doctest::Approx(std::tanh(f[j])).epsilon(1e-12));
+  }
+}
+
+TEST_CASE("TD3 critic loss gradient w.r.t. both critics matches central differences") {
+  auto agent = SmallTd3::create(small_options(), 3).value();
+  SmallTd3::Batch batch(6);
+  fill_batch(batch, 4);
+  agent.compute_target(batch);
+  (void)agent.critic_loss_backward(batch);
+  const std::vector<double> g1 = copy(agent.critic().q1_network().gradients());
+  const std::vector<double> g2 = copy(agent.critic().q2_network().gradients());
+  auto loss = [&] { return agent.critic_loss_backward(batch); };
+  const auto r1 = sac::test::check_gradient(agent.critic().q1_network().parameters(), g1, loss);
+  const auto r2 = sac::test::check_gradient(agent.critic().q2_network().parameters(), g2, loss);
+  CHECK(r1.max_rel_error < 1e-5);  // 1.2e-6 and 1.9e-6 here: the differences' own rounding, h = 1e-6
+  CHECK(r2.max_rel_error < 1e-5);
+  CHECK(r1.max_abs_numeric > 0.0);
+  CHECK(r2.max_abs_numeric > 0.0);
+}
+
+TEST_CASE("TD3 actor loss -mean(Q1(s, tanh(f(s)))): gradient through Q1 matches central differences") {
+  auto agent = SmallTd3::create(small_options(), 5).value();
+  SmallTd3::Batch batch(6);
+  fill_batch(batch, 6);
+  const double loss0 = agent.actor_loss_backward(batch);
+  const std::vector<double> analytic = copy(agent.actor().gradients());
+  // The critics' weight gradients are not computed in the actor step.
+  for (double g : agent.critic().q1_network().gradients()) REQUIRE(g == 0.0);
+  for (double g : agent.critic().q2_network().gradients()) REQUIRE(g == 0.0);
+  // The loss is Q1's alone: -mean over the batch of Q1(s, mu(s)).
+  double expected = 0;
+  for (int i = 0; i < 6; ++i) {
+    const Eigen::Vector2d f = output_of(agent.actor(), batch.states().col(i));
+    Eigen::Matrix<double, 5, 1> x;
+    x << batch.states().col(i), f.array().tanh().matrix();
+    expected -= output_of(agent.critic().q1_network(), x)[0] / 6.0;
+  }
+  CHECK(loss0 == doctest::Approx(expected).epsilon(1e-12));
+  auto loss = [&] { return agent.actor_loss_backward(batch); };
+  const auto r = sac::test::check_gradient(agent.actor().parameters(), analytic, loss);
+  CHECK(r.max_rel_error < 1e-6);
+  CHECK(r.max_abs_numeric > 0.0);
+}
+
+TEST_CASE("policy_delay: the actor and every target move on every d-th update only, the targets by tau") {
+  for (const int delay : {1, 2, 3}) {
+    CAPTURE(delay);
+    Td3Options o = small_options();
+    o.policy_delay = delay;
+    o.tau = 0.25;
+    auto agent = SmallTd3::create(o, 7).value();
+    SmallTd3::Batch batch(6);
+    for (int u = 1; u <= 2 * delay; ++u) {
+      fill_batch(batch, 100 + std::uint64_t(u));
+      const std::vector<double> actor = copy(agent.actor().parameters());
+      const std::vector<double> target_actor = copy(agent.target_actor().parameters());
+      const std::vector<double> q1 = copy(agent.critic().q1_network().parameters());
+      const std::vector<double> target_q2 = copy(agent.target_critic().q2_network().parameters());
+      (void)agent.update(batch);
+      CHECK(agent.updates() == u);
+      CHECK(copy(agent.critic().q1_network().parameters()) != q1);  // the critics every update
+      const bool policy_step = u % delay == 0;
+      CAPTURE(u);
+      CHECK((copy(agent.actor().parameters()) != actor) == policy_step);
+      if (!policy_step) {
+        CHECK(copy(agent.target_actor().parameters()) == target_actor);
+        CHECK(copy(agent.target_critic().q2_network().parameters()) == target_q2);
+        continue;
+      }
+      // phi' <- tau phi + (1 - tau) phi' from the actor just updated; the same for Q2'
+      const auto new_actor = agent.actor().parameters();
+      const auto new_target = agent.target_actor().parameters();
+      for (std::size_t k = 0; k < new_target.size(); ++k) {
+        REQUIRE(new_target[k] == doctest::Approx(0.25 * new_actor[k] + 0.75 * target_actor[k]).epsilon(1e-12));
+      }
+      const auto q2 = agent.critic().q2_network().parameters();
+      const auto new_q2 = agent.target_critic().q2_network().parameters();
+      for (std::size_t k = 0; k < new_q2.size(); ++k) {
+        REQUIRE(new_q2[k] == doctest::Approx(0.25 * q2[k] + 0.75 * target_q2[k]).epsilon(1e-12));
+      }
+    }
+  }
+}
+
+TEST_CASE("DDPG: one critic; Q2 is never read or trained") {
+  Td3Options o = sac::rl::ddpg_options();
+  o.batch_size = 6;
+  auto agent = SmallTd3::create(o, 8).value();
+  SmallTd3::Batch batch(6);
+  const std::vector<double> q2 = copy(agent.critic().q2_network().parameters());
+  const std::vector<double> target_q2 = copy(agent.target_critic().q2_network().parameters());
+  const std::vector<double> actor = copy(agent.actor().parameters());
+  fill_batch(batch, 9);
+  SmallTd3 probe = agent;  // the agent before the update, to recompute L_Q
+  const sac::rl::UpdateStats stats = agent.update(batch);
+  CHECK(copy(agent.critic().q2_network().parameters()) == q2);
+  CHECK(copy(agent.target_critic().q2_network().parameters()) == target_q2);
+  CHECK(copy(agent.actor().parameters()) != actor);  // policy_delay 1: the actor on the first update
+  // L_Q = mean((Q1(s, a) - y)^2), y from Q1' alone
+  probe.compute_target(batch);
+  double expected = 0;
+  for (int i = 0; i < 6; ++i) {
+    Eigen::Matrix<double, 5, 1> x;
+    x << batch.states().col(i), batch.actions().col(i);
+    const double d = output_of(probe.critic().q1_network(), x)[0] - probe.target_values()(0, i);
+    expected += d * d / 6.0;
+  }
+  CHECK(stats.critic_loss == doctest::Approx(expected).epsilon(1e-12));
+}
+
+TEST_CASE("TD3 update() gives the bits of its steps called one by one, in order") {
+  Td3Options o;
+  o.batch_size = 32;  // the tiled kernels' batch
+  using Agent = sac::rl::Td3Agent<3, 1, Hidden<64, 64>>;
+  auto fused = Agent::create(o, 21).value();
+  auto stepwise = Agent::create(o, 21).value();
+  Agent::Batch batch(32);
+  sac::Rng data(22);
+  for (int u = 1; u <= 4; ++u) {
+    for (int i = 0; i < 32; ++i) {
+      for (int j = 0; j < 3; ++j) batch.states()(j, i) = data.normal_float(), batch.next_states()(j, i) = data.normal_float();
+      batch.actions()(0, i) = data.uniform(-1.0f, 1.0f);
+      batch.rewards()(0, i) = data.normal_float();
+      batch.dones()(0, i) = i % 7 == 0 ? 1.0f : 0.0f;
+    }
+    (void)fused.update(batch);
+    stepwise.compute_target(batch);
+    (void)stepwise.critic_loss_backward(batch);
+    stepwise.critic_step();
+    if (u % 2 == 0) {
+      (void)stepwise.actor_loss_backward(batch);
+      stepwise.actor_step();
+      stepwise.polyak_update_targets();
+    }
+    CAPTURE(u);
+    CHECK(copy(fused.actor().parameters()) == copy(stepwise.actor().parameters()));
+    CHECK(copy(fused.critic().q1_network().parameters()) == copy(stepwise.critic().q1_network().parameters()));
+    CHECK(copy(fused.critic().q2_network().parameters()) == copy(stepwise.critic().q2_network().parameters()));
+    CHECK(copy(fused.target_critic().q1_network().parameters()) == copy(stepwise.target_critic().q1_network().parameters()));
+    CHECK(copy(fused.target_actor().parameters()) == copy(stepwise.target_actor().parameters()));
+  }
+}
+
+TEST_CASE("TD3 determinism: one seed gives the same bits with 1 and 2 threads; another seed differs") {
+  // Hidden 256 at batch 256: the actor's work is spread over both threads too.
+  using Agent = sac::rl::Td3Agent<3, 1>;
+  auto run = [](std::uint64_t seed, int threads) {
+    Td3Options o;
+    o.threads = threads;
+    auto agent = Agent::create(o, seed).value();
+    Agent::Batch batch(256);
+    sac::Rng data(5);
+    std::vector<float> trace;
+    for (int u = 0; u < 4; ++u) {
+      for (int i = 0; i < 256; ++i) {
+        for (int j = 0; j < 3; ++j) batch.states()(j, i) = data.normal_float(), batch.next_states()(j, i) = data.normal_float();
+        batch.actions()(0, i) = data.uniform(-1.0f, 1.0f);
+        batch.rewards()(0, i) = data.normal_float();
+        batch.dones()(0, i) = i % 11 == 0 ? 1.0f : 0.0f;
+      }
+      const sac::rl::UpdateStats s = agent.update(batch);
+      trace.push_back(float(s.critic_loss));
+      trace.push_back(float(s.actor_loss));
+      trace.push_back(agent.act(sac::rl::Observation<3>(0.1f, -0.2f, 0.3f), sac::rl::ActMode::stochastic)[0]);
+    }
+    for (float p : agent.actor().parameters()) trace.push_back(p);
+    for (float p : agent.target_critic().q2_network().parameters()) trace.push_back(p);
+    return trace;
+  };
+  const std::vector<float> one = run(1, 1);
+  CHECK(run(1, 1) == one);
+  CHECK(run(1, 2) == one);
+  CHECK(run(2, 1) != one);
+}
+
+TEST_CASE("TD3 act: mu(s) = tanh(f(s)) when deterministic; N(0, 0.1^2) around it, within [-1, 1], when exploring") {
+  auto agent = sac::rl::Td3Agent<3, 1, Hidden<16, 16>>::create(Td3Options{}, 4).value();
+  const sac::rl::Observation<3> s(0.3f, -0.5f, 0.2f);
+  const float f = agent.actor().forward(Eigen::Vector3f(0.3f, -0.5f, 0.2f))(0, 0);
+  const float mu = agent.act(s, sac::rl::ActMode::deterministic)[0];
+  CHECK(mu == std::tanh(f));
+  REQUIRE(std::abs(mu) < 0.5f);  // far enough from the bounds for the spread below
+  double sum = 0, sum_sq = 0;
+  const int n = 4000;
+  for (int k = 0; k < n; ++k) {
+    const float a = agent.act(s, sac::rl::ActMode::stochastic)[0];
+    REQUIRE(a >= -1.0f);
+    REQUIRE(a <= 1.0f);
+    sum += a - mu;
+    sum_sq += double(a - mu) * double(a - mu);
+  }
+  CHECK(std::abs(sum / n) < 0.01);                          // mean 0 (standard error 0.0016)
+  CHECK(std::sqrt(sum_sq / n) == doctest::Approx(0.1).epsilon(0.05));  // std 0.1
+}
