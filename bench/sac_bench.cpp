@@ -1,5 +1,5 @@
-// One full SAC update (the tutorial's six steps) at the sizes, act() at batch 1, and
-// environment steps per second. FLOPs per update are counted from the layer shapes (see
+// One full SAC update (the tutorial's six steps) at the sizes, TD3's and DDPG's updates
+// at SAC's Pendulum sizes, act() at batch 1, and environment steps per second. FLOPs per update are counted from the layer shapes (see
 // docs/benchmarks.md): forward/backward GEMMs only, 2 flops per multiply-add.
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
@@ -67,6 +67,24 @@ void BM_Update(benchmark::State& state) {
   state.counters["updates/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["FLOPS"] = benchmark::Counter(2.0 * update_macs_per_sample<S, A, H>() * B,
                                                benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// One Td3Agent update (TD3's defaults, or DDPG's preset) at SAC's sizes: the actor and the
+// targets move on every policy_delay-th update, so the rate is the mean over both kinds.
+template <int S, int A, int H, int B, int Threads = 1, bool Ddpg = false>
+void BM_Td3Update(benchmark::State& state) {
+  sac::rl::Td3Options options = Ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
+  options.batch_size = B;
+  options.threads = Threads;
+  auto agent = sac::rl::Td3Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
+  sac::Rng rng(2);
+  sac::rl::ReplayBuffer<S, A> buffer = filled_buffer<S, A>(rng);
+  sac::rl::TransitionBatch<S, A> batch(B);
+  for (auto _ : state) {
+    buffer.sample(rng, batch);
+    benchmark::DoNotOptimize(agent.update(batch));
+  }
+  state.counters["updates/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
 }
 
 // update() timed step by step (the same calls in the same order), so the docs can say where an
@@ -171,6 +189,10 @@ BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benc
 BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<17, 6, 256, 256, 2>)->Name("Update/halfcheetah/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<3, 1, 64, 100, 2>)->Name("Update/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Td3Update<3, 1, 256, 256>)->Name("Td3Update/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2>)->Name("Td3Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, true>)->Name("DdpgUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2, true>)->Name("DdpgUpdate/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_UpdateSteps<3, 1, 64, 100>)->Name("UpdateSteps/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_UpdateSteps<3, 1, 64, 100, 2>)->Name("UpdateSteps/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_UpdateSteps<3, 1, 256, 256>)->Name("UpdateSteps/pendulum/h256/b256")->Unit(benchmark::kMicrosecond);

@@ -6,6 +6,7 @@ function(sac_example name)
 endfunction()
 sac_example(fit_sine sac::nn)
 sac_example(train_pendulum sac::sac)
+sac_example(compare_algorithms sac::sac)
 sac_example(custom_env sac::sac)
 
 # The command-line application.
@@ -18,7 +19,12 @@ if(SAC_BUILD_TESTS)
   add_test(NAME example_train_pendulum
     COMMAND train_pendulum --steps 600 --start-steps 300 --eval-every 0 --out ${CMAKE_BINARY_DIR}/runs/example)
   add_test(NAME example_custom_env COMMAND custom_env 800)
-  set_tests_properties(example_fit_sine example_train_pendulum example_custom_env PROPERTIES LABELS example)
+  # SAC, TD3 and DDPG through the same loop: each run's evaluations and the summary table
+  add_test(NAME example_compare_algorithms
+    COMMAND compare_algorithms --steps 700 --start-steps 300 --seeds 1 --eval-every 350)
+  set_tests_properties(example_compare_algorithms PROPERTIES
+    PASS_REGULAR_EXPRESSION "td3,0,700,.*ddpg,0,700,.*\nddpg +-?[0-9]")
+  set_tests_properties(example_fit_sine example_train_pendulum example_custom_env example_compare_algorithms PROPERTIES LABELS example)
   # A bad flag is a usage error with exit code 2.
   add_test(NAME example_train_pendulum_bad_flag COMMAND train_pendulum --stepz 10)
   set_tests_properties(example_train_pendulum_bad_flag PROPERTIES LABELS example WILL_FAIL TRUE)

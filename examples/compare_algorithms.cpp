@@ -1,0 +1,180 @@
+// The tutorial's comparison table (section 5), measured where it can be here: SAC, TD3 and DDPG on
+// Pendulum-v1 (or Box2dReacher) with the same loop (5000 random start steps, one update per step,
+// replay 1M), the same networks (hidden (256, 256)), batch 256 and learning rates 3e-4, over
+// several seeds. Each evaluation (every --eval-every steps, 10 episodes of the deterministic
+// policy) is printed as a CSV row; a summary gives, per algorithm, the mean and spread over seeds
+// of the final return, the first step whose mean return over the seeds reaches --threshold
+// (sample efficiency) and the worst seed (stability).
+// Usage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] [--start-steps N] [--seeds N]
+//                           [--eval-every N] [--threads 1|2] [--threshold R] [--only sac|td3|ddpg]
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <string>
+#include <string_view>
+#include <vector>
+
+import sac;
+
+namespace {
+int usage(const std::string& why) {
+  std::fprintf(stderr,
+               "compare_algorithms: %s\nusage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] "
+               "[--start-steps N] [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R] [--only sac|td3|ddpg]\n",
+               why.c_str());
+  return 2;
+}
+bool parse_number(const char* text, double& out) {
+  char* end = nullptr;
+  out = std::strtod(text, &end);
+  return end != text && *end == '\0' && std::isfinite(out);
+}
+
+struct Curve {
+  std::vector<long long> steps;  // evaluation steps, in order
+  std::vector<double> returns;   // mean deterministic return at each
+  double seconds = 0;            // wall time of the run
+};
+
+// One run of `agent` on a fresh pair of tasks; each evaluation is printed and kept.
+template <class Env, class AgentT>
+sac::Expected<Curve> run(AgentT& agent, const std::string& name, std::uint64_t seed, const sac::rl::TrainOptions& train) {
+  Env env, eval_env;
+  Curve curve;
+  sac::rl::TrainCallbacks callbacks;
+  callbacks.on_eval = [&](const sac::rl::EvalRecord& e) {
+    curve.steps.push_back(e.step);
+    curve.returns.push_back(e.mean_return);
+    std::printf("%s,%llu,%lld,%.2f,%.2f\n", name.c_str(), static_cast<unsigned long long>(seed), e.step, e.mean_return,
+                e.std_return);
+    std::fflush(stdout);
+  };
+  const auto start = std::chrono::steady_clock::now();
+  const auto result = sac::rl::train(agent, env, eval_env, train, callbacks);
+  if (!result) return sac::Unexpected<sac::Error>(result.error());
+  curve.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return curve;
+}
+
+struct Settings {
+  sac::rl::TrainOptions train;  // the tutorial's loop: 5000 start steps, one update per step
+  long long seeds = 3;
+  int threads = 1;
+  double threshold = -200;  // the tutorial's exercise 1 on Pendulum: "about -200 within 20K steps"
+  std::string only;         // one algorithm, or all three
+};
+
+// Every algorithm's runs on Env, then the summary table.
+template <class Env>
+int compare(Settings c) {
+  constexpr int S = Env::observation_size, A = Env::action_size;
+  std::printf("algorithm,seed,step,mean_return,std_return\n");
+  std::map<std::string, std::vector<Curve>> curves;
+  const std::vector<std::string> names = {"sac", "td3", "ddpg"};
+  for (const std::string& name : names) {
+    if (!c.only.empty() && name != c.only) continue;
+    for (long long k = 0; k < c.seeds; ++k) {
+      const std::uint64_t seed = std::uint64_t(k);
+      c.train.seed = seed;
+      sac::Expected<Curve> curve = sac::fail(sac::ErrorCode::invalid_options, "no run");
+      if (name == "sac") {
+        sac::rl::SacOptions o;  // the tutorial's
+        o.threads = c.threads;
+        auto agent = sac::rl::Agent<S, A>::create(o, seed);
+        if (!agent) return usage(agent.error().message());
+        curve = run<Env>(*agent, name, seed, c.train);
+      } else {
+        sac::rl::Td3Options o = name == "td3" ? sac::rl::Td3Options{} : sac::rl::ddpg_options();
+        o.threads = c.threads;
+        auto agent = sac::rl::Td3Agent<S, A>::create(o, seed);
+        if (!agent) return usage(agent.error().message());
+        curve = run<Env>(*agent, name, seed, c.train);
+      }
+      if (!curve) {
+        std::fprintf(stderr, "compare_algorithms: %s seed %lld: %s\n", name.c_str(), k, curve.error().message().c_str());
+        return 1;
+      }
+      curves[name].push_back(*curve);
+    }
+  }
+
+  std::printf("\n%-5s %22s %14s %24s %12s\n", "algo", "final return mean+-std", "worst seed",
+              "first step mean >= thr", "wall/run s");
+  for (const std::string& name : names) {
+    const auto it = curves.find(name);
+    if (it == curves.end()) continue;
+    const std::vector<Curve>& runs = it->second;
+    double sum = 0, sum_sq = 0, worst = INFINITY, wall = 0;
+    for (const Curve& r : runs) {
+      const double ret = r.returns.back();
+      sum += ret;
+      sum_sq += ret * ret;
+      worst = std::min(worst, ret);
+      wall += r.seconds;
+    }
+    const double n = double(runs.size());
+    const double mean = sum / n, sd = std::sqrt(std::max(0.0, sum_sq / n - mean * mean));
+    long long first = -1;  // the first evaluation step where the mean over seeds reaches the threshold
+    for (std::size_t e = 0; e < runs.front().steps.size() && first < 0; ++e) {
+      double m = 0;
+      for (const Curve& r : runs) m += r.returns[e] / n;
+      if (m >= c.threshold) first = runs.front().steps[e];
+    }
+    std::printf("%-5s %14.1f +- %5.1f %14.1f %24s %12.1f\n", name.c_str(), mean, sd, worst,
+                first < 0 ? "not reached" : std::to_string(first).c_str(), wall / n);
+  }
+  return 0;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  Settings c;
+  long long steps = 20000, start_steps = 5000, eval_every = 2000;
+  std::string env = "pendulum";
+  bool threshold_given = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view flag = argv[i];
+    if (i + 1 >= argc) return usage("missing value after " + std::string(flag));
+    const char* value = argv[++i];
+    if (flag == "--only") {
+      c.only = value;
+      if (c.only != "sac" && c.only != "td3" && c.only != "ddpg") return usage("--only takes sac, td3 or ddpg");
+      continue;
+    }
+    if (flag == "--env") {
+      env = value;
+      if (env != "pendulum" && env != "box2d-reacher") return usage("--env takes pendulum or box2d-reacher");
+      continue;
+    }
+    double v = 0;
+    if (!parse_number(value, v)) return usage("bad value for " + std::string(flag));
+    if (flag == "--steps" && v >= 1) {
+      steps = static_cast<long long>(v);
+    } else if (flag == "--start-steps" && v >= 0) {
+      start_steps = static_cast<long long>(v);
+    } else if (flag == "--seeds" && v >= 1) {
+      c.seeds = static_cast<long long>(v);
+    } else if (flag == "--eval-every" && v >= 1) {
+      eval_every = static_cast<long long>(v);
+    } else if (flag == "--threads" && (v == 1 || v == 2)) {
+      c.threads = static_cast<int>(v);
+    } else if (flag == "--threshold") {
+      c.threshold = v;
+      threshold_given = true;
+    } else {
+      return usage("unknown flag or bad value: " + std::string(flag) + " " + value);
+    }
+  }
+  c.train.total_steps = steps;
+  c.train.start_steps = start_steps;
+  c.train.eval_interval = eval_every;
+  if (env == "box2d-reacher") {
+    if (!threshold_given) c.threshold = -10;  // 50 steps of -distance - |a|^2
+    return compare<sac::envs::Box2dReacher>(c);
+  }
+  return compare<sac::envs::Pendulum>(c);
+}
