@@ -45,10 +45,10 @@ enum class ActMode : std::uint8_t {
 /// What one update measured (the tutorial's metrics and a few more).
 struct UpdateStats {
   double critic_loss = 0;  ///< L_Q = mean((Q1 - y)^2) + mean((Q2 - y)^2)
-  double actor_loss = 0;   ///< L_pi = mean(alpha log pi - min Q)
-  double alpha_loss = 0;   ///< L_alpha (0 when alpha is fixed)
-  double alpha = 0;        ///< alpha after the update
-  double entropy = 0;      ///< -mean(log pi(a~|s)), an estimate of the policy's entropy
+  double actor_loss = 0;   ///< L_pi = mean(alpha log pi - min Q) (Td3Agent: the last L_mu = -mean Q1(s, mu(s)))
+  double alpha_loss = 0;   ///< L_alpha (0 when alpha is fixed, and for Td3Agent)
+  double alpha = 0;        ///< alpha after the update (0 for Td3Agent)
+  double entropy = 0;      ///< -mean(log pi(a~|s)), an estimate of the policy's entropy (0 for Td3Agent)
   double mean_q = 0;       ///< mean of Q1(s, a) over the batch
 };
 

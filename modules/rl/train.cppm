@@ -134,6 +134,9 @@ template <Environment E, int S, int A, class H, class AgentT = Agent<S, A, H>>
 class Trainer {
  public:
   using AgentType = AgentT;  ///< the agent it trains
+  static_assert(TrainableAgent<AgentT>, "SAC_TRAINER_NEEDS_A_TRAINABLE_AGENT: AgentT must have act(), update() and options()");
+  static_assert(AgentT::state_size == S && AgentT::action_size == A,
+                "SAC_TRAINER_AGENT_SIZE_MISMATCH: the agent's state and action sizes must be the Trainer's S and A");
 
   /// A trainer for `agent` on `env`, evaluating on `eval_env` (all three must outlive it);
   /// precondition: options.validate() succeeds (use make_trainer for an Expected).
