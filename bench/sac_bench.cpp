@@ -54,17 +54,23 @@ sac::rl::ReplayBuffer<S, A> filled_buffer(sac::Rng& rng) {
   return buffer;
 }
 
-template <int S, int A, int H, int B, int Threads = 1>
-void BM_Update(benchmark::State& state) {
-  auto agent = bench_agent<S, A, H, B, Threads>();
+// A replay sample and an update per iteration, and the updates/s counter.
+template <int S, int A, class AgentT>
+void time_updates(benchmark::State& state, AgentT& agent, int batch_size) {
   sac::Rng rng(2);
   sac::rl::ReplayBuffer<S, A> buffer = filled_buffer<S, A>(rng);
-  sac::rl::TransitionBatch<S, A> batch(B);
+  sac::rl::TransitionBatch<S, A> batch(batch_size);
   for (auto _ : state) {
     buffer.sample(rng, batch);
     benchmark::DoNotOptimize(agent.update(batch));
   }
   state.counters["updates/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+template <int S, int A, int H, int B, int Threads = 1>
+void BM_Update(benchmark::State& state) {
+  auto agent = bench_agent<S, A, H, B, Threads>();
+  time_updates<S, A>(state, agent, B);
   state.counters["FLOPS"] = benchmark::Counter(2.0 * update_macs_per_sample<S, A, H>() * B,
                                                benchmark::Counter::kIsIterationInvariantRate);
 }
@@ -77,14 +83,7 @@ void BM_Td3Update(benchmark::State& state) {
   options.batch_size = B;
   options.threads = Threads;
   auto agent = sac::rl::Td3Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
-  sac::Rng rng(2);
-  sac::rl::ReplayBuffer<S, A> buffer = filled_buffer<S, A>(rng);
-  sac::rl::TransitionBatch<S, A> batch(B);
-  for (auto _ : state) {
-    buffer.sample(rng, batch);
-    benchmark::DoNotOptimize(agent.update(batch));
-  }
-  state.counters["updates/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+  time_updates<S, A>(state, agent, B);
 }
 
 // update() timed step by step (the same calls in the same order), so the docs can say where an

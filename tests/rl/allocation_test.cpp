@@ -1,11 +1,36 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <cstddef>
 #include <utility>
 
 #include "../support/allocation_counter.hpp"
 
 import sac.rl;
+
+namespace {
+// Allocations during `rounds` rounds of act (stochastic and deterministic), replay add and
+// sampling, and update, after one warm-up update, for an agent at Pendulum sizes and batch 256.
+template <class AgentT>
+std::size_t hot_path_allocations(AgentT& agent, int rounds) {
+  sac::rl::ReplayBuffer<3, 1> buffer(1000);
+  sac::rl::TransitionBatch<3, 1> batch(256);
+  sac::Rng rng(2);
+  const sac::rl::Observation<3> s(0.1f, 0.2f, 0.3f);
+  for (int k = 0; k < 300; ++k) buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
+  buffer.sample(rng, batch);
+  (void)agent.update(batch);
+  sac::test::AllocationScope scope;
+  for (int i = 0; i < rounds; ++i) {
+    (void)agent.act(s, sac::rl::ActMode::stochastic);
+    (void)agent.act(s, sac::rl::ActMode::deterministic);
+    buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
+    buffer.sample(rng, batch);
+    (void)agent.update(batch);
+  }
+  return scope.count();
+}
+}  // namespace
 
 TEST_CASE("act, replay sampling and update allocate nothing after construction, on 1 and 2 threads") {
   for (const auto [threads, twin] : {std::pair{1, true}, std::pair{1, false}, std::pair{2, true}, std::pair{2, false}}) {
@@ -13,24 +38,7 @@ TEST_CASE("act, replay sampling and update allocate nothing after construction, 
     options.twin_critics = twin;
     options.threads = threads;
     auto agent = sac::rl::Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
-    sac::rl::ReplayBuffer<3, 1> buffer(1000);
-    sac::rl::TransitionBatch<3, 1> batch(256);
-    sac::Rng rng(2);
-    const sac::rl::Observation<3> s(0.1f, 0.2f, 0.3f);
-    for (int k = 0; k < 300; ++k) buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
-    (void)agent.update([&] {
-      buffer.sample(rng, batch);
-      return batch;
-    }());
-    sac::test::AllocationScope scope;
-    for (int i = 0; i < 3; ++i) {
-      (void)agent.act(s, sac::rl::ActMode::stochastic);
-      (void)agent.act(s, sac::rl::ActMode::deterministic);
-      buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
-      buffer.sample(rng, batch);
-      (void)agent.update(batch);
-    }
-    const std::size_t allocations = scope.count();  // read before doctest's CAPTURE, which allocates
+    const std::size_t allocations = hot_path_allocations(agent, 3);  // read before doctest's CAPTURE, which allocates
     CAPTURE(twin);
     CAPTURE(threads);
     CHECK(allocations == 0);
@@ -42,21 +50,8 @@ TEST_CASE("TD3 and DDPG: act and update allocate nothing after construction, on 
     sac::rl::Td3Options options = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
     options.threads = threads;
     auto agent = sac::rl::Td3Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
-    sac::rl::ReplayBuffer<3, 1> buffer(1000);
-    sac::rl::TransitionBatch<3, 1> batch(256);
-    sac::Rng rng(2);
-    const sac::rl::Observation<3> s(0.1f, 0.2f, 0.3f);
-    for (int k = 0; k < 300; ++k) buffer.add(s, sac::rl::Action<1>(0.5f), -1.0f, s, false);
-    buffer.sample(rng, batch);
-    (void)agent.update(batch);
-    sac::test::AllocationScope scope;
-    for (int i = 0; i < 4; ++i) {  // both kinds of TD3 update: critics only, and critics, actor and targets
-      (void)agent.act(s, sac::rl::ActMode::stochastic);
-      (void)agent.act(s, sac::rl::ActMode::deterministic);
-      buffer.sample(rng, batch);
-      (void)agent.update(batch);
-    }
-    const std::size_t allocations = scope.count();  // read before doctest's CAPTURE, which allocates
+    // four rounds: both kinds of TD3 update (critics only; critics, actor and targets)
+    const std::size_t allocations = hot_path_allocations(agent, 4);
     CAPTURE(ddpg);
     CAPTURE(threads);
     CHECK(allocations == 0);

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "../support/gradcheck.hpp"
+#include "batches.hpp"
 
 import sac.rl;
 
@@ -24,18 +25,8 @@ Td3Options small_options() {
   return o;
 }
 
-void fill_batch(SmallTd3::Batch& batch, std::uint64_t seed) {
-  sac::Rng rng(seed);
-  for (int i = 0; i < batch.size(); ++i) {
-    for (int j = 0; j < 3; ++j) {
-      batch.states()(j, i) = rng.normal_double();
-      batch.next_states()(j, i) = rng.normal_double();
-    }
-    for (int j = 0; j < 2; ++j) batch.actions()(j, i) = rng.uniform(-0.9, 0.9);
-    batch.rewards()(0, i) = rng.normal_double();
-    batch.dones()(0, i) = i % 3 == 0 ? 1.0 : 0.0;
-  }
-}
+using sac::test::fill_batch;
+using sac::test::fill_float_batch;
 
 template <class Span>
 std::vector<double> copy(Span s) {
@@ -255,12 +246,7 @@ TEST_CASE("TD3 update() gives the bits of its steps called one by one, in order"
   Agent::Batch batch(32);
   sac::Rng data(22);
   for (int u = 1; u <= 4; ++u) {
-    for (int i = 0; i < 32; ++i) {
-      for (int j = 0; j < 3; ++j) batch.states()(j, i) = data.normal_float(), batch.next_states()(j, i) = data.normal_float();
-      batch.actions()(0, i) = data.uniform(-1.0f, 1.0f);
-      batch.rewards()(0, i) = data.normal_float();
-      batch.dones()(0, i) = i % 7 == 0 ? 1.0f : 0.0f;
-    }
+    fill_float_batch(batch, data, 7);
     (void)fused.update(batch);
     stepwise.compute_target(batch);
     (void)stepwise.critic_loss_backward(batch);
@@ -290,12 +276,7 @@ TEST_CASE("TD3 determinism: one seed gives the same bits with 1 and 2 threads; a
     sac::Rng data(5);
     std::vector<float> trace;
     for (int u = 0; u < 4; ++u) {
-      for (int i = 0; i < 256; ++i) {
-        for (int j = 0; j < 3; ++j) batch.states()(j, i) = data.normal_float(), batch.next_states()(j, i) = data.normal_float();
-        batch.actions()(0, i) = data.uniform(-1.0f, 1.0f);
-        batch.rewards()(0, i) = data.normal_float();
-        batch.dones()(0, i) = i % 11 == 0 ? 1.0f : 0.0f;
-      }
+      fill_float_batch(batch, data, 11);
       const sac::rl::UpdateStats s = agent.update(batch);
       trace.push_back(float(s.critic_loss));
       trace.push_back(float(s.actor_loss));
