@@ -28,6 +28,9 @@ if(SAC_BUILD_TESTS)
   # A bad flag is a usage error with exit code 2.
   add_test(NAME example_train_pendulum_bad_flag COMMAND train_pendulum --stepz 10)
   set_tests_properties(example_train_pendulum_bad_flag PROPERTIES LABELS example WILL_FAIL TRUE)
+  add_test(NAME example_compare_algorithms_bad_flag COMMAND compare_algorithms --only ppo)
+  set_tests_properties(example_compare_algorithms_bad_flag PROPERTIES LABELS example
+    PASS_REGULAR_EXPRESSION "--only takes sac, td3 or ddpg")
 endif()
 
 if(SAC_BUILD_TESTS)

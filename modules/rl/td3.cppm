@@ -10,7 +10,7 @@
 //   4. L_mu = -mean(Q1(s, mu(s)));  Adam step on the actor (the gradient flows through Q1 without
 //      computing its weight gradients)
 //   5. phi' <- tau phi + (1 - tau) phi',  theta'_i <- tau theta_i + (1 - tau) theta'_i
-// Acting: mu(s), plus N(0, exploration_noise^2) clipped to [-1, 1] when exploring.
+// Acting: mu(s); when exploring, clip(mu(s) + N(0, exploration_noise^2), -1, 1).
 // DDPG is the same update with ddpg_options(): one critic, no smoothing noise, policy_delay 1
 // (as SB3 builds its DDPG from its TD3).
 module;
