@@ -110,6 +110,15 @@ class Rng {
   }
   /// Standard normal float: a normal double rounded to float.
   float normal_float() noexcept { return static_cast<float>(normal_double()); }
+  /// Standard normal in Scalar: normal_float() for 4-byte Scalar, else the normal double converted.
+  template <class Scalar>
+  Scalar normal() noexcept {
+    if constexpr (sizeof(Scalar) == 4) {
+      return normal_float();
+    } else {
+      return Scalar(normal_double());
+    }
+  }
 
   /// The state, for checkpoints.
   [[nodiscard]] constexpr const RngState& state() const noexcept { return s_; }

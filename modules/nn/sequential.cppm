@@ -171,6 +171,17 @@ class Sequential {
   }
   /// Column ranges start at multiples of this: 16 columns of any row count are whole cache lines.
   static constexpr Index column_alignment = 16;
+  /// f(begin, count) over columns [0, b), or over two ranges at once on a two-thread runner: the
+  /// second starts at a multiple of column_alignment near b / 2, so both suit forward_columns().
+  template <class F>
+  static void split_columns(Index b, PairRunner* runner, F&& f) {
+    const Index half = b / 2 / column_alignment * column_alignment;
+    if (runner == nullptr || runner->threads() == 1 || half == 0) {
+      f(Index(0), b);
+    } else {
+      runner->run([&] { f(Index(0), half); }, [&] { f(half, b - half); });
+    }
+  }
   /// The output of the last forward.
   [[nodiscard]] ConstBatchMap<out, Scalar> output() const { return batch_map<out>(acts_[L - 1].data(), batch_); }
   /// Columns [begin, begin + count) of the output workspace (load_pair()'s second batch, for one).

@@ -114,7 +114,7 @@ class Agent {
     Scalar loss[2] = {0, 0};
     critic_.each([&](typename Critic::Network& q, int i) {
       nn::BatchMap<1, Scalar> g = i == 0 ? work1(b) : work2(b);
-      loss[i] = critic_loss_gradient(q.forward(x), g);
+      loss[i] = mse_gradient(q.forward(x), target_values(), g);
       q.backward(g);
       critic_adam_.apply(c, std::size_t(i) * Critic::Network::parameter_count, q.parameters(), q.gradients());
       nn::polyak_update(target_.network(i).parameters(), std::as_const(q).parameters(), tau);  // step 5
@@ -136,21 +136,14 @@ class Agent {
     critic_.forward(batch.states(), batch.actions(), &runner_);
     const nn::Index b = batch.size();
     nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b);
-    Scalar loss = critic_loss_gradient(critic_.q1(), g1);
-    if (critic_.twin()) loss += critic_loss_gradient(critic_.q2(), g2);
+    Scalar loss = mse_gradient(critic_.q1(), target_values(), g1);
+    if (critic_.twin()) loss += mse_gradient(critic_.q2(), target_values(), g2);
     if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
     critic_.backward(g1, g2, &runner_);
     return loss;
   }
   /// Step 2's optimiser: one Adam step on the critics' parameters.
-  void critic_step() {
-    if (critic_.twin()) {
-      critic_adam_.step({{critic_.q1_network().parameters(), critic_.q1_network().gradients()},
-                         {critic_.q2_network().parameters(), critic_.q2_network().gradients()}});
-    } else {
-      critic_adam_.step(critic_.q1_network().parameters(), critic_.q1_network().gradients());
-    }
-  }
+  void critic_step() { critic_.adam_step(critic_adam_); }
   /// Step 3 without the optimiser: samples a~ ~ pi(.|s), returns L_pi = mean(alpha log pi(a~|s) -
   /// min Q(s, a~)) and stores dL_pi/dphi in the policy. The critics' weight gradients are not touched.
   Scalar actor_loss_backward(const Batch& batch) {
@@ -294,19 +287,8 @@ class Agent {
     alpha_ = options.alpha_mode == AlphaMode::automatic ? std::exp(log_alpha_[0]) : Scalar(options.alpha);
   }
   static nn::Index max_batch(const SacOptions& o) { return nn::Index(o.batch_size); }
-  // min(Q1, Q2) as torch.min computes it: std::min's value, except that a NaN in either gives NaN
-  // (std::min(q1, q2) would return q1 when q2 is NaN, hiding a diverged critic).
-  static Scalar min_q(Scalar q1, Scalar q2) { return q2 < q1 || q2 != q2 ? q2 : q1; }
   static nn::AdamOptions adam(const SacOptions& o, double lr) {
     return {.lr = lr, .beta1 = o.adam_beta1, .beta2 = o.adam_beta2, .eps = o.adam_eps};
-  }
-  // L_i = mean((Q_i - y)^2); writes dL_i/dQ_i = 2 (Q_i - y) / B into g.
-  Scalar critic_loss_gradient(nn::ConstBatchMap<1, Scalar> q, nn::BatchMap<1, Scalar> g) const {
-    const nn::Index b = q.cols();
-    g = q - target_values();
-    const Scalar loss = g.squaredNorm() / Scalar(b);
-    g *= Scalar(2) / Scalar(b);
-    return loss;
   }
   nn::BatchMap<1, Scalar> target_y() { return nn::batch_map<1>(y_.data(), nn::Index(options_.batch_size)); }
   nn::BatchMap<1, Scalar> work1(nn::Index b) { return nn::batch_map<1>(work1_.data(), b); }

@@ -14,6 +14,23 @@ import sac.nn;
 
 export namespace sac::rl {
 
+/// min(Q1, Q2) as torch.min computes it: std::min's value, except that a NaN in either gives NaN
+/// (std::min(q1, q2) would return q1 when q2 is NaN, hiding a diverged critic).
+template <class Scalar>
+[[nodiscard]] Scalar min_q(Scalar q1, Scalar q2) {
+  return q2 < q1 || q2 != q2 ? q2 : q1;
+}
+
+/// A critic's loss L = mean((q - y)^2) over the batch, returned; writes dL/dq = 2 (q - y) / B into g.
+template <class Scalar>
+Scalar mse_gradient(nn::ConstBatchMap<1, Scalar> q, nn::ConstBatchMap<1, Scalar> y, nn::BatchMap<1, Scalar> g) {
+  const nn::Index b = q.cols();
+  g = q - y;
+  const Scalar loss = g.squaredNorm() / Scalar(b);
+  g *= Scalar(2) / Scalar(b);
+  return loss;
+}
+
 /// Q1(s, a) and Q2(s, a) for S-dimensional states and A-dimensional actions.
 template <int S, int A, class H = nn::Hidden<256, 256>, class Scalar = float>
 class TwinCritic {
@@ -130,6 +147,16 @@ class TwinCritic {
           out.col(columns[i][c]) = dx.col(c).template bottomRows<A>();
         }
       }
+    }
+  }
+
+  /// One step of `adam` (made for parameter_count() parameters) on Q1's and, when twin, Q2's
+  /// parameters from their gradients.
+  void adam_step(nn::Adam<Scalar>& adam) {
+    if (twin_) {
+      adam.step({{q1_.parameters(), q1_.gradients()}, {q2_.parameters(), q2_.gradients()}});
+    } else {
+      adam.step(q1_.parameters(), q1_.gradients());
     }
   }
 

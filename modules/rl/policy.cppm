@@ -73,8 +73,8 @@ class SquashedGaussianPolicy {
     net_.load(states);
     batch_ = states.cols();
     // eps in the order of the samples, then each sample's maths: draws do not depend on the split.
-    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = draw_normal(rng);
-    split_columns(runner, [this](nn::Index begin, nn::Index count) {
+    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = rng.normal<Scalar>();
+    Network::split_columns(batch_, runner, [this](nn::Index begin, nn::Index count) {
       net_.forward_columns(begin, count);
       squash_columns(begin, count);
     });
@@ -95,9 +95,9 @@ class SquashedGaussianPolicy {
     next_begin_ = Network::pair_offset(batch_);
     const nn::Index second = next_begin_;
     for (std::size_t k = 0; k < std::size_t(A) * std::size_t(next_batch_); ++k) {  // sample(next_states)'s draws first
-      eps_.data()[std::size_t(A) * std::size_t(second) + k] = draw_normal(rng);
+      eps_.data()[std::size_t(A) * std::size_t(second) + k] = rng.normal<Scalar>();
     }
-    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = draw_normal(rng);
+    for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = rng.normal<Scalar>();
     auto current = [&] {
       net_.forward_columns(0, batch_);
       squash_columns(0, batch_);
@@ -200,13 +200,6 @@ class SquashedGaussianPolicy {
   [[nodiscard]] const PolicyOptions& options() const noexcept { return options_; }
 
  private:
-  static Scalar draw_normal(Rng& rng) {
-    if constexpr (sizeof(Scalar) == 4) {
-      return rng.normal_float();
-    } else {
-      return Scalar(rng.normal_double());
-    }
-  }
   // log_std = clamp(raw, log_std_min, log_std_max), as torch.clamp.
   Scalar clamp_log_std(Scalar raw) const {
     const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
@@ -224,17 +217,6 @@ class SquashedGaussianPolicy {
     return Scalar(2) * a;
   }
 
-  // f(begin, count) over all columns, or over two halves at once with a two-thread runner.
-  template <class F>
-  void split_columns(PairRunner* runner, F&& f) {
-    constexpr nn::Index align = Network::column_alignment;
-    const nn::Index half = batch_ / 2 / align * align;
-    if (runner == nullptr || runner->threads() == 1 || half == 0) {
-      f(nn::Index(0), batch_);
-    } else {
-      runner->run([&] { f(nn::Index(0), half); }, [&] { f(half, batch_ - half); });
-    }
-  }
   // The sampling maths for columns [begin, begin + count) of the network's output, as array
   // expressions over the columns (Eigen vectorises exp, tanh and log; std:: does not):
   //   log_std = clamp(raw, min, max), sigma = exp(log_std), z = mu + sigma eps, a = tanh(z),

@@ -109,7 +109,7 @@ class Td3Agent {
     Action<A> a;
     for (int j = 0; j < A; ++j) {
       Scalar v = std::tanh(f(j, 0));
-      if (mode == ActMode::stochastic) v = clip(v + Scalar(options_.exploration_noise) * draw_normal(rng_), Scalar(1));
+      if (mode == ActMode::stochastic) v = clip(v + Scalar(options_.exploration_noise) * rng_.normal<Scalar>(), Scalar(1));
       a[j] = float(v);
     }
     return a;
@@ -144,7 +144,7 @@ class Td3Agent {
     if (options_.target_noise > 0.0) {
       const Scalar sigma = Scalar(options_.target_noise), c = Scalar(options_.target_noise_clip);
       for (nn::Index i = 0; i < b; ++i) {
-        for (int j = 0; j < A; ++j) a_next(j, i) = clip(a_next(j, i) + clip(sigma * draw_normal(rng_), c), Scalar(1));
+        for (int j = 0; j < A; ++j) a_next(j, i) = clip(a_next(j, i) + clip(sigma * rng_.normal<Scalar>(), c), Scalar(1));
       }
     }
     target_.forward(batch.next_states(), std::as_const(a_next), &runner_);
@@ -165,7 +165,7 @@ class Td3Agent {
     Scalar loss[2] = {0, 0};
     critic_.each([&](typename Critic::Network& q, int i) {
       nn::BatchMap<1, Scalar> g = i == 0 ? work1(b) : work2(b);
-      loss[i] = critic_loss_gradient(q.forward(x), g);
+      loss[i] = mse_gradient(q.forward(x), target_values(), g);
       q.backward(g);
       critic_adam_.apply(c, std::size_t(i) * Critic::Network::parameter_count, q.parameters(), q.gradients());
     }, &runner_);
@@ -177,20 +177,13 @@ class Td3Agent {
     critic_.forward(batch.states(), batch.actions(), &runner_);
     const nn::Index b = batch.size();
     nn::BatchMap<1, Scalar> g1 = work1(b), g2 = work2(b);
-    Scalar loss = critic_loss_gradient(critic_.q1(), g1);
-    if (critic_.twin()) loss += critic_loss_gradient(critic_.q2(), g2);
+    Scalar loss = mse_gradient(critic_.q1(), target_values(), g1);
+    if (critic_.twin()) loss += mse_gradient(critic_.q2(), target_values(), g2);
     critic_.backward(g1, g2, &runner_);
     return loss;
   }
   /// Step 3's optimiser: one Adam step on the critics' parameters.
-  void critic_step() {
-    if (critic_.twin()) {
-      critic_adam_.step({{critic_.q1_network().parameters(), critic_.q1_network().gradients()},
-                         {critic_.q2_network().parameters(), critic_.q2_network().gradients()}});
-    } else {
-      critic_adam_.step(critic_.q1_network().parameters(), critic_.q1_network().gradients());
-    }
-  }
+  void critic_step() { critic_.adam_step(critic_adam_); }
   /// Step 4 without the optimiser: returns L_mu = -mean(Q1(s, mu(s))) and stores dL_mu/dphi in
   /// the actor. The critics' weight gradients are not touched.
   Scalar actor_loss_backward(const Batch& batch) {
@@ -281,36 +274,12 @@ class Td3Agent {
   template <class X>
   void forward_actor(Actor& net, const Eigen::MatrixBase<X>& states) {
     net.load(states);
-    const nn::Index b = states.cols();
-    constexpr nn::Index align = Actor::column_alignment;
-    const nn::Index half = b / 2 / align * align;
-    if (actor_runner() == nullptr || half == 0) {
-      net.forward_columns(0, b);
-    } else {
-      actor_runner()->run([&] { net.forward_columns(0, half); }, [&] { net.forward_columns(half, b - half); });
-    }
-  }
-  static Scalar draw_normal(Rng& rng) {
-    if constexpr (sizeof(Scalar) == 4) {
-      return rng.normal_float();
-    } else {
-      return Scalar(rng.normal_double());
-    }
+    Actor::split_columns(states.cols(), actor_runner(), [&](nn::Index begin, nn::Index count) { net.forward_columns(begin, count); });
   }
   // clamp(x, -bound, bound) as torch.clamp: NaN stays NaN.
   static Scalar clip(Scalar x, Scalar bound) { return x < -bound ? -bound : (x > bound ? bound : x); }
-  // min(Q1, Q2) as torch.min: a NaN in either gives NaN.
-  static Scalar min_q(Scalar q1, Scalar q2) { return q2 < q1 || q2 != q2 ? q2 : q1; }
   static nn::AdamOptions adam(const Td3Options& o, double lr) {
     return {.lr = lr, .beta1 = o.adam_beta1, .beta2 = o.adam_beta2, .eps = o.adam_eps};
-  }
-  // L_i = mean((Q_i - y)^2); writes dL_i/dQ_i = 2 (Q_i - y) / B into g.
-  Scalar critic_loss_gradient(nn::ConstBatchMap<1, Scalar> q, nn::BatchMap<1, Scalar> g) const {
-    const nn::Index b = q.cols();
-    g = q - target_values();
-    const Scalar loss = g.squaredNorm() / Scalar(b);
-    g *= Scalar(2) / Scalar(b);
-    return loss;
   }
   nn::BatchMap<1, Scalar> target_y() { return nn::batch_map<1>(y_.data(), nn::Index(options_.batch_size)); }
   nn::BatchMap<1, Scalar> work1(nn::Index b) { return nn::batch_map<1>(work1_.data(), b); }

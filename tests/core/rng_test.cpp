@@ -100,3 +100,13 @@ TEST_CASE("state round-trips and the all-zero state is refused") {
   b.set_state(a.state());
   CHECK(a.next_u64() == b.next_u64());
 }
+
+TEST_CASE("normal<Scalar>() is normal_float() for float and normal_double() for double, draw for draw") {
+  sac::Rng a(9), b(9), c(9), d(9);
+  for (int k = 0; k < 100; ++k) {
+    REQUIRE(a.normal<float>() == b.normal_float());
+    REQUIRE(c.normal<double>() == d.normal_double());
+  }
+  CHECK(a == b);
+  CHECK(c == d);
+}

@@ -280,3 +280,36 @@ TEST_CASE("backward_input_columns gives each listed column backward_input()'s bi
   CHECK_THROWS_AS((void)net.backward_input_columns(Batch<1, double>::Ones(1, 1), outside), sac::test::ContractBroken);
   CHECK_THROWS_AS((void)net.backward_input_columns(Batch<1, double>::Ones(1, 2), outside), sac::test::ContractBroken);
 }
+
+TEST_CASE("split_columns covers [0, b) once: whole on one thread, at a multiple of 16 on two") {
+  using Net = sac::nn::Mlp<3, 2, Hidden<8>>;
+  sac::PairRunner two(2);
+  sac::PairRunner one(1);
+  struct Case {
+    sac::nn::Index b;
+    sac::PairRunner* runner;
+    sac::nn::Index first_count;  // the range starting at 0; the other (if any) is [first_count, b)
+  };
+  for (const Case& c : {Case{256, &two, 128}, Case{40, &two, 16}, Case{20, &two, 20}, Case{256, &one, 256},
+                        Case{256, nullptr, 256}}) {
+    CAPTURE(c.b);
+    sac::nn::Index ranges[2][2] = {{-1, -1}, {-1, -1}};  // [0]: the range at 0, [1]: the other
+    int calls[2] = {0, 0};
+    Net::split_columns(c.b, c.runner, [&](sac::nn::Index begin, sac::nn::Index count) {
+      const int slot = begin == 0 ? 0 : 1;  // each slot written by one task only
+      ranges[slot][0] = begin;
+      ranges[slot][1] = count;
+      ++calls[slot];
+    });
+    CHECK(calls[0] == 1);
+    CHECK(ranges[0][1] == c.first_count);
+    if (c.first_count == c.b) {
+      CHECK(calls[1] == 0);
+    } else {
+      CHECK(calls[1] == 1);
+      CHECK(ranges[1][0] == c.first_count);
+      CHECK(ranges[1][0] % Net::column_alignment == 0);
+      CHECK(ranges[1][1] == c.b - c.first_count);
+    }
+  }
+}
