@@ -21,7 +21,7 @@ sac_test(core_tests LABELS unit
 set_tests_properties(core_tests PROPERTIES TIMEOUT 120)  # a lost wake-up in PairRunner would hang
 sac_test(nn_tests LABELS unit
   SOURCES nn/linear_test.cpp nn/activation_test.cpp nn/sequential_test.cpp nn/adam_test.cpp nn/parameters_test.cpp
-          nn/small_gemm_test.cpp
+          nn/small_gemm_test.cpp nn/orthogonal_test.cpp
   LIBS sac::nn)
 sac_test(nn_allocation_tests LABELS allocation
   SOURCES nn/allocation_test.cpp support/allocation_counter.cpp

@@ -123,6 +123,12 @@ class Adam {
   [[nodiscard]] std::span<Scalar> second_moments() noexcept { return v_.span(); }
   /// Second moments.
   [[nodiscard]] std::span<const Scalar> second_moments() const noexcept { return v_.span(); }
+  /// Sets the learning rate for the next steps (a schedule, as PyTorch's param_group["lr"] = lr);
+  /// precondition: lr > 0 and finite.
+  void set_learning_rate(double lr) {
+    expects(lr > 0.0 && std::isfinite(lr), "Adam::set_learning_rate: lr must be > 0 and finite");
+    options_.lr = lr;
+  }
   /// Sets the step count (restoring a checkpoint); precondition t >= 0.
   void set_steps(std::int64_t t) {
     expects(t >= 0, "Adam::set_steps: the step count cannot be negative");

@@ -1,5 +1,5 @@
 // sac.nn: compile-time dimensioned networks on Eigen: Linear layers, activations, Sequential/Mlp
-// with preallocated workspaces, Adam, and flat-parameter operations.
+// with preallocated workspaces, Adam, orthogonal initialisation, and flat-parameter operations.
 export module sac.nn;
 
 export import sac.core;
@@ -10,3 +10,4 @@ export import :sequential;
 export import :adam;
 export import :parameters;
 export import :small_gemm;
+export import :orthogonal;

@@ -51,6 +51,7 @@ class Sequential {
                 "SAC_LAYERS_DO_NOT_CHAIN: each Dense layer's input size must equal the previous layer's output size");
 
  public:
+  using ScalarType = Scalar;  ///< the type of every parameter and activation
   static constexpr std::array<int, L> layer_inputs = ins;    ///< input size of each layer
   static constexpr std::array<int, L> layer_outputs = outs;  ///< output size of each layer
   static constexpr int in = ins[0];               ///< input features

@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <vector>
 
 #include "../support/contract_throw.hpp"
@@ -56,4 +57,25 @@ TEST_CASE("Adam options are validated, and a wrong group size is a contract viol
   sac::nn::Adam<float> adam(2, {});
   std::vector<float> p{0, 0, 0}, g{0, 0, 0};
   CHECK_THROWS_AS(adam.step(p, g), sac::test::ContractBroken);
+}
+
+TEST_CASE("Adam::set_learning_rate: the next steps use the new rate, and it must be positive") {
+  std::vector<double> p{1.0}, q{1.0};
+  const std::vector<double> g{0.5};
+  sac::nn::Adam<double> scheduled(1, {.lr = 0.1});
+  sac::nn::Adam<double> fixed(1, {.lr = 0.1});
+  scheduled.step(p, g);
+  fixed.step(q, g);
+  const double after_first = p[0];
+  CHECK(after_first == q[0]);
+  scheduled.set_learning_rate(0.05);
+  CHECK(scheduled.options().lr == 0.05);
+  scheduled.step(p, g);
+  fixed.step(q, g);
+  // A step moves p by lr / bc1 * m / denom, and m, v are the same in both: half the rate, half the move.
+  CHECK(after_first - p[0] == doctest::Approx((after_first - q[0]) / 2).epsilon(1e-12));
+  CHECK(after_first - q[0] > 0.0);
+  sac::test::ThrowOnContract guard;
+  CHECK_THROWS_AS(scheduled.set_learning_rate(0.0), sac::test::ContractBroken);
+  CHECK_THROWS_AS(scheduled.set_learning_rate(std::nan("")), sac::test::ContractBroken);
 }
