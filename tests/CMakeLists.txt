@@ -43,6 +43,7 @@ sac_compile_fail(cf_layers_do_not_chain compile_fail/layers_do_not_chain.cpp SAC
 sac_compile_fail(cf_mlp_wrong_input compile_fail/mlp_wrong_input.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
 sac_compile_fail(cf_agent_env_mismatch compile_fail/agent_env_mismatch.cpp SAC_OBSERVATION_SIZE_MISMATCH sac::envs)
 sac_compile_fail(cf_td3_env_mismatch compile_fail/td3_env_mismatch.cpp SAC_ACTION_SIZE_MISMATCH sac::envs)
+sac_compile_fail(cf_ppo_env_mismatch compile_fail/ppo_env_mismatch.cpp SAC_OBSERVATION_SIZE_MISMATCH sac::envs)
 # The concept check fails first, naming the unmet requirement (the template is constrained).
 sac_compile_fail(cf_not_an_environment compile_fail/not_an_environment.cpp "constraints not satisfied|Environment" sac::rl)
 
@@ -58,7 +59,8 @@ set_tests_properties(consumer PROPERTIES LABELS consumer RESOURCE_LOCK build_tre
 
 sac_test(rl_tests LABELS unit
   SOURCES rl/environment_static_test.cpp rl/wrappers_test.cpp rl/replay_buffer_test.cpp rl/policy_test.cpp
-          rl/critic_test.cpp rl/agent_test.cpp rl/td3_test.cpp rl/checkpoint_test.cpp
+          rl/critic_test.cpp rl/agent_test.cpp rl/td3_test.cpp rl/checkpoint_test.cpp rl/normalizer_test.cpp
+          rl/ppo_test.cpp
   LIBS sac::envs)
 sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)
 sac_test(rl_allocation_tests LABELS allocation SOURCES rl/allocation_test.cpp support/allocation_counter.cpp LIBS sac::rl)

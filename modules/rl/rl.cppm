@@ -1,5 +1,5 @@
 // sac.rl: the environment concept and wrappers, the replay buffer, the squashed-Gaussian policy,
-// the twin critics, the SAC agent, and TD3/DDPG for the comparison.
+// the twin critics, the SAC agent and its training loop, and TD3/DDPG and PPO for the comparison.
 export module sac.rl;
 
 export import sac.core;
@@ -12,5 +12,7 @@ export import :critic;
 export import :options;
 export import :agent;
 export import :td3;
+export import :normalizer;
 export import :train;
+export import :ppo;
 export import :checkpoint;

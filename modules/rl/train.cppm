@@ -4,7 +4,8 @@
 // bootstraps through time limits; updates_per_step gradient steps per environment step once the
 // buffer holds a batch; periodic evaluation of the deterministic policy on a separate task
 // instance with its own seed stream. The library prints nothing: callbacks receive the records.
-// The agent is SAC's Agent or any other TrainableAgent (Td3Agent: TD3 and DDPG).
+// The agent is SAC's Agent or any other TrainableAgent (Td3Agent: TD3 and DDPG); PPO's on-policy
+// loop is train_ppo (ppo.cppm), which shares evaluate().
 module;
 #include <Eigen/Core>
 #include <algorithm>
@@ -14,6 +15,7 @@ module;
 #include <functional>
 #include <span>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 export module sac.rl:train;
@@ -27,12 +29,19 @@ import :agent;
 
 export namespace sac::rl {
 
-/// What the loop needs of an agent: its sizes, act(), update() and options().batch_size (SAC's
-/// Agent and Td3Agent are two).
+/// What evaluate() needs of an agent: its sizes and act() (every agent here: SAC's Agent, Td3Agent, PpoAgent).
 template <class T>
-concept TrainableAgent = requires(T agent, const Observation<T::state_size>& obs, const typename T::Batch& batch) {
-  typename T::HiddenLayers;
+concept ActingAgent = requires(T agent, const Observation<T::state_size>& obs) {
+  requires std::same_as<std::remove_cv_t<decltype(T::state_size)>, int>;
+  requires std::same_as<std::remove_cv_t<decltype(T::action_size)>, int>;
   { agent.act(obs, ActMode::deterministic) } -> std::same_as<Action<T::action_size>>;
+};
+
+/// What the off-policy loop needs of an agent: an ActingAgent with update() from a replay batch and
+/// options().batch_size (SAC's Agent and Td3Agent are two).
+template <class T>
+concept TrainableAgent = ActingAgent<T> && requires(T agent, const typename T::Batch& batch) {
+  typename T::HiddenLayers;
   { agent.update(batch) } -> std::same_as<UpdateStats>;
   { agent.options().batch_size } -> std::convertible_to<int>;
 };
@@ -90,7 +99,7 @@ struct TrainSummary {
 };
 
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`).
-template <Environment E, TrainableAgent Ag>
+template <Environment E, ActingAgent Ag>
 Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
   constexpr int S = Ag::state_size, A = Ag::action_size;
   require_environment_fits<E, S, A>();

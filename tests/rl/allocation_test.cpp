@@ -57,3 +57,29 @@ TEST_CASE("TD3 and DDPG: act and update allocate nothing after construction, on 
     CHECK(allocations == 0);
   }
 }
+
+TEST_CASE("PPO: act, the rollout's sample and the update allocate nothing after construction") {
+  sac::rl::PpoOptions options;  // CleanRL's: hidden (64, 64), rollouts of 2048, minibatches of 64
+  auto agent = sac::rl::PpoAgent<3, 1>::create(options, 1).value();
+  sac::rl::PpoRollout<3, 1> rollout(2048);
+  const sac::rl::Observation<3> s(0.1f, 0.2f, 0.3f);
+  auto fill = [&] {
+    rollout.clear();
+    for (int t = 0; t < 2048; ++t) {
+      agent.observe(s);
+      const sac::nn::Vector<3, float> x = agent.normalize(s);
+      const auto smp = agent.sample(x);
+      rollout.add(x, smp.action, smp.log_prob, smp.value, -1.0f, t % 200 == 199);
+    }
+    rollout.compute_advantages(0.0f, 0.99, 0.95);
+  };
+  fill();
+  (void)agent.update(rollout);
+  sac::test::AllocationScope scope;
+  (void)agent.act(s, sac::rl::ActMode::stochastic);
+  (void)agent.act(s, sac::rl::ActMode::deterministic);
+  fill();
+  (void)agent.update(rollout);
+  const std::size_t allocations = scope.count();
+  CHECK(allocations == 0);
+}

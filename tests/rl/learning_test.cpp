@@ -1,5 +1,5 @@
 // Labelled `learning`: SAC really learns a trivial continuous task in every ablation mode that
-// should solve it, and so do TD3 and DDPG (bounded steps, no wall-clock thresholds).
+// should solve it, and so do TD3, DDPG and PPO (bounded steps, no wall-clock thresholds).
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
@@ -72,4 +72,19 @@ TEST_CASE("TD3 and DDPG reach near-optimal reward on the same one-step task") {
     CAPTURE(name);
     CHECK(reward > -0.01);  // random: about -0.42; optimum 0
   }
+}
+
+TEST_CASE("PPO reaches near-optimal reward on the same one-step task, through train_ppo") {
+  sac::rl::PpoOptions options;  // CleanRL's, with shorter rollouts for a task of one-step episodes
+  options.rollout_steps = 512;
+  options.minibatch_size = 64;
+  auto agent = sac::rl::PpoAgent<2, 1>::create(options, 1).value();  // hidden (64, 64), tanh
+  sac::test::TargetBandit env, eval_env;
+  sac::rl::PpoTrainOptions train;
+  train.total_steps = 60000;
+  train.eval_episodes = 500;
+  const auto summary = sac::rl::train_ppo(agent, env, eval_env, train);
+  REQUIRE(summary.has_value());
+  CHECK(summary->updates == 60000 / 512);
+  CHECK(summary->final_eval.mean_return > -0.01);  // random: about -0.42; optimum 0
 }

@@ -1,0 +1,348 @@
+// PpoAgent and train_ppo: the options, GAE against its sum form, the Gaussian's log-probability
+// and entropy, the loss's gradient against central differences in double precision (clipped and
+// unclipped ratios and values), the gradient-norm clip, the learning-rate schedule, the time-limit
+// bootstrap, and bitwise determinism.
+#include <Eigen/Core>
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "../support/gradcheck.hpp"
+#include "test_envs.hpp"
+
+import sac.rl;
+
+namespace {
+using sac::nn::Hidden;
+using sac::rl::PpoOptions;
+using SmallPpo = sac::rl::PpoAgent<3, 2, Hidden<7, 5>, double>;
+
+PpoOptions small_options() {
+  PpoOptions o;
+  o.rollout_steps = 16;
+  o.minibatch_size = 8;
+  return o;
+}
+
+template <class Span>
+std::vector<double> copy(Span s) {
+  return std::vector<double>(s.begin(), s.end());
+}
+
+// A task of 3-dimensional states and 1-dimensional actions whose episodes are cut by a time limit
+// after `limit` steps: s_t = (t, 0.5, -0.5), reward 1 - a^2.
+struct Countdown {
+  static constexpr int observation_size = 3;
+  static constexpr int action_size = 1;
+  using ObservationType = sac::rl::Observation<3>;
+  using ActionType = sac::rl::Action<1>;
+  ObservationType reset(std::uint64_t) {
+    t = 0;
+    return ObservationType(0.0f, 0.5f, -0.5f);
+  }
+  sac::Expected<sac::rl::Step<3>> step(const ActionType& a) {
+    ++t;
+    if (!std::isfinite(a[0])) return sac::fail(sac::ErrorCode::invalid_argument, "non-finite action");
+    return sac::rl::Step<3>{ObservationType(float(t), 0.5f, -0.5f), 1.0 - double(a[0]) * double(a[0]), false, t >= limit};
+  }
+  [[nodiscard]] ActionType action_low() const { return ActionType::Constant(-1.0f); }
+  [[nodiscard]] ActionType action_high() const { return ActionType::Constant(1.0f); }
+  int t = 0;
+  int limit = 5;
+};
+}  // namespace
+
+TEST_CASE("PPO: every invalid option is refused with an error naming its field") {
+  CHECK(PpoOptions{}.validate().has_value());
+  struct Case {
+    const char* field;
+    PpoOptions options;
+  };
+  std::vector<Case> cases;
+  auto with = [](auto change) {
+    PpoOptions o;
+    change(o);
+    return o;
+  };
+  cases.push_back({"lr", with([](PpoOptions& o) { o.lr = 0; })});
+  cases.push_back({"gamma", with([](PpoOptions& o) { o.gamma = 1.01; })});
+  cases.push_back({"gae_lambda", with([](PpoOptions& o) { o.gae_lambda = -0.1; })});
+  cases.push_back({"rollout_steps", with([](PpoOptions& o) { o.rollout_steps = 0; })});
+  cases.push_back({"minibatch_size", with([](PpoOptions& o) { o.minibatch_size = 100; })});  // does not divide 2048
+  cases.push_back({"minibatch_size", with([](PpoOptions& o) { o.minibatch_size = 1; })});
+  cases.push_back({"epochs", with([](PpoOptions& o) { o.epochs = 0; })});
+  cases.push_back({"clip_coef", with([](PpoOptions& o) { o.clip_coef = 0; })});
+  cases.push_back({"ent_coef", with([](PpoOptions& o) { o.ent_coef = -0.01; })});
+  cases.push_back({"vf_coef", with([](PpoOptions& o) { o.vf_coef = std::nan(""); })});
+  cases.push_back({"max_grad_norm", with([](PpoOptions& o) { o.max_grad_norm = 0; })});
+  cases.push_back({"target_kl", with([](PpoOptions& o) { o.target_kl = -1; })});
+  cases.push_back({"initial_log_std", with([](PpoOptions& o) { o.initial_log_std = INFINITY; })});
+  cases.push_back({"observation_clip", with([](PpoOptions& o) { o.observation_clip = 0; })});
+  cases.push_back({"reward_clip", with([](PpoOptions& o) { o.reward_clip = -1; })});
+  cases.push_back({"adam_beta1", with([](PpoOptions& o) { o.adam_beta1 = 1; })});
+  cases.push_back({"adam_beta2", with([](PpoOptions& o) { o.adam_beta2 = -0.5; })});
+  cases.push_back({"adam_eps", with([](PpoOptions& o) { o.adam_eps = -1; })});
+  for (const Case& c : cases) {
+    CAPTURE(c.field);
+    const auto r = c.options.validate();
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::invalid_options);
+    CHECK(r.error().detail.find(c.field) != std::string::npos);
+    CHECK_FALSE(sac::rl::PpoAgent<3, 1, Hidden<8, 8>>::create(c.options, 0).has_value());
+  }
+  sac::rl::PpoTrainOptions t;
+  CHECK(t.validate().has_value());
+  t.eval_episodes = 0;
+  REQUIRE_FALSE(t.validate().has_value());
+  CHECK(t.validate().error().detail.find("eval_episodes") != std::string::npos);
+}
+
+TEST_CASE("PPO: GAE(lambda) equals its sum form, sum_k (gamma lambda)^k delta_t+k up to the episode's end") {
+  const int T = 12;
+  const double gamma = 0.97, lambda = 0.9;
+  sac::rl::PpoRollout<3, 2, double> rollout(T);
+  sac::Rng rng(4);
+  std::vector<double> r(T), v(T), end(T);
+  for (int t = 0; t < T; ++t) {
+    r[t] = rng.normal_double();
+    v[t] = rng.normal_double();
+    end[t] = (t == 3 || t == 8) ? 1.0 : 0.0;
+    rollout.add(Eigen::Vector3d::Constant(t), Eigen::Vector2d::Zero(), 0.0, v[t], r[t], end[t] > 0);
+  }
+  const double last_value = 0.7;
+  rollout.compute_advantages(last_value, gamma, lambda);
+  for (int t = 0; t < T; ++t) {
+    double a = 0, weight = 1;
+    for (int k = t; k < T; ++k) {
+      const double next_v = k + 1 < T ? v[k + 1] : last_value;
+      const double delta = r[k] + gamma * (1.0 - end[k]) * next_v - v[k];
+      a += weight * delta;
+      if (end[k] > 0) break;  // nothing flows back across an episode's end
+      weight *= gamma * lambda;
+    }
+    CAPTURE(t);
+    CHECK(rollout.advantages()(0, t) == doctest::Approx(a).epsilon(1e-12));
+    CHECK(rollout.returns()(0, t) == doctest::Approx(a + v[t]).epsilon(1e-12));
+  }
+  CHECK(rollout.states()(0, 5) == 5.0);
+  rollout.clear();
+  CHECK(rollout.size() == 0);
+}
+
+TEST_CASE("PPO: the Gaussian's log-probability and entropy are the closed forms; act's modes") {
+  auto agent = SmallPpo::create(small_options(), 1).value();
+  agent.log_std()[0] = -0.4;
+  agent.log_std()[1] = 0.3;
+  const Eigen::Vector2d mu(0.2, -0.5), a(0.9, -1.4);
+  double expected = 0, entropy = 0;
+  for (int j = 0; j < 2; ++j) {
+    const double sigma = std::exp(agent.log_std()[j]);
+    expected += std::log(std::exp(-(a[j] - mu[j]) * (a[j] - mu[j]) / (2 * sigma * sigma)) / (sigma * std::sqrt(2 * std::numbers::pi)));
+    entropy += 0.5 * std::log(2 * std::numbers::pi * std::numbers::e * sigma * sigma);
+  }
+  CHECK(agent.log_prob(a, mu) == doctest::Approx(expected).epsilon(1e-12));
+  CHECK(agent.entropy() == doctest::Approx(entropy).epsilon(1e-12));
+
+  // With no observation statistics yet, the state is normalised by mean 0, var 1: as it is.
+  const sac::rl::Observation<3> obs(0.3f, -0.2f, 0.1f);
+  const Eigen::Vector3d s = agent.normalize(obs);
+  CHECK(s[0] == doctest::Approx(0.3 / std::sqrt(1 + 1e-8)).epsilon(1e-6));
+  const Eigen::Vector2d mean = agent.actor().forward(s).col(0);
+  const auto det = agent.act(obs, sac::rl::ActMode::deterministic);
+  CHECK(det[0] == float(mean[0]));  // the head starts at gain 0.01, so the mean is well inside [-1, 1]
+  CHECK(det[1] == float(mean[1]));
+  // Stochastic: mean mu, std sigma per dimension (before the clip, rare here).
+  double sum0 = 0, sq0 = 0;
+  const int n = 20000;
+  agent.log_std()[0] = std::log(0.2);
+  for (int i = 0; i < n; ++i) {
+    const double x = agent.act(obs, sac::rl::ActMode::stochastic)[0];
+    CHECK(std::abs(x) <= 1.0);
+    sum0 += x;
+    sq0 += x * x;
+  }
+  CHECK(sum0 / n == doctest::Approx(mean[0]).epsilon(0.02).scale(1.0));
+  CHECK(std::sqrt(sq0 / n - (sum0 / n) * (sum0 / n)) == doctest::Approx(0.2).epsilon(0.03));
+  // sample(): log_prob is log pi(a|s) of its own action, value is V(s).
+  const auto smp = agent.sample(s);
+  CHECK(smp.log_prob == doctest::Approx(agent.log_prob(smp.action, mean)).epsilon(1e-12));
+  CHECK(smp.value == agent.critic().forward(s)(0, 0));
+}
+
+TEST_CASE("PPO: the loss's gradient matches central differences, with clipped and unclipped ratios and values") {
+  for (const bool clip_v : {true, false}) {
+    for (const bool normalize : {true, false}) {
+      PpoOptions o = small_options();
+      o.clip_value_loss = clip_v;
+      o.normalize_advantages = normalize;
+      o.ent_coef = 0.01;
+      auto agent = SmallPpo::create(o, 2).value();
+      agent.log_std()[0] = -0.3;
+      agent.log_std()[1] = 0.2;
+      // larger weights than the 0.01 head gain so that every parameter matters
+      sac::Rng w(9);
+      for (double& p : agent.actor().parameters()) p += 0.3 * w.normal_double();
+      for (double& p : agent.critic().parameters()) p += 0.3 * w.normal_double();
+      SmallPpo::Minibatch mb(8);
+      sac::Rng data(5);
+      // ratios well inside [0.8, 1.2] and well outside it on both sides, advantages of both signs;
+      // V_old within and beyond eps of V, so each branch of both maxima is taken
+      const double ratios[8] = {0.9, 1.1, 0.5, 1.6, 1.05, 0.6, 1.4, 0.95};
+      const double v_offsets[8] = {0.05, -0.1, 0.5, -0.6, 0.02, 0.4, -0.45, -0.03};
+      for (int i = 0; i < 8; ++i) {
+        for (int j = 0; j < 3; ++j) mb.states()(j, i) = data.normal_double();
+        const Eigen::Vector2d mu = agent.actor().forward(Eigen::Vector3d(mb.states().col(i))).col(0);
+        const Eigen::Vector2d a(mu[0] + 0.7 * data.normal_double(), mu[1] + 0.7 * data.normal_double());
+        mb.actions().col(i) = a;
+        mb.log_probs()(0, i) = agent.log_prob(a, mu) - std::log(ratios[i]);  // r_i = ratios[i]
+        mb.advantages()(0, i) = (i % 2 == 0 ? 1.0 : -1.0) * (0.5 + data.uniform_double());
+        const double v = agent.critic().forward(Eigen::Vector3d(mb.states().col(i)))(0, 0);
+        mb.values()(0, i) = v - v_offsets[i];
+        mb.returns()(0, i) = v + data.normal_double();
+      }
+      const sac::rl::PpoLoss loss = agent.loss_backward(mb);
+      CHECK(loss.clip_fraction == doctest::Approx(4.0 / 8.0));
+      CHECK(std::isfinite(loss.total));
+      const std::vector<double> analytic = copy(agent.gradients());
+      auto total = [&] { return agent.loss_backward(mb).total; };
+      const std::size_t na = SmallPpo::Actor::parameter_count;
+      const auto actor = sac::test::check_gradient(agent.actor().parameters(), std::span(analytic).first(na), total);
+      const auto log_std = sac::test::check_gradient(agent.log_std(), std::span(analytic).subspan(na, 2), total);
+      const auto critic = sac::test::check_gradient(agent.critic().parameters(), std::span(analytic).subspan(na + 2), total);
+      CAPTURE(clip_v);
+      CAPTURE(normalize);
+      CHECK(actor.max_rel_error < 1e-6);
+      CHECK(log_std.max_rel_error < 1e-6);
+      CHECK(critic.max_rel_error < 1e-6);
+      CHECK(actor.max_abs_numeric > 1e-3);
+      CHECK(log_std.max_abs_numeric > 1e-3);
+      CHECK(critic.max_abs_numeric > 1e-3);
+    }
+  }
+}
+
+TEST_CASE("PPO: clip_gradients scales the global norm down to max_grad_norm and leaves a smaller one alone") {
+  for (const double max_norm : {1e-3, 1e6}) {
+    PpoOptions o = small_options();
+    o.max_grad_norm = max_norm;
+    auto agent = SmallPpo::create(o, 3).value();
+    SmallPpo::Minibatch mb(8);
+    sac::Rng data(6);
+    for (int i = 0; i < 8; ++i) {
+      for (int j = 0; j < 3; ++j) mb.states()(j, i) = data.normal_double();
+      mb.actions()(0, i) = data.normal_double();
+      mb.actions()(1, i) = data.normal_double();
+      mb.log_probs()(0, i) = -2.0;
+      mb.advantages()(0, i) = data.normal_double();
+      mb.values()(0, i) = 0.0;
+      mb.returns()(0, i) = 3.0 * data.normal_double();
+    }
+    (void)agent.loss_backward(mb);
+    const std::vector<double> before = copy(agent.gradients());
+    double sq = 0;
+    for (double g : before) sq += g * g;
+    const double norm = agent.clip_gradients();
+    CHECK(norm == doctest::Approx(std::sqrt(sq)).epsilon(1e-12));
+    REQUIRE(norm > 1e-3);
+    const double scale = max_norm < norm ? max_norm / (norm + 1e-6) : 1.0;
+    double after = 0;
+    for (std::size_t i = 0; i < before.size(); ++i) {
+      CHECK(agent.gradients()[i] == doctest::Approx(before[i] * scale).epsilon(1e-12));
+      after += agent.gradients()[i] * agent.gradients()[i];
+    }
+    CHECK(std::sqrt(after) == doctest::Approx(std::min(max_norm, norm)).epsilon(1e-5));
+  }
+}
+
+TEST_CASE("PPO: update takes epochs x T / m steps (fewer under target_kl), the same bits for the same seed") {
+  auto fill = [](SmallPpo::Rollout& rollout, std::uint64_t seed) {
+    sac::Rng data(seed);
+    for (int t = 0; t < 16; ++t) {
+      rollout.add(Eigen::Vector3d(data.normal_double(), data.normal_double(), data.normal_double()),
+                  Eigen::Vector2d(data.normal_double(), data.normal_double()), -2.0 + 0.1 * data.normal_double(),
+                  data.normal_double(), data.normal_double(), t % 7 == 6);
+    }
+    rollout.compute_advantages(0.3, 0.99, 0.95);
+  };
+  SmallPpo::Rollout rollout(16);
+  fill(rollout, 8);
+  auto a = SmallPpo::create(small_options(), 4).value();
+  auto b = SmallPpo::create(small_options(), 4).value();
+  auto c = SmallPpo::create(small_options(), 5).value();
+  const sac::rl::PpoStats sa = a.update(rollout);
+  const sac::rl::PpoStats sb = b.update(rollout);
+  (void)c.update(rollout);
+  CHECK(sa.minibatches == 10 * 2);
+  CHECK(a.optimizer().steps() == 20);
+  CHECK(sa.learning_rate == 3e-4);
+  CHECK(sac::nn::bitwise_equal(a.actor().parameters(), b.actor().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.critic().parameters(), b.critic().parameters()));
+  CHECK(sac::nn::bitwise_equal(a.log_std(), b.log_std()));
+  CHECK(sa.policy_loss == sb.policy_loss);
+  CHECK_FALSE(sac::nn::bitwise_equal(a.actor().parameters(), c.actor().parameters()));
+
+  PpoOptions early = small_options();
+  early.target_kl = 1e-12;  // any change of the policy exceeds it: one epoch only
+  auto d = SmallPpo::create(early, 4).value();
+  const sac::rl::PpoStats sd = d.update(rollout);
+  CHECK(sd.minibatches == 2);
+  CHECK(sd.approx_kl > 1e-12);
+}
+
+TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, same seed same bits, errors carry the step") {
+  PpoOptions o;
+  o.rollout_steps = 8;
+  o.minibatch_size = 4;
+  o.epochs = 2;
+  o.normalize_observations = false;  // so that V(s_final) can be recomputed after the rollout
+  o.normalize_rewards = false;
+  using Agent = sac::rl::PpoAgent<3, 1, Hidden<8, 8>>;
+  auto agent = Agent::create(o, 7).value();
+  Countdown env, eval_env;
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = 36;  // four rollouts and 4 steps not learnt from
+  t.eval_episodes = 2;
+  std::vector<double> rates;
+  int rollouts = 0;
+  sac::rl::PpoCallbacks<3, 1> callbacks;
+  callbacks.on_update = [&](long long, const sac::rl::PpoStats& s) { rates.push_back(s.learning_rate); };
+  callbacks.on_rollout = [&](const sac::rl::PpoRollout<3, 1>& r) {
+    ++rollouts;
+    for (int k = 0; k < 8; ++k) {
+      const float time = r.states()(0, k);
+      const bool last = time == 4.0f;  // the fifth step of an episode hits the limit
+      CAPTURE(k);
+      CHECK(r.ends()(0, k) == (last ? 1.0f : 0.0f));
+      const float a = std::clamp(r.actions()(0, k), -1.0f, 1.0f);
+      float reward = float(1.0 - double(a) * double(a));
+      if (last) reward = float(double(reward) + 0.99 * double(agent.value(Eigen::Vector3f(5.0f, 0.5f, -0.5f))));
+      CHECK(r.rewards()(0, k) == doctest::Approx(reward).epsilon(1e-6));
+    }
+  };
+  const auto summary = sac::rl::train_ppo(agent, env, eval_env, t, callbacks);
+  REQUIRE(summary.has_value());
+  CHECK(summary->updates == 4);
+  CHECK(rollouts == 4);
+  CHECK(summary->episodes == 36 / 5);
+  REQUIRE(rates.size() == 4);
+  for (int k = 0; k < 4; ++k) CHECK(rates[std::size_t(k)] == doctest::Approx(3e-4 * (1.0 - k / 4.0)).epsilon(1e-12));
+
+  auto again = Agent::create(o, 7).value();
+  Countdown env2, eval2;
+  REQUIRE(sac::rl::train_ppo(again, env2, eval2, t).has_value());
+  CHECK(sac::nn::bitwise_equal(agent.actor().parameters(), again.actor().parameters()));
+  CHECK(sac::nn::bitwise_equal(agent.critic().parameters(), again.critic().parameters()));
+
+  auto broken = Agent::create(o, 7).value();
+  broken.log_std()[0] = std::nanf("");
+  Countdown env3, eval3;
+  const auto failed = sac::rl::train_ppo(broken, env3, eval3, t);
+  REQUIRE_FALSE(failed.has_value());
+  CHECK(failed.error().detail.find("training step 0") != std::string::npos);
+  t.total_steps = 0;
+  CHECK_FALSE(sac::rl::train_ppo(agent, env, eval_env, t).has_value());
+}
