@@ -19,18 +19,19 @@ if(SAC_BUILD_TESTS)
   add_test(NAME example_train_pendulum
     COMMAND train_pendulum --steps 600 --start-steps 300 --eval-every 0 --out ${CMAKE_BINARY_DIR}/runs/example)
   add_test(NAME example_custom_env COMMAND custom_env 800)
-  # SAC, TD3 and DDPG through the same loop: each run's evaluations and the summary table
+  # SAC, TD3 and DDPG through the same loop, PPO through its own (two rollouts): each run's
+  # evaluations and the summary table
   add_test(NAME example_compare_algorithms
-    COMMAND compare_algorithms --steps 700 --start-steps 300 --seeds 1 --eval-every 350)
+    COMMAND compare_algorithms --steps 700 --ppo-steps 4096 --start-steps 300 --seeds 1 --eval-every 350)
   set_tests_properties(example_compare_algorithms PROPERTIES
-    PASS_REGULAR_EXPRESSION "td3,0,700,.*ddpg,0,700,.*\nddpg +-?[0-9]")
+    PASS_REGULAR_EXPRESSION "td3,0,700,.*ddpg,0,700,.*ppo,0,4096,.*\nddpg +700 +-?[0-9].*\nppo +4096 +-?[0-9]")
   set_tests_properties(example_fit_sine example_train_pendulum example_custom_env example_compare_algorithms PROPERTIES LABELS example)
   # A bad flag is a usage error with exit code 2.
   add_test(NAME example_train_pendulum_bad_flag COMMAND train_pendulum --stepz 10)
   set_tests_properties(example_train_pendulum_bad_flag PROPERTIES LABELS example WILL_FAIL TRUE)
-  add_test(NAME example_compare_algorithms_bad_flag COMMAND compare_algorithms --only ppo)
+  add_test(NAME example_compare_algorithms_bad_flag COMMAND compare_algorithms --only a2c)
   set_tests_properties(example_compare_algorithms_bad_flag PROPERTIES LABELS example
-    PASS_REGULAR_EXPRESSION "--only takes sac, td3 or ddpg")
+    PASS_REGULAR_EXPRESSION "--only takes sac, td3, ddpg or ppo")
 endif()
 
 if(SAC_BUILD_TESTS)

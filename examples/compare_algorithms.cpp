@@ -1,12 +1,17 @@
-// The tutorial's comparison table (section 5), measured where it can be here: SAC, TD3 and DDPG on
-// Pendulum-v1 (or Box2dReacher) with the same loop (5000 random start steps, one update per step,
-// replay 1M), the same networks (hidden (256, 256)), batch 256 and learning rates 3e-4, over
+// The tutorial's comparison table (section 5) and its exercise 2, measured where they can be here:
+// SAC, TD3 and DDPG on Pendulum-v1 (or Box2dReacher) with the same loop (5000 random start
+// steps, one update per step, replay 1M), the same networks (hidden (256, 256)), batch 256 and
+// learning rates 3e-4, and PPO with CleanRL's settings (hidden (64, 64) tanh, rollouts of 2048,
+// 10 epochs of minibatches of 64, lr 3e-4 annealed, normalised observations and rewards) for
+// --ppo-steps steps (10x --steps unless given: the tutorial expects SAC to need about 5x fewer), over
 // several seeds. Each evaluation (every --eval-every steps, 10 episodes of the deterministic
 // policy) is printed as a CSV row; a summary gives, per algorithm, the mean and spread over seeds
 // of the final return, the first step whose mean return over the seeds reaches --threshold
-// (sample efficiency) and the worst seed (stability).
-// Usage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] [--start-steps N] [--seeds N]
-//                           [--eval-every N] [--threads 1|2] [--threshold R] [--only sac|td3|ddpg]
+// (sample efficiency), the worst seed (stability) and the wall time per run and per step.
+// --threads applies to the off-policy agents (PPO's small networks run on one thread).
+// Usage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] [--ppo-steps N] [--start-steps N]
+//                           [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R]
+//                           [--only sac|td3|ddpg|ppo]
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
@@ -24,7 +29,8 @@ namespace {
 int usage(const std::string& why) {
   std::fprintf(stderr,
                "compare_algorithms: %s\nusage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] "
-               "[--start-steps N] [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R] [--only sac|td3|ddpg]\n",
+               "[--ppo-steps N] [--start-steps N] [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R] "
+               "[--only sac|td3|ddpg|ppo]\n",
                why.c_str());
   return 2;
 }
@@ -60,8 +66,28 @@ sac::Expected<Curve> run(AgentT& agent, const std::string& name, std::uint64_t s
   return curve;
 }
 
+// One PPO run: the same tasks, evaluation points and printing, through train_ppo.
+template <class Env, class AgentT>
+sac::Expected<Curve> run_ppo(AgentT& agent, std::uint64_t seed, const sac::rl::PpoTrainOptions& train) {
+  Env env, eval_env;
+  Curve curve;
+  sac::rl::PpoCallbacks<Env::observation_size, Env::action_size> callbacks;
+  callbacks.on_eval = [&](const sac::rl::EvalRecord& e) {
+    curve.steps.push_back(e.step);
+    curve.returns.push_back(e.mean_return);
+    std::printf("ppo,%llu,%lld,%.2f,%.2f\n", static_cast<unsigned long long>(seed), e.step, e.mean_return, e.std_return);
+    std::fflush(stdout);
+  };
+  const auto start = std::chrono::steady_clock::now();
+  const auto result = sac::rl::train_ppo(agent, env, eval_env, train, callbacks);
+  if (!result) return sac::Unexpected<sac::Error>(result.error());
+  curve.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return curve;
+}
+
 struct Settings {
   sac::rl::TrainOptions train;  // the tutorial's loop: 5000 start steps, one update per step
+  long long ppo_steps = 0;      // PPO's environment steps
   long long seeds = 3;
   int threads = 1;
   double threshold = -200;  // the tutorial's exercise 1 on Pendulum: "about -200 within 20K steps"
@@ -74,7 +100,7 @@ int compare(Settings c) {
   constexpr int S = Env::observation_size, A = Env::action_size;
   std::printf("algorithm,seed,step,mean_return,std_return\n");
   std::map<std::string, std::vector<Curve>> curves;
-  const std::vector<std::string> names = {"sac", "td3", "ddpg"};
+  const std::vector<std::string> names = {"sac", "td3", "ddpg", "ppo"};
   for (const std::string& name : names) {
     if (!c.only.empty() && name != c.only) continue;
     for (long long k = 0; k < c.seeds; ++k) {
@@ -87,6 +113,15 @@ int compare(Settings c) {
         auto agent = sac::rl::Agent<S, A>::create(o, seed);
         if (!agent) return usage(agent.error().message());
         curve = run<Env>(*agent, name, seed, c.train);
+      } else if (name == "ppo") {
+        auto agent = sac::rl::PpoAgent<S, A>::create(sac::rl::PpoOptions{}, seed);  // CleanRL's
+        if (!agent) return usage(agent.error().message());
+        sac::rl::PpoTrainOptions t;
+        t.total_steps = c.ppo_steps;
+        t.eval_interval = c.train.eval_interval;
+        t.eval_episodes = c.train.eval_episodes;
+        t.seed = seed;
+        curve = run_ppo<Env>(*agent, seed, t);
       } else {
         sac::rl::Td3Options o = name == "td3" ? sac::rl::Td3Options{} : sac::rl::ddpg_options();
         o.threads = c.threads;
@@ -102,8 +137,8 @@ int compare(Settings c) {
     }
   }
 
-  std::printf("\n%-5s %22s %14s %24s %12s\n", "algo", "final return mean+-std", "worst seed",
-              "first step mean >= thr", "wall/run s");
+  std::printf("\n%-5s %8s %22s %14s %24s %12s %12s\n", "algo", "steps", "final return mean+-std", "worst seed",
+              "first step mean >= thr", "wall/run s", "us/step");
   for (const std::string& name : names) {
     const auto it = curves.find(name);
     if (it == curves.end()) continue;
@@ -124,8 +159,9 @@ int compare(Settings c) {
       for (const Curve& r : runs) m += r.returns[e] / n;
       if (m >= c.threshold) first = runs.front().steps[e];
     }
-    std::printf("%-5s %14.1f +- %5.1f %14.1f %24s %12.1f\n", name.c_str(), mean, sd, worst,
-                first < 0 ? "not reached" : std::to_string(first).c_str(), wall / n);
+    const long long steps = runs.front().steps.back();
+    std::printf("%-5s %8lld %14.1f +- %5.1f %14.1f %24s %12.1f %12.1f\n", name.c_str(), steps, mean, sd, worst,
+                first < 0 ? "not reached" : std::to_string(first).c_str(), wall / n, 1e6 * wall / n / double(steps));
   }
   return 0;
 }
@@ -133,7 +169,7 @@ int compare(Settings c) {
 
 int main(int argc, char** argv) {
   Settings c;
-  long long steps = 20000, start_steps = 5000, eval_every = 2000;
+  long long steps = 20000, ppo_steps = 0, start_steps = 5000, eval_every = 2000;
   std::string env = "pendulum";
   bool threshold_given = false;
   for (int i = 1; i < argc; ++i) {
@@ -142,7 +178,7 @@ int main(int argc, char** argv) {
     const char* value = argv[++i];
     if (flag == "--only") {
       c.only = value;
-      if (c.only != "sac" && c.only != "td3" && c.only != "ddpg") return usage("--only takes sac, td3 or ddpg");
+      if (c.only != "sac" && c.only != "td3" && c.only != "ddpg" && c.only != "ppo") return usage("--only takes sac, td3, ddpg or ppo");
       continue;
     }
     if (flag == "--env") {
@@ -154,6 +190,8 @@ int main(int argc, char** argv) {
     if (!parse_number(value, v)) return usage("bad value for " + std::string(flag));
     if (flag == "--steps" && v >= 1) {
       steps = static_cast<long long>(v);
+    } else if (flag == "--ppo-steps" && v >= 1) {
+      ppo_steps = static_cast<long long>(v);
     } else if (flag == "--start-steps" && v >= 0) {
       start_steps = static_cast<long long>(v);
     } else if (flag == "--seeds" && v >= 1) {
@@ -172,6 +210,7 @@ int main(int argc, char** argv) {
   c.train.total_steps = steps;
   c.train.start_steps = start_steps;
   c.train.eval_interval = eval_every;
+  c.ppo_steps = ppo_steps > 0 ? ppo_steps : 10 * steps;
   if (env == "box2d-reacher") {
     if (!threshold_given) c.threshold = -10;  // 50 steps of -distance - |a|^2
     return compare<sac::envs::Box2dReacher>(c);
