@@ -86,6 +86,33 @@ void BM_Td3Update(benchmark::State& state) {
   time_updates<S, A>(state, agent, B);
 }
 
+// One PpoAgent update with CleanRL's settings (a rollout of 2048 steps, 10 epochs of 32
+// minibatches of 64, hidden (64, 64) tanh): the rollout is filled once, from the agent's own
+// samples at normal states, and learnt from again on every iteration.
+template <int S, int A>
+void BM_PpoUpdate(benchmark::State& state) {
+  auto agent = sac::rl::PpoAgent<S, A>::create(sac::rl::PpoOptions{}, 1).value();
+  sac::rl::PpoRollout<S, A> rollout(agent.options().rollout_steps);
+  sac::Rng rng(2);
+  for (int t = 0; t < agent.options().rollout_steps; ++t) {
+    sac::nn::Vector<S, float> x;
+    for (int j = 0; j < S; ++j) x[j] = rng.normal_float();
+    const auto smp = agent.sample(x);
+    rollout.add(x, smp.action, smp.log_prob, smp.value, rng.normal_float(), t % 200 == 199);
+  }
+  rollout.compute_advantages(0.0f, 0.99, 0.95);
+  for (auto _ : state) benchmark::DoNotOptimize(agent.update(rollout));
+  const double steps = double(agent.options().epochs) * agent.options().rollout_steps / agent.options().minibatch_size;
+  state.counters["minibatch_steps/s"] = benchmark::Counter(steps, benchmark::Counter::kIsIterationInvariantRate);
+}
+// A rollout step's policy work: a ~ N(mu(s), sigma^2), log pi(a|s) and V(s) for one state.
+template <int S, int A>
+void BM_PpoSample(benchmark::State& state) {
+  auto agent = sac::rl::PpoAgent<S, A>::create(sac::rl::PpoOptions{}, 1).value();
+  sac::nn::Vector<S, float> x = sac::nn::Vector<S, float>::Constant(0.3f);
+  for (auto _ : state) benchmark::DoNotOptimize(agent.sample(x));
+}
+
 // update() timed step by step (the same calls in the same order), so the docs can say where an
 // update's time goes: step 1 (target), steps 2 and 5 (critics and Polyak), step 3 (actor loss
 // and backward), the actor's Adam step, step 4 (temperature).
@@ -192,6 +219,8 @@ BENCHMARK(BM_Td3Update<3, 1, 256, 256>)->Name("Td3Update/pendulum/h256/b256")->U
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2>)->Name("Td3Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, true>)->Name("DdpgUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2, true>)->Name("DdpgUpdate/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_PpoUpdate<3, 1>)->Name("PpoUpdate/pendulum/h64/rollout2048")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PpoSample<3, 1>)->Name("PpoSample/pendulum/h64")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_UpdateSteps<3, 1, 64, 100>)->Name("UpdateSteps/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_UpdateSteps<3, 1, 64, 100, 2>)->Name("UpdateSteps/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_UpdateSteps<3, 1, 256, 256>)->Name("UpdateSteps/pendulum/h256/b256")->Unit(benchmark::kMicrosecond);

@@ -441,8 +441,17 @@ class PpoAgent {
   /// returns ||g|| before the scaling.
   double clip_gradients() {
     std::span<Scalar> g = grads_.span();
+    // sum of g^2 in double over 16 independent partial sums, which the compiler vectorises (one
+    // serial chain of adds took a fifth of a CleanRL-sized update); a fixed order, so fixed bits
+    constexpr std::size_t lanes = 16;
+    double partial[lanes] = {};
+    std::size_t i = 0;
+    for (; i + lanes <= g.size(); i += lanes) {
+      for (std::size_t k = 0; k < lanes; ++k) partial[k] += double(g[i + k]) * double(g[i + k]);
+    }
     double sq = 0;
-    for (const Scalar x : g) sq += double(x) * double(x);
+    for (; i < g.size(); ++i) sq += double(g[i]) * double(g[i]);
+    for (const double p : partial) sq += p;
     const double norm = std::sqrt(sq);
     const double coef = options_.max_grad_norm / (norm + 1e-6);
     if (coef < 1.0) {
