@@ -32,11 +32,12 @@ constexpr double update_macs_per_sample() {
 }
 
 // An agent at the given sizes with the tutorial's other options.
-template <int S, int A, int H, int B, int Threads>
+template <int S, int A, int H, int B, int Threads, bool Twin = true>
 sac::rl::Agent<S, A, sac::nn::Hidden<H, H>> bench_agent() {
   sac::rl::SacOptions options;
   options.batch_size = B;
   options.threads = Threads;
+  options.twin_critics = Twin;
   return sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
 }
 
@@ -73,6 +74,13 @@ void BM_Update(benchmark::State& state) {
   time_updates<S, A>(state, agent, B);
   state.counters["FLOPS"] = benchmark::Counter(2.0 * update_macs_per_sample<S, A, H>() * B,
                                                benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// SAC's single-Q ablation (one critic: with two threads it splits its own work).
+template <int S, int A, int H, int B, int Threads = 1>
+void BM_SingleQUpdate(benchmark::State& state) {
+  auto agent = bench_agent<S, A, H, B, Threads, false>();
+  time_updates<S, A>(state, agent, B);
 }
 
 // One Td3Agent update (TD3's defaults, or DDPG's preset) at SAC's sizes: the actor and the
@@ -219,6 +227,8 @@ BENCHMARK(BM_Td3Update<3, 1, 256, 256>)->Name("Td3Update/pendulum/h256/b256")->U
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2>)->Name("Td3Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, true>)->Name("DdpgUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2, true>)->Name("DdpgUpdate/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SingleQUpdate<3, 1, 256, 256>)->Name("SingleQUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SingleQUpdate<3, 1, 256, 256, 2>)->Name("SingleQUpdate/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_PpoUpdate<3, 1>)->Name("PpoUpdate/pendulum/h64/rollout2048")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PpoSample<3, 1>)->Name("PpoSample/pendulum/h64")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_UpdateSteps<3, 1, 64, 100>)->Name("UpdateSteps/pendulum/h64/b100")->Unit(benchmark::kMicrosecond);

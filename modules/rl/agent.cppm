@@ -107,10 +107,19 @@ class Agent {
   /// theta'_i <- tau theta_i + (1 - tau) theta'_i. The same bits as critic_loss_backward(),
   /// critic_step() and polyak_update(). Returns L_Q = L_1 + L_2; writes mean(Q1) to `mean_q` if given.
   Scalar critic_update(const Batch& batch, double* mean_q = nullptr) {
-    const nn::ConstBatchMap<S + A, Scalar> x = critic_.load_input(batch.states(), batch.actions());
     const nn::Index b = batch.size();
     const typename nn::Adam<Scalar>::StepCoefficients c = critic_adam_.begin_step();
     const Scalar tau = Scalar(options_.tau);
+    if (critic_.splits_single(&runner_)) {  // one wide critic on two threads: its own work split
+      critic_.forward(batch.states(), batch.actions(), &runner_);                       // Q1 by column halves
+      nn::BatchMap<1, Scalar> g = work1(b);
+      const Scalar loss = mse_gradient(critic_.q1(), target_values(), g);
+      critic_.backward(g, g, &runner_);                                                // pipelined
+      critic_.single_step(critic_adam_, c, &target_, tau, &runner_);                  // Adam, then step 5
+      if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
+      return loss;
+    }
+    const nn::ConstBatchMap<S + A, Scalar> x = critic_.load_input(batch.states(), batch.actions());
     Scalar loss[2] = {0, 0};
     critic_.each([&](typename Critic::Network& q, int i) {
       nn::BatchMap<1, Scalar> g = i == 0 ? work1(b) : work2(b);

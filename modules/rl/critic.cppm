@@ -49,12 +49,25 @@ class TwinCritic {
         twin_(twin) {}
 
   /// Evaluates Q1 (and Q2 when twin) on the columns of concat(states, actions); with a two-thread
-  /// runner Q1 and Q2 run at once (the same bits: they share no data).
+  /// runner Q1 and Q2 run at once (the same bits: they share no data), or, with one wide critic
+  /// (splits_single()), two halves of Q1's columns do (the same bits: columns are independent).
   template <class X, class U>
   void forward(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions, PairRunner* runner = nullptr) {
     const nn::ConstBatchMap<S + A, Scalar> x = load_input(states, actions);
+    if (splits_single(runner)) {
+      q1_.load(x);
+      Network::split_columns(batch_, runner, [&](nn::Index begin, nn::Index count) { q1_.forward_columns(begin, count); });
+      return;
+    }
     both([&] { (void)q1_.forward(x); }, [&] { (void)q2_.forward(x); }, runner);
   }
+  /// Whether a runner splits Q1's own work in single-Q mode (forward(), backward(), single_step()):
+  /// two threads and a network wide enough to pay for the hand-overs (as the policy's threshold).
+  [[nodiscard]] bool splits_single(const PairRunner* runner) const noexcept {
+    return !twin_ && spread_single && runner != nullptr && runner->threads() == 2;
+  }
+  /// Whether Q1 is wide enough to be split over two threads in single-Q mode.
+  static constexpr bool spread_single = Network::macs_per_sample >= 16384;
   /// Writes concat(states, actions) into the critic's input workspace and returns it (S + A x B),
   /// for callers that run each network's forward themselves (see each()).
   template <class X, class U>
@@ -81,9 +94,14 @@ class TwinCritic {
   /// Q2 of the last forward, 1 x B (Q1 again in single-Q mode).
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> q2() const { return twin_ ? q2_.output() : q1_.output(); }
 
-  /// Stores dL/dparameters given dL/dQ1 and dL/dQ2 (the latter ignored in single-Q mode).
+  /// Stores dL/dparameters given dL/dQ1 and dL/dQ2 (the latter ignored in single-Q mode); a
+  /// two-thread runner runs Q1 and Q2 at once, or pipelines Q1's backward when splits_single().
   template <class G1, class G2>
   void backward(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2, PairRunner* runner = nullptr) {
+    if (splits_single(runner)) {
+      q1_.backward(grad_q1, *runner);
+      return;
+    }
     both([&] { q1_.backward(grad_q1); }, [&] { q2_.backward(grad_q2); }, runner);
   }
   /// dL/da (A x B, written to `grad_actions`) given dL/dQ1 and dL/dQ2, without computing any
@@ -150,6 +168,25 @@ class TwinCritic {
     }
   }
 
+  /// In single-Q mode, the Adam step begun with coefficients `c` on Q1's parameters and, if
+  /// `target` is given, its Q1' moved towards them by tau: two halves of the parameters at once
+  /// when splits_single(runner) (each element's step is its own: the same bits), else in one go.
+  void single_step(nn::Adam<Scalar>& adam, const typename nn::Adam<Scalar>::StepCoefficients& c, TwinCritic* target, Scalar tau,
+                   PairRunner* runner) {
+    expects(!twin_, "TwinCritic::single_step: for single-Q mode only");
+    const std::span<Scalar> p = q1_.parameters();
+    const std::span<const Scalar> g = std::as_const(q1_).gradients();
+    auto part = [&](std::size_t begin, std::size_t count) {
+      adam.apply(c, begin, p.subspan(begin, count), g.subspan(begin, count));
+      if (target != nullptr) nn::polyak_update(target->q1_.parameters().subspan(begin, count), std::as_const(q1_).parameters().subspan(begin, count), tau);
+    };
+    const std::size_t half = p.size() / 2;
+    if (splits_single(runner)) {
+      runner->run([&] { part(0, half); }, [&] { part(half, p.size() - half); });
+    } else {
+      part(0, p.size());
+    }
+  }
   /// One step of `adam` (made for parameter_count() parameters) on Q1's and, when twin, Q2's
   /// parameters from their gradients.
   void adam_step(nn::Adam<Scalar>& adam) {

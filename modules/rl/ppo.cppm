@@ -136,6 +136,7 @@ class PpoRollout {
     rewards_.data()[size_] = reward;
     ends_.data()[size_] = ended ? Scalar(1) : Scalar(0);
     ++size_;
+    advantages_ready_ = false;
   }
   /// GAE(lambda) and the returns, given V of the state after the last step; precondition: full.
   ///   delta_t = r_t + gamma (1 - end_t) V_t+1 - V_t,  A_t = delta_t + gamma lambda (1 - end_t) A_t+1,  R_t = A_t + V_t
@@ -151,9 +152,15 @@ class PpoRollout {
       returns_.data()[t] = next_advantage + values_.data()[t];
       next_value = values_.data()[t];
     }
+    advantages_ready_ = true;
   }
   /// Empties the rollout (the storage stays).
-  void clear() noexcept { size_ = 0; }
+  void clear() noexcept {
+    size_ = 0;
+    advantages_ready_ = false;
+  }
+  /// Whether compute_advantages() ran after the last add().
+  [[nodiscard]] bool advantages_ready() const noexcept { return advantages_ready_; }
 
   /// Steps stored.
   [[nodiscard]] nn::Index size() const noexcept { return size_; }
@@ -180,6 +187,7 @@ class PpoRollout {
   AlignedBuffer<Scalar> states_, actions_, log_probs_, values_, rewards_, ends_, advantages_, returns_;
   nn::Index capacity_;
   nn::Index size_ = 0;
+  bool advantages_ready_ = false;
 };
 
 /// The samples of one gradient step, gathered from a rollout.
@@ -334,6 +342,7 @@ class PpoAgent {
   PpoStats update(const Rollout& rollout) {
     const nn::Index t = rollout.size(), m = options_.minibatch_size;
     expects(t == nn::Index(options_.rollout_steps), "PpoAgent::update: the rollout must hold options.rollout_steps steps");
+    expects(rollout.advantages_ready(), "PpoAgent::update: compute the rollout's advantages first");
     PpoStats stats;
     stats.learning_rate = adam_.options().lr;
     stats.explained_variance = explained_variance(rollout);

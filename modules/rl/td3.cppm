@@ -159,9 +159,18 @@ class Td3Agent {
   /// y)^2), dL_i/dQ_i = 2 (Q_i - y) / B, backward, Adam step. The same bits as
   /// critic_loss_backward() then critic_step(). Returns L_Q; writes mean(Q1) to `mean_q` if given.
   Scalar critic_update(const Batch& batch, double* mean_q = nullptr) {
-    const nn::ConstBatchMap<S + A, Scalar> x = critic_.load_input(batch.states(), batch.actions());
     const nn::Index b = batch.size();
     const typename nn::Adam<Scalar>::StepCoefficients c = critic_adam_.begin_step();
+    if (critic_.splits_single(&runner_)) {  // DDPG's one wide critic on two threads: its own work split
+      critic_.forward(batch.states(), batch.actions(), &runner_);                       // Q1 by column halves
+      nn::BatchMap<1, Scalar> g = work1(b);
+      const Scalar loss = mse_gradient(critic_.q1(), target_values(), g);
+      critic_.backward(g, g, &runner_);                                                // pipelined
+      critic_.single_step(critic_adam_, c, nullptr, Scalar(0), &runner_);             // Adam by parameter halves
+      if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
+      return loss;
+    }
+    const nn::ConstBatchMap<S + A, Scalar> x = critic_.load_input(batch.states(), batch.actions());
     Scalar loss[2] = {0, 0};
     critic_.each([&](typename Critic::Network& q, int i) {
       nn::BatchMap<1, Scalar> g = i == 0 ? work1(b) : work2(b);
@@ -192,7 +201,9 @@ class Td3Agent {
     nn::BatchMap<A, Scalar> a = nn::batch_map<A>(action_.data(), b);
     a = actor_.output().array().tanh();                                 // mu(s) = tanh(f(s))
     typename Critic::Network& q1 = critic_.q1_network();
-    const nn::ConstBatchMap<1, Scalar> q = q1.forward(critic_.load_input(batch.states(), std::as_const(a)));
+    q1.load(critic_.load_input(batch.states(), std::as_const(a)));  // Q1 alone: two halves of its columns on two threads
+    Critic::Network::split_columns(b, q1_runner(), [&](nn::Index begin, nn::Index count) { q1.forward_columns(begin, count); });
+    const nn::ConstBatchMap<1, Scalar> q = q1.output();
     const Scalar loss = -q.mean();                                      // L_mu = -mean(Q1(s, mu(s)))
     nn::BatchMap<1, Scalar> g = work1(b);
     g.setConstant(-Scalar(1) / Scalar(b));                              // dL/dQ1 = -1 / B
@@ -268,6 +279,8 @@ class Td3Agent {
   // gradients): both cores only for wide actors, as Agent does for its policy. Same bits either way.
   PairRunner* actor_runner() noexcept { return spread_actor && runner_.threads() == 2 ? &runner_ : nullptr; }
   static constexpr bool spread_actor = Actor::macs_per_sample >= 16384;
+  // The runner for Q1's forward in the actor step (Q2 idles there): both cores only for wide critics.
+  PairRunner* q1_runner() noexcept { return Critic::spread_single && runner_.threads() == 2 ? &runner_ : nullptr; }
 
   // f(x) for every column of `states` into the network's output workspace: two halves of the
   // columns at once with a two-thread runner (column ranges are independent: the same bits).

@@ -347,25 +347,35 @@ TEST_CASE("update() gives the bits of the tutorial's steps called one by one, in
 
 TEST_CASE("two threads give the same bits as one at the tutorial's sizes, with an uneven column split") {
   using Agent = sac::rl::Agent<3, 1>;  // hidden (256, 256)
-  SacOptions one;
-  one.batch_size = 100;  // the policy's columns split 48 / 52
-  SacOptions two = one;
-  two.threads = 2;
-  auto a = Agent::create(one, 6).value();
-  auto b = Agent::create(two, 6).value();
-  sac::rl::TransitionBatch<3, 1> batch(100);
-  for (int step = 0; step < 3; ++step) {
-    batch.states().setRandom();
-    batch.next_states().setRandom();
-    batch.actions().setRandom();
-    batch.rewards().setRandom();
-    batch.dones().setZero();
-    const auto sa = a.update(batch);
-    const auto sb = b.update(batch);
-    CHECK(sac::nn::bits_of(sa.actor_loss) == sac::nn::bits_of(sb.actor_loss));
+  // Twin critics run Q1 and Q2 at once; a single critic splits its own columns, pipelines its
+  // backward and halves its Adam step (TwinCritic::splits_single).
+  for (const bool twin : {true, false}) {
+    SacOptions one;
+    one.batch_size = 100;  // the policy's (and the single critic's) columns split 48 / 52
+    one.twin_critics = twin;
+    SacOptions two = one;
+    two.threads = 2;
+    auto a = Agent::create(one, 6).value();
+    auto b = Agent::create(two, 6).value();
+    sac::rl::TransitionBatch<3, 1> batch(100);
+    for (int step = 0; step < 3; ++step) {
+      batch.states().setRandom();
+      batch.next_states().setRandom();
+      batch.actions().setRandom();
+      batch.rewards().setRandom();
+      batch.dones().setZero();
+      const auto sa = a.update(batch);
+      const auto sb = b.update(batch);
+      CAPTURE(twin);
+      CHECK(sac::nn::bits_of(sa.actor_loss) == sac::nn::bits_of(sb.actor_loss));
+      CHECK(sac::nn::bits_of(sa.critic_loss) == sac::nn::bits_of(sb.critic_loss));
+    }
+    CAPTURE(twin);
+    CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), b.policy().network().parameters()));
+    CHECK(sac::nn::bitwise_equal(a.critic().q1_network().parameters(), b.critic().q1_network().parameters()));
+    CHECK(sac::nn::bitwise_equal(a.target_critic().q1_network().parameters(), b.target_critic().q1_network().parameters()));
+    CHECK(sac::nn::bitwise_equal(a.target_critic().q2_network().parameters(), b.target_critic().q2_network().parameters()));
+    CHECK(sac::nn::bitwise_equal(a.actor_optimizer().first_moments(), b.actor_optimizer().first_moments()));
+    CHECK(sac::nn::bitwise_equal(a.critic_optimizer().second_moments(), b.critic_optimizer().second_moments()));
   }
-  CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), b.policy().network().parameters()));
-  CHECK(sac::nn::bitwise_equal(a.critic().q1_network().parameters(), b.critic().q1_network().parameters()));
-  CHECK(sac::nn::bitwise_equal(a.target_critic().q2_network().parameters(), b.target_critic().q2_network().parameters()));
-  CHECK(sac::nn::bitwise_equal(a.actor_optimizer().first_moments(), b.actor_optimizer().first_moments()));
 }

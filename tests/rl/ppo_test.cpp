@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
 #include "test_envs.hpp"
 
@@ -269,7 +270,17 @@ TEST_CASE("PPO: update takes epochs x T / m steps (fewer under target_kl), the s
     rollout.compute_advantages(0.3, 0.99, 0.95);
   };
   SmallPpo::Rollout rollout(16);
+  {
+    // a rollout without its advantages is a programmer error, caught by the contract check
+    SmallPpo::Rollout raw(16);
+    for (int t = 0; t < 16; ++t) raw.add(Eigen::Vector3d::Zero(), Eigen::Vector2d::Zero(), 0.0, 0.0, 0.0, false);
+    CHECK_FALSE(raw.advantages_ready());
+    auto agent = SmallPpo::create(small_options(), 4).value();
+    sac::test::ThrowOnContract guard;
+    CHECK_THROWS_AS((void)agent.update(raw), sac::test::ContractBroken);
+  }
   fill(rollout, 8);
+  CHECK(rollout.advantages_ready());
   auto a = SmallPpo::create(small_options(), 4).value();
   auto b = SmallPpo::create(small_options(), 4).value();
   auto c = SmallPpo::create(small_options(), 5).value();

@@ -265,31 +265,37 @@ TEST_CASE("TD3 update() gives the bits of its steps called one by one, in order"
   }
 }
 
-TEST_CASE("TD3 determinism: one seed gives the same bits with 1 and 2 threads; another seed differs") {
-  // Hidden 256 at batch 256: the actor's work is spread over both threads too.
+TEST_CASE("TD3 and DDPG determinism: one seed gives the same bits with 1 and 2 threads; another seed differs") {
+  // Hidden 256 at batch 256: the actor's work is spread over both threads too, and DDPG's one
+  // critic splits its own work (TwinCritic::splits_single).
   using Agent = sac::rl::Td3Agent<3, 1>;
-  auto run = [](std::uint64_t seed, int threads) {
-    Td3Options o;
-    o.threads = threads;
-    auto agent = Agent::create(o, seed).value();
-    Agent::Batch batch(256);
-    sac::Rng data(5);
-    std::vector<float> trace;
-    for (int u = 0; u < 4; ++u) {
-      fill_float_batch(batch, data, 11);
-      const sac::rl::UpdateStats s = agent.update(batch);
-      trace.push_back(float(s.critic_loss));
-      trace.push_back(float(s.actor_loss));
-      trace.push_back(agent.act(sac::rl::Observation<3>(0.1f, -0.2f, 0.3f), sac::rl::ActMode::stochastic)[0]);
-    }
-    for (float p : agent.actor().parameters()) trace.push_back(p);
-    for (float p : agent.target_critic().q2_network().parameters()) trace.push_back(p);
-    return trace;
-  };
-  const std::vector<float> one = run(1, 1);
-  CHECK(run(1, 1) == one);
-  CHECK(run(1, 2) == one);
-  CHECK(run(2, 1) != one);
+  for (const bool ddpg : {false, true}) {
+    auto run = [ddpg](std::uint64_t seed, int threads) {
+      Td3Options o = ddpg ? sac::rl::ddpg_options() : Td3Options{};
+      o.threads = threads;
+      auto agent = Agent::create(o, seed).value();
+      Agent::Batch batch(256);
+      sac::Rng data(5);
+      std::vector<float> trace;
+      for (int u = 0; u < 4; ++u) {
+        fill_float_batch(batch, data, 11);
+        const sac::rl::UpdateStats s = agent.update(batch);
+        trace.push_back(float(s.critic_loss));
+        trace.push_back(float(s.actor_loss));
+        trace.push_back(agent.act(sac::rl::Observation<3>(0.1f, -0.2f, 0.3f), sac::rl::ActMode::stochastic)[0]);
+      }
+      for (float p : agent.actor().parameters()) trace.push_back(p);
+      for (float p : agent.target_critic().q1_network().parameters()) trace.push_back(p);
+      for (float p : agent.target_critic().q2_network().parameters()) trace.push_back(p);
+      for (float p : agent.critic().q1_network().parameters()) trace.push_back(p);
+      return trace;
+    };
+    CAPTURE(ddpg);
+    const std::vector<float> one = run(1, 1);
+    CHECK(sac::nn::bitwise_equal(run(1, 1), one));
+    CHECK(sac::nn::bitwise_equal(run(1, 2), one));
+    CHECK_FALSE(sac::nn::bitwise_equal(run(2, 1), one));
+  }
 }
 
 TEST_CASE("TD3 act: mu(s) = tanh(f(s)) when deterministic; N(0, 0.1^2) around it, within [-1, 1], when exploring") {
