@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "../support/gradcheck.hpp"
+#include "../support/invalid_options.hpp"
 #include "batches.hpp"
 
 import sac.rl;
@@ -29,39 +30,26 @@ using sac::test::fill_float_batch;
 }  // namespace
 
 TEST_CASE("every invalid option is refused with an error naming its field") {
-  CHECK(SacOptions{}.validate().has_value());
-  struct Case {
-    const char* field;
-    SacOptions options;
-  };
-  std::vector<Case> cases;
-  auto add = [&](const char* field, auto mutate) {
-    SacOptions o;
-    mutate(o);
-    cases.push_back({field, o});
-  };
-  add("actor_lr", [](SacOptions& o) { o.actor_lr = 0; });
-  add("critic_lr", [](SacOptions& o) { o.critic_lr = -1e-3; });
-  add("alpha_lr", [](SacOptions& o) { o.alpha_lr = std::nan(""); });
-  add("gamma", [](SacOptions& o) { o.gamma = 1.5; });
-  add("gamma", [](SacOptions& o) { o.gamma = -0.1; });
-  add("tau", [](SacOptions& o) { o.tau = 0.0; });
-  add("tau", [](SacOptions& o) { o.tau = 1.01; });
-  add("batch_size", [](SacOptions& o) { o.batch_size = 0; });
-  add("alpha must", [](SacOptions& o) { o.alpha = -0.2; });
-  add("initial_log_alpha", [](SacOptions& o) { o.initial_log_alpha = INFINITY; });
-  add("target_entropy", [](SacOptions& o) { o.target_entropy = NAN; });
-  add("log_std_min must be <", [](SacOptions& o) { o.policy.log_std_min = 2.0; });
-  add("adam_beta1", [](SacOptions& o) { o.adam_beta1 = 1.0; });
-  add("adam_beta2", [](SacOptions& o) { o.adam_beta2 = -0.5; });
-  add("adam_eps", [](SacOptions& o) { o.adam_eps = -1.0; });
-  for (const Case& c : cases) {
-    CAPTURE(c.field);
-    const auto agent = sac::rl::Agent<3, 1, Hidden<4>>::create(c.options, 0);
-    REQUIRE_FALSE(agent.has_value());
-    CHECK(agent.error().code == sac::ErrorCode::invalid_options);
-    CHECK(agent.error().detail.find(c.field) != std::string::npos);
-  }
+  using O = SacOptions;
+  sac::test::check_invalid_options<O>(
+      {
+          {"actor_lr", [](O& o) { o.actor_lr = 0; }},
+          {"critic_lr", [](O& o) { o.critic_lr = -1e-3; }},
+          {"alpha_lr", [](O& o) { o.alpha_lr = std::nan(""); }},
+          {"gamma", [](O& o) { o.gamma = 1.5; }},
+          {"gamma", [](O& o) { o.gamma = -0.1; }},
+          {"tau", [](O& o) { o.tau = 0.0; }},
+          {"tau", [](O& o) { o.tau = 1.01; }},
+          {"batch_size", [](O& o) { o.batch_size = 0; }},
+          {"alpha must", [](O& o) { o.alpha = -0.2; }},
+          {"initial_log_alpha", [](O& o) { o.initial_log_alpha = INFINITY; }},
+          {"target_entropy", [](O& o) { o.target_entropy = NAN; }},
+          {"log_std_min must be <", [](O& o) { o.policy.log_std_min = 2.0; }},
+          {"adam_beta1", [](O& o) { o.adam_beta1 = 1.0; }},
+          {"adam_beta2", [](O& o) { o.adam_beta2 = -0.5; }},
+          {"adam_eps", [](O& o) { o.adam_eps = -1.0; }},
+      },
+      [](const O& o) { return sac::rl::Agent<3, 1, Hidden<4>>::create(o, 0); });
 }
 
 TEST_CASE("the defaults are the tutorial's table") {

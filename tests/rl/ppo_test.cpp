@@ -13,6 +13,7 @@
 
 #include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
+#include "../support/invalid_options.hpp"
 #include "test_envs.hpp"
 
 import sac.rl;
@@ -58,43 +59,29 @@ struct Countdown {
 }  // namespace
 
 TEST_CASE("PPO: every invalid option is refused with an error naming its field") {
-  CHECK(PpoOptions{}.validate().has_value());
-  struct Case {
-    const char* field;
-    PpoOptions options;
-  };
-  std::vector<Case> cases;
-  auto with = [](auto change) {
-    PpoOptions o;
-    change(o);
-    return o;
-  };
-  cases.push_back({"lr", with([](PpoOptions& o) { o.lr = 0; })});
-  cases.push_back({"gamma", with([](PpoOptions& o) { o.gamma = 1.01; })});
-  cases.push_back({"gae_lambda", with([](PpoOptions& o) { o.gae_lambda = -0.1; })});
-  cases.push_back({"rollout_steps", with([](PpoOptions& o) { o.rollout_steps = 0; })});
-  cases.push_back({"minibatch_size", with([](PpoOptions& o) { o.minibatch_size = 100; })});  // does not divide 2048
-  cases.push_back({"minibatch_size", with([](PpoOptions& o) { o.minibatch_size = 1; })});
-  cases.push_back({"epochs", with([](PpoOptions& o) { o.epochs = 0; })});
-  cases.push_back({"clip_coef", with([](PpoOptions& o) { o.clip_coef = 0; })});
-  cases.push_back({"ent_coef", with([](PpoOptions& o) { o.ent_coef = -0.01; })});
-  cases.push_back({"vf_coef", with([](PpoOptions& o) { o.vf_coef = std::nan(""); })});
-  cases.push_back({"max_grad_norm", with([](PpoOptions& o) { o.max_grad_norm = 0; })});
-  cases.push_back({"target_kl", with([](PpoOptions& o) { o.target_kl = -1; })});
-  cases.push_back({"initial_log_std", with([](PpoOptions& o) { o.initial_log_std = INFINITY; })});
-  cases.push_back({"observation_clip", with([](PpoOptions& o) { o.observation_clip = 0; })});
-  cases.push_back({"reward_clip", with([](PpoOptions& o) { o.reward_clip = -1; })});
-  cases.push_back({"adam_beta1", with([](PpoOptions& o) { o.adam_beta1 = 1; })});
-  cases.push_back({"adam_beta2", with([](PpoOptions& o) { o.adam_beta2 = -0.5; })});
-  cases.push_back({"adam_eps", with([](PpoOptions& o) { o.adam_eps = -1; })});
-  for (const Case& c : cases) {
-    CAPTURE(c.field);
-    const auto r = c.options.validate();
-    REQUIRE_FALSE(r.has_value());
-    CHECK(r.error().code == sac::ErrorCode::invalid_options);
-    CHECK(r.error().detail.find(c.field) != std::string::npos);
-    CHECK_FALSE(sac::rl::PpoAgent<3, 1, Hidden<8, 8>>::create(c.options, 0).has_value());
-  }
+  using O = PpoOptions;
+  sac::test::check_invalid_options<O>(
+      {
+          {"lr", [](O& o) { o.lr = 0; }},
+          {"gamma", [](O& o) { o.gamma = 1.01; }},
+          {"gae_lambda", [](O& o) { o.gae_lambda = -0.1; }},
+          {"rollout_steps", [](O& o) { o.rollout_steps = 0; }},
+          {"minibatch_size", [](O& o) { o.minibatch_size = 100; }},
+          {"minibatch_size", [](O& o) { o.minibatch_size = 1; }},
+          {"epochs", [](O& o) { o.epochs = 0; }},
+          {"clip_coef", [](O& o) { o.clip_coef = 0; }},
+          {"ent_coef", [](O& o) { o.ent_coef = -0.01; }},
+          {"vf_coef", [](O& o) { o.vf_coef = std::nan(""); }},
+          {"max_grad_norm", [](O& o) { o.max_grad_norm = 0; }},
+          {"target_kl", [](O& o) { o.target_kl = -1; }},
+          {"initial_log_std", [](O& o) { o.initial_log_std = INFINITY; }},
+          {"observation_clip", [](O& o) { o.observation_clip = 0; }},
+          {"reward_clip", [](O& o) { o.reward_clip = -1; }},
+          {"adam_beta1", [](O& o) { o.adam_beta1 = 1; }},
+          {"adam_beta2", [](O& o) { o.adam_beta2 = -0.5; }},
+          {"adam_eps", [](O& o) { o.adam_eps = -1; }},
+      },
+      [](const O& o) { return sac::rl::PpoAgent<3, 1, Hidden<8, 8>>::create(o, 0); });
   sac::rl::PpoTrainOptions t;
   CHECK(t.validate().has_value());
   t.eval_episodes = 0;

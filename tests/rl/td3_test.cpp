@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "../support/gradcheck.hpp"
+#include "../support/invalid_options.hpp"
 #include "batches.hpp"
 
 import sac.rl;
@@ -41,38 +42,24 @@ Eigen::Matrix<double, Net::out, 1> output_of(Net net, const Eigen::Matrix<double
 }  // namespace
 
 TEST_CASE("TD3: every invalid option is refused with an error naming its field; DDPG's preset") {
-  CHECK(Td3Options{}.validate().has_value());
-  struct Case {
-    const char* field;
-    Td3Options options;
-  };
-  std::vector<Case> cases;
-  auto with = [](auto change) {
-    Td3Options o;
-    change(o);
-    return o;
-  };
-  cases.push_back({"actor_lr", with([](Td3Options& o) { o.actor_lr = 0; })});
-  cases.push_back({"critic_lr", with([](Td3Options& o) { o.critic_lr = std::nan(""); })});
-  cases.push_back({"gamma", with([](Td3Options& o) { o.gamma = 1.5; })});
-  cases.push_back({"tau", with([](Td3Options& o) { o.tau = 0; })});
-  cases.push_back({"batch_size", with([](Td3Options& o) { o.batch_size = 0; })});
-  cases.push_back({"policy_delay", with([](Td3Options& o) { o.policy_delay = 0; })});
-  cases.push_back({"target_noise", with([](Td3Options& o) { o.target_noise = -0.1; })});
-  cases.push_back({"target_noise_clip", with([](Td3Options& o) { o.target_noise_clip = INFINITY; })});
-  cases.push_back({"exploration_noise", with([](Td3Options& o) { o.exploration_noise = -1; })});
-  cases.push_back({"adam_beta1", with([](Td3Options& o) { o.adam_beta1 = 1; })});
-  cases.push_back({"adam_beta2", with([](Td3Options& o) { o.adam_beta2 = -0.1; })});
-  cases.push_back({"adam_eps", with([](Td3Options& o) { o.adam_eps = -1; })});
-  cases.push_back({"threads", with([](Td3Options& o) { o.threads = 3; })});
-  for (const Case& c : cases) {
-    CAPTURE(c.field);
-    const auto r = c.options.validate();
-    REQUIRE_FALSE(r.has_value());
-    CHECK(r.error().code == sac::ErrorCode::invalid_options);
-    CHECK(r.error().detail.find(c.field) != std::string::npos);
-    CHECK_FALSE(sac::rl::Td3Agent<3, 1, Hidden<8, 8>>::create(c.options, 0).has_value());
-  }
+  using O = Td3Options;
+  sac::test::check_invalid_options<O>(
+      {
+          {"actor_lr", [](O& o) { o.actor_lr = 0; }},
+          {"critic_lr", [](O& o) { o.critic_lr = std::nan(""); }},
+          {"gamma", [](O& o) { o.gamma = 1.5; }},
+          {"tau", [](O& o) { o.tau = 0; }},
+          {"batch_size", [](O& o) { o.batch_size = 0; }},
+          {"policy_delay", [](O& o) { o.policy_delay = 0; }},
+          {"target_noise", [](O& o) { o.target_noise = -0.1; }},
+          {"target_noise_clip", [](O& o) { o.target_noise_clip = INFINITY; }},
+          {"exploration_noise", [](O& o) { o.exploration_noise = -1; }},
+          {"adam_beta1", [](O& o) { o.adam_beta1 = 1; }},
+          {"adam_beta2", [](O& o) { o.adam_beta2 = -0.1; }},
+          {"adam_eps", [](O& o) { o.adam_eps = -1; }},
+          {"threads", [](O& o) { o.threads = 3; }},
+      },
+      [](const O& o) { return sac::rl::Td3Agent<3, 1, Hidden<8, 8>>::create(o, 0); });
   const Td3Options ddpg = sac::rl::ddpg_options();
   CHECK(ddpg.validate().has_value());
   CHECK_FALSE(ddpg.twin_critics);
