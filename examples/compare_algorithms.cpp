@@ -46,13 +46,13 @@ struct Curve {
   double seconds = 0;            // wall time of the run
 };
 
-// One run of `agent` on a fresh pair of tasks; each evaluation is printed and kept.
-template <class Env, class AgentT>
-sac::Expected<Curve> run(AgentT& agent, const std::string& name, std::uint64_t seed, const sac::rl::TrainOptions& train) {
+// One run on a fresh pair of tasks: `train(env, eval_env, on_eval)` is train() or train_ppo()
+// with the callbacks of its kind; each evaluation is printed and kept.
+template <class Env, class Train>
+sac::Expected<Curve> run(const std::string& name, std::uint64_t seed, Train&& train) {
   Env env, eval_env;
   Curve curve;
-  sac::rl::TrainCallbacks callbacks;
-  callbacks.on_eval = [&](const sac::rl::EvalRecord& e) {
+  auto on_eval = [&](const sac::rl::EvalRecord& e) {
     curve.steps.push_back(e.step);
     curve.returns.push_back(e.mean_return);
     std::printf("%s,%llu,%lld,%.2f,%.2f\n", name.c_str(), static_cast<unsigned long long>(seed), e.step, e.mean_return,
@@ -60,29 +60,28 @@ sac::Expected<Curve> run(AgentT& agent, const std::string& name, std::uint64_t s
     std::fflush(stdout);
   };
   const auto start = std::chrono::steady_clock::now();
-  const auto result = sac::rl::train(agent, env, eval_env, train, callbacks);
+  const auto result = train(env, eval_env, on_eval);
   if (!result) return sac::Unexpected<sac::Error>(result.error());
   curve.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return curve;
 }
-
-// One PPO run: the same tasks, evaluation points and printing, through train_ppo.
+// SAC's, TD3's and DDPG's loop.
 template <class Env, class AgentT>
-sac::Expected<Curve> run_ppo(AgentT& agent, std::uint64_t seed, const sac::rl::PpoTrainOptions& train) {
-  Env env, eval_env;
-  Curve curve;
-  sac::rl::PpoCallbacks<Env::observation_size, Env::action_size> callbacks;
-  callbacks.on_eval = [&](const sac::rl::EvalRecord& e) {
-    curve.steps.push_back(e.step);
-    curve.returns.push_back(e.mean_return);
-    std::printf("ppo,%llu,%lld,%.2f,%.2f\n", static_cast<unsigned long long>(seed), e.step, e.mean_return, e.std_return);
-    std::fflush(stdout);
-  };
-  const auto start = std::chrono::steady_clock::now();
-  const auto result = sac::rl::train_ppo(agent, env, eval_env, train, callbacks);
-  if (!result) return sac::Unexpected<sac::Error>(result.error());
-  curve.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return curve;
+sac::Expected<Curve> run_off_policy(AgentT& agent, const std::string& name, std::uint64_t seed, const sac::rl::TrainOptions& options) {
+  return run<Env>(name, seed, [&](Env& env, Env& eval_env, const auto& on_eval) {
+    sac::rl::TrainCallbacks callbacks;
+    callbacks.on_eval = on_eval;
+    return sac::rl::train(agent, env, eval_env, options, callbacks);
+  });
+}
+// PPO's loop, on the same tasks and evaluation points.
+template <class Env, class AgentT>
+sac::Expected<Curve> run_ppo(AgentT& agent, std::uint64_t seed, const sac::rl::PpoTrainOptions& options) {
+  return run<Env>("ppo", seed, [&](Env& env, Env& eval_env, const auto& on_eval) {
+    sac::rl::PpoCallbacks<Env::observation_size, Env::action_size> callbacks;
+    callbacks.on_eval = on_eval;
+    return sac::rl::train_ppo(agent, env, eval_env, options, callbacks);
+  });
 }
 
 struct Settings {
@@ -91,7 +90,7 @@ struct Settings {
   long long seeds = 3;
   int threads = 1;
   double threshold = -200;  // the tutorial's exercise 1 on Pendulum: "about -200 within 20K steps"
-  std::string only;         // one algorithm, or all three
+  std::string only;         // one algorithm, or all four
 };
 
 // Every algorithm's runs on Env, then the summary table.
@@ -112,7 +111,7 @@ int compare(Settings c) {
         o.threads = c.threads;
         auto agent = sac::rl::Agent<S, A>::create(o, seed);
         if (!agent) return usage(agent.error().message());
-        curve = run<Env>(*agent, name, seed, c.train);
+        curve = run_off_policy<Env>(*agent, name, seed, c.train);
       } else if (name == "ppo") {
         auto agent = sac::rl::PpoAgent<S, A>::create(sac::rl::PpoOptions{}, seed);  // CleanRL's
         if (!agent) return usage(agent.error().message());
@@ -127,7 +126,7 @@ int compare(Settings c) {
         o.threads = c.threads;
         auto agent = sac::rl::Td3Agent<S, A>::create(o, seed);
         if (!agent) return usage(agent.error().message());
-        curve = run<Env>(*agent, name, seed, c.train);
+        curve = run_off_policy<Env>(*agent, name, seed, c.train);
       }
       if (!curve) {
         std::fprintf(stderr, "compare_algorithms: %s seed %lld: %s\n", name.c_str(), k, curve.error().message().c_str());
