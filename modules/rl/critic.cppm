@@ -178,7 +178,9 @@ class TwinCritic {
     const std::span<const Scalar> g = std::as_const(q1_).gradients();
     auto part = [&](std::size_t begin, std::size_t count) {
       adam.apply(c, begin, p.subspan(begin, count), g.subspan(begin, count));
-      if (target != nullptr) nn::polyak_update(target->q1_.parameters().subspan(begin, count), std::as_const(q1_).parameters().subspan(begin, count), tau);
+      if (target != nullptr) {
+        nn::polyak_update(target->q1_.parameters().subspan(begin, count), std::as_const(q1_).parameters().subspan(begin, count), tau);
+      }
     };
     const std::size_t half = p.size() / 2;
     if (splits_single(runner)) {

@@ -348,7 +348,9 @@ class PpoAgent {
     stats.explained_variance = explained_variance(rollout);
     double clipped = 0;
     for (int epoch = 0; epoch < options_.epochs; ++epoch) {
-      for (nn::Index i = t - 1; i > 0; --i) std::swap(order_[std::size_t(i)], order_[shuffle_.below(std::uint64_t(i) + 1)]);  // Fisher-Yates
+      for (nn::Index i = t - 1; i > 0; --i) {  // Fisher-Yates
+        std::swap(order_[std::size_t(i)], order_[shuffle_.below(std::uint64_t(i) + 1)]);
+      }
       for (nn::Index start = 0; start < t; start += m) {
         gather(rollout, start);
         const PpoLoss loss = loss_backward(minibatch_);
@@ -435,7 +437,9 @@ class PpoAgent {
     // gradients(): [dL/dmu's parameters | dL/dlog sigma | dL/dV's parameters]
     std::span<Scalar> g = grads_.span();
     std::ranges::copy(actor_.gradients(), g.begin());
-    for (int j = 0; j < A; ++j) g[Actor::parameter_count + std::size_t(j)] = d_log_std[j] - Scalar(options_.ent_coef);  // - ent_coef dH
+    for (int j = 0; j < A; ++j) {
+      g[Actor::parameter_count + std::size_t(j)] = d_log_std[j] - Scalar(options_.ent_coef);  // - ent_coef dH/dlog sigma
+    }
     std::ranges::copy(critic_.gradients(), g.begin() + std::ptrdiff_t(Actor::parameter_count + A));
     PpoLoss loss;
     loss.policy = pg_sum / double(m);
@@ -636,7 +640,9 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
     if (!st) return fail(st.error().code, "training step " + std::to_string(step) + ": " + st.error().detail);
     const bool ended = st->terminated || st->truncated;
     double r = o.normalize_rewards ? rewards.scale(st->reward, st->terminated) : st->reward;
-    if (st->truncated && !st->terminated) r += o.gamma * double(agent.value(agent.normalize(st->observation)));  // bootstrap a time limit
+    if (st->truncated && !st->terminated) {  // a time limit: bootstrap, r += gamma V(s_final)
+      r += o.gamma * double(agent.value(agent.normalize(st->observation)));
+    }
     rollout.add(s, sample.action, sample.log_prob, sample.value, Scalar(r), ended);
     episode.episode_return += st->reward;
     ++episode.length;
