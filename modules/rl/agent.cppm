@@ -111,11 +111,8 @@ class Agent {
     const typename nn::Adam<Scalar>::StepCoefficients c = critic_adam_.begin_step();
     const Scalar tau = Scalar(options_.tau);
     if (critic_.splits_single(&runner_)) {  // one wide critic on two threads: its own work split
-      critic_.forward(batch.states(), batch.actions(), &runner_);                       // Q1 by column halves
-      nn::BatchMap<1, Scalar> g = work1(b);
-      const Scalar loss = mse_gradient(critic_.q1(), target_values(), g);
-      critic_.backward(g, g, &runner_);                                                // pipelined
-      critic_.single_step(critic_adam_, c, &target_, tau, &runner_);                  // Adam, then step 5
+      const Scalar loss = critic_.single_update(batch.states(), batch.actions(), target_values(), work1(b), critic_adam_, c,
+                                                &target_, tau, &runner_);  // step 2, then step 5
       if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
       return loss;
     }

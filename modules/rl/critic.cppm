@@ -168,6 +168,18 @@ class TwinCritic {
     }
   }
 
+  /// In single-Q mode, a whole critic step split over two threads when splits_single(runner):
+  /// Q1(s, a), L = mean((Q1 - y)^2) with dL/dQ1 in `g`, the backward, then single_step(). Returns L.
+  template <class X, class U>
+  Scalar single_update(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions, nn::ConstBatchMap<1, Scalar> y,
+                       nn::BatchMap<1, Scalar> g, nn::Adam<Scalar>& adam, const typename nn::Adam<Scalar>::StepCoefficients& c,
+                       TwinCritic* target, Scalar tau, PairRunner* runner) {
+    forward(states, actions, runner);                   // Q1 by column halves
+    const Scalar loss = mse_gradient(q1(), y, g);
+    backward(g, g, runner);                             // pipelined
+    single_step(adam, c, target, tau, runner);          // Adam (and Polyak) by parameter halves
+    return loss;
+  }
   /// In single-Q mode, the Adam step begun with coefficients `c` on Q1's parameters and, if
   /// `target` is given, its Q1' moved towards them by tau: two halves of the parameters at once
   /// when splits_single(runner) (each element's step is its own: the same bits), else in one go.

@@ -162,11 +162,8 @@ class Td3Agent {
     const nn::Index b = batch.size();
     const typename nn::Adam<Scalar>::StepCoefficients c = critic_adam_.begin_step();
     if (critic_.splits_single(&runner_)) {  // DDPG's one wide critic on two threads: its own work split
-      critic_.forward(batch.states(), batch.actions(), &runner_);                       // Q1 by column halves
-      nn::BatchMap<1, Scalar> g = work1(b);
-      const Scalar loss = mse_gradient(critic_.q1(), target_values(), g);
-      critic_.backward(g, g, &runner_);                                                // pipelined
-      critic_.single_step(critic_adam_, c, nullptr, Scalar(0), &runner_);             // Adam by parameter halves
+      const Scalar loss = critic_.single_update(batch.states(), batch.actions(), target_values(), work1(b), critic_adam_, c,
+                                                nullptr, Scalar(0), &runner_);  // the targets move in step 5 only
       if (mean_q != nullptr) *mean_q = double(critic_.q1().mean());
       return loss;
     }
