@@ -2,7 +2,6 @@
 // reset distribution and 200-step time limit, computed in double as Gymnasium computes in numpy
 // float64, returning float32 observations.
 module;
-#include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
 #include <numbers>

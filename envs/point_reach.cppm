@@ -2,7 +2,6 @@
 // 0.1 a for a in [-1, 1]^2, reward -|pos - target|, terminated within 0.05 of target (0.5, 0.5);
 // plus a time limit (the tutorial's env has none; an episode must end for training).
 module;
-#include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
 #include <span>

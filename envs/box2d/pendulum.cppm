@@ -6,7 +6,6 @@
 // clamped to [-8, 8] after the step (Gymnasium clamps before the position update).
 module;
 #include <box2d/box2d.h>
-#include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
 #include <numbers>

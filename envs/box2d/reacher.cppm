@@ -4,7 +4,6 @@
 // episodes, reward -|fingertip - target| - |a|^2 (Reacher's reward_dist + reward_ctrl).
 module;
 #include <box2d/box2d.h>
-#include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
 

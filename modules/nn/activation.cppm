@@ -1,7 +1,6 @@
 // Element-wise activations, written in terms of their output so that a layer keeps only its
 // activated output for the backward pass.
 module;
-#include <Eigen/Core>
 #include <type_traits>
 
 export module sac.nn:activation;

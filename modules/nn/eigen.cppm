@@ -25,6 +25,15 @@ using ConstBatchMap = Eigen::Map<const Eigen::Matrix<Scalar, Rows, Eigen::Dynami
 /// A fixed-size column vector (observations, actions).
 template <int Rows, class Scalar = float>
 using Vector = Eigen::Matrix<Scalar, Rows, 1>;
+/// Any Eigen matrix or matrix expression, as a function template's parameter type (deduces Derived).
+template <class Derived>
+using MatrixBase = Eigen::MatrixBase<Derived>;
+/// A writable element-wise (Eigen::Array) view of a batch held elsewhere: Rows by a runtime count.
+template <int Rows, class Scalar = float>
+using ArrayMap = Eigen::Map<Eigen::Array<Scalar, Rows, Eigen::Dynamic>>;
+/// A read-only element-wise view of a batch held elsewhere.
+template <int Rows, class Scalar = float>
+using ConstArrayMap = Eigen::Map<const Eigen::Array<Scalar, Rows, Eigen::Dynamic>>;
 
 /// Storage order of an Out x In weight matrix: row-major like PyTorch's [out, in] tensor, except
 /// for a single input, where Eigen requires a column vector to be column-major (same bytes).

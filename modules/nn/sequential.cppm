@@ -4,7 +4,6 @@
 // a maximum batch, so forward and backward never allocate. Mlp<In, Out, Hidden<H...>> is the usual
 // spelling: In -> H... -> Out with the activation after every hidden layer and a linear output.
 module;
-#include <Eigen/Core>
 #include <array>
 #include <cstddef>
 #include <span>
@@ -123,14 +122,14 @@ class Sequential {
   /// Runs the batch x (in x B, B <= max_batch) through the network and returns the output
   /// (out x B), a view into a workspace valid until the next forward.
   template <class X>
-  ConstBatchMap<out, Scalar> forward(const Eigen::MatrixBase<X>& x) {
+  ConstBatchMap<out, Scalar> forward(const MatrixBase<X>& x) {
     load(x);
     forward_columns(0, batch_);
     return output();
   }
   /// Copies the batch x (in x B, B <= max_batch) into the input workspace, for forward_columns().
   template <class X>
-  void load(const Eigen::MatrixBase<X>& x) {
+  void load(const MatrixBase<X>& x) {
     require_rows<in, X>();
     const Index batch = x.cols();
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
@@ -143,7 +142,7 @@ class Sequential {
   /// for forward_columns() on each (at once on two threads). The batch is then x's: output() and
   /// backward() refer to it; output_columns() reads x2's outputs. Needs pair_offset(B) + B2 <= max_batch.
   template <class X, class X2>
-  void load_pair(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<X2>& x2) {
+  void load_pair(const MatrixBase<X>& x, const MatrixBase<X2>& x2) {
     require_rows<in, X>();
     require_rows<in, X2>();
     const Index b = x.cols(), b2 = x2.cols(), second = pair_offset(b);
@@ -193,20 +192,20 @@ class Sequential {
 
   /// Given dL/dy for the last forward's batch, stores dL/dparameters in gradients().
   template <class DY>
-  void backward(const Eigen::MatrixBase<DY>& dy) {
+  void backward(const MatrixBase<DY>& dy) {
     backward_impl<true, false>(dy);
   }
   /// backward() on two threads with the same bits: layer l's weight gradient dW_l = g_l x_l^T on
   /// the helper while this thread computes g_(l-1) = f'(x_l) * W_l^T g_l for the layer below.
   template <class DY>
-  void backward(const Eigen::MatrixBase<DY>& dy, PairRunner& runner) {
+  void backward(const MatrixBase<DY>& dy, PairRunner& runner) {
     if (runner.threads() == 1) return backward(dy);
     start_backward(dy);
     backward_pipelined(runner, std::make_index_sequence<L>{});
   }
   /// Given dL/dy, stores dL/dparameters and returns dL/dx (a workspace view).
   template <class DY>
-  ConstBatchMap<in, Scalar> backward_with_input(const Eigen::MatrixBase<DY>& dy) {
+  ConstBatchMap<in, Scalar> backward_with_input(const MatrixBase<DY>& dy) {
     backward_impl<true, true>(dy);
     return batch_map<in>(std::as_const(grad_x_).data(), batch_);
   }
@@ -215,7 +214,7 @@ class Sequential {
   /// Given dL/dy, returns dL/dx only: gradients() is left untouched and no weight gradient is
   /// computed (the actor's gradient through the critic).
   template <class DY>
-  ConstBatchMap<in, Scalar> backward_input(const Eigen::MatrixBase<DY>& dy) {
+  ConstBatchMap<in, Scalar> backward_input(const MatrixBase<DY>& dy) {
     backward_impl<false, true>(dy);
     return batch_map<in>(std::as_const(grad_x_).data(), batch_);
   }
@@ -226,7 +225,7 @@ class Sequential {
   /// serve every layer (float, AVX-512) each column has the bits backward_input() gives it; Eigen's
   /// products may round a column differently for another column count.
   template <class DY>
-  ConstBatchMap<in, Scalar> backward_input_columns(const Eigen::MatrixBase<DY>& dy, std::span<const Index> columns) {
+  ConstBatchMap<in, Scalar> backward_input_columns(const MatrixBase<DY>& dy, std::span<const Index> columns) {
     static_assert(DY::RowsAtCompileTime == out,
                   "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
     const Index n = Index(columns.size());
@@ -303,14 +302,14 @@ class Sequential {
     return (L - 1 - l) % 2 == 0 ? grad_a_.data() : grad_b_.data();
   }
   template <class DY>
-  void start_backward(const Eigen::MatrixBase<DY>& dy) {
+  void start_backward(const MatrixBase<DY>& dy) {
     static_assert(DY::RowsAtCompileTime == out,
                   "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
     expects(dy.cols() == batch_, "Sequential::backward: dy must match the batch of the last forward");
     batch_map<out>(grad_buffer<L - 1>(), batch_) = dy;
   }
   template <bool Params, bool Input, class DY>
-  void backward_impl(const Eigen::MatrixBase<DY>& dy) {
+  void backward_impl(const MatrixBase<DY>& dy) {
     start_backward(dy);
     backward_layers<Params, Input>(std::make_index_sequence<L>{});
     if constexpr (Input) grad_x_columns_ = batch_;

@@ -11,7 +11,6 @@
 // the number of columns and however a caller splits them. Outputs with fewer than 16 rows (the
 // critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
 module;
-#include <Eigen/Core>
 #include <algorithm>
 #include <array>
 #include <cmath>

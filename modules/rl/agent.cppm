@@ -16,7 +16,6 @@
 //   into [-5, 2]. Both bounds are options (SacOptions::policy).
 // - alpha in steps 1 and 3 is the value before this update's step 4 (tutorial, CleanRL, SB3).
 module;
-#include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>

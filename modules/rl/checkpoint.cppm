@@ -4,7 +4,6 @@
 // Loading checks every name, dtype and shape before it changes anything: a failed load leaves the
 // agent and the trainer as they were.
 module;
-#include <Eigen/Core>
 #include <cstddef>
 #include <array>
 #include <cstdint>

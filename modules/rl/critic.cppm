@@ -2,7 +2,6 @@
 // A critic is a value: copying it gives the target network, which polyak_update() then moves.
 // With twin = false only Q1 is used (the single-Q ablation).
 module;
-#include <Eigen/Core>
 #include <cstddef>
 #include <span>
 #include <utility>
@@ -52,7 +51,7 @@ class TwinCritic {
   /// runner Q1 and Q2 run at once (the same bits: they share no data), or, with one wide critic
   /// (splits_single()), two halves of Q1's columns do (the same bits: columns are independent).
   template <class X, class U>
-  void forward(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions, PairRunner* runner = nullptr) {
+  void forward(const nn::MatrixBase<X>& states, const nn::MatrixBase<U>& actions, PairRunner* runner = nullptr) {
     const nn::ConstBatchMap<S + A, Scalar> x = load_input(states, actions);
     if (splits_single(runner)) {
       q1_.load(x);
@@ -71,7 +70,7 @@ class TwinCritic {
   /// Writes concat(states, actions) into the critic's input workspace and returns it (S + A x B),
   /// for callers that run each network's forward themselves (see each()).
   template <class X, class U>
-  nn::ConstBatchMap<S + A, Scalar> load_input(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
+  nn::ConstBatchMap<S + A, Scalar> load_input(const nn::MatrixBase<X>& states, const nn::MatrixBase<U>& actions) {
     static_assert(X::RowsAtCompileTime == S, "SAC_CRITIC_STATE_ROWS_MISMATCH: states must have S rows");
     static_assert(U::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: actions must have A rows");
     expects(states.cols() == actions.cols(), "TwinCritic::forward: states and actions differ in batch size");
@@ -97,7 +96,7 @@ class TwinCritic {
   /// Stores dL/dparameters given dL/dQ1 and dL/dQ2 (the latter ignored in single-Q mode); a
   /// two-thread runner runs Q1 and Q2 at once, or pipelines Q1's backward when splits_single().
   template <class G1, class G2>
-  void backward(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2, PairRunner* runner = nullptr) {
+  void backward(const nn::MatrixBase<G1>& grad_q1, const nn::MatrixBase<G2>& grad_q2, PairRunner* runner = nullptr) {
     if (splits_single(runner)) {
       q1_.backward(grad_q1, *runner);
       return;
@@ -107,9 +106,9 @@ class TwinCritic {
   /// dL/da (A x B, written to `grad_actions`) given dL/dQ1 and dL/dQ2, without computing any
   /// weight gradient: the actor's gradient flows through the critic, which stays untouched.
   template <class G1, class G2, class GA>
-  void backward_actions(const Eigen::MatrixBase<G1>& grad_q1, const Eigen::MatrixBase<G2>& grad_q2,
-                        const Eigen::MatrixBase<GA>& grad_actions, PairRunner* runner = nullptr) {
-    auto& out = const_cast<Eigen::MatrixBase<GA>&>(grad_actions);
+  void backward_actions(const nn::MatrixBase<G1>& grad_q1, const nn::MatrixBase<G2>& grad_q2,
+                        const nn::MatrixBase<GA>& grad_actions, PairRunner* runner = nullptr) {
+    auto& out = const_cast<nn::MatrixBase<GA>&>(grad_actions);
     both([&] { (void)q1_.backward_input(grad_q1); }, [&] { (void)q2_.backward_input(grad_q2); }, runner);
     out = q1_.input_gradient().template bottomRows<A>();
     if (twin_) out += q2_.input_gradient().template bottomRows<A>();
@@ -123,11 +122,11 @@ class TwinCritic {
   /// backward_actions() with those gradients (bit for bit where the tiled kernels serve, see
   /// Sequential::backward_input_columns).
   template <class GM, class GA>
-  void backward_min_actions(const Eigen::MatrixBase<GM>& grad_min, const Eigen::MatrixBase<GA>& grad_actions,
+  void backward_min_actions(const nn::MatrixBase<GM>& grad_min, const nn::MatrixBase<GA>& grad_actions,
                             PairRunner* runner = nullptr) {
     static_assert(GM::RowsAtCompileTime == 1, "SAC_CRITIC_GRADIENT_ROWS_MISMATCH: dL/dmin Q has one row");
     static_assert(GA::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: dL/da must have A rows");
-    auto& out = const_cast<Eigen::MatrixBase<GA>&>(grad_actions);
+    auto& out = const_cast<nn::MatrixBase<GA>&>(grad_actions);
     expects(grad_min.cols() == batch_ && out.cols() == batch_,
             "TwinCritic::backward_min_actions: the gradients must match the last forward's batch");
     if (!twin_) {  // min(Q1) = Q1: every column through Q1
@@ -171,7 +170,7 @@ class TwinCritic {
   /// In single-Q mode, a whole critic step split over two threads when splits_single(runner):
   /// Q1(s, a), L = mean((Q1 - y)^2) with dL/dQ1 in `g`, the backward, then single_step(). Returns L.
   template <class X, class U>
-  Scalar single_update(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions, nn::ConstBatchMap<1, Scalar> y,
+  Scalar single_update(const nn::MatrixBase<X>& states, const nn::MatrixBase<U>& actions, nn::ConstBatchMap<1, Scalar> y,
                        nn::BatchMap<1, Scalar> g, nn::Adam<Scalar>& adam, const typename nn::Adam<Scalar>::StepCoefficients& c,
                        TwinCritic* target, Scalar tau, PairRunner* runner) {
     forward(states, actions, runner);                   // Q1 by column halves

@@ -2,7 +2,6 @@
 // bounds, reset(seed) and step(action) that keeps `terminated` (a real end: do not bootstrap) and
 // `truncated` (a time limit: bootstrap through it) apart, and reports bad input as an Error.
 module;
-#include <Eigen/Core>
 #include <concepts>
 #include <cstdint>
 

@@ -4,7 +4,6 @@
 // 1e-8) clipped to [-c, c] (NormalizeObservation), and a reward divided by the running standard
 // deviation of the discounted return (NormalizeReward).
 module;
-#include <Eigen/Core>
 #include <cmath>
 
 export module sac.rl:normalizer;
@@ -23,7 +22,7 @@ class RunningMeanStd {
 
   /// Adds one sample: a batch of one (mean x, variance 0, count 1) merged into the statistics.
   template <class X>
-  void update(const Eigen::MatrixBase<X>& x) {
+  void update(const nn::MatrixBase<X>& x) {
     const Vector sample = x.template cast<double>();
     const double total = count_ + 1.0;
     const Vector delta = sample - mean_;
@@ -46,7 +45,7 @@ class RunningMeanStd {
 
 /// Observation normalisation: clip((x - mean) / sqrt(var + 1e-8), -clip, clip), in Scalar.
 template <class Scalar, int N, class X>
-[[nodiscard]] nn::Vector<N, Scalar> normalize_observation(const RunningMeanStd<N>& rms, const Eigen::MatrixBase<X>& x, double clip) {
+[[nodiscard]] nn::Vector<N, Scalar> normalize_observation(const RunningMeanStd<N>& rms, const nn::MatrixBase<X>& x, double clip) {
   nn::Vector<N, Scalar> out;
   for (int j = 0; j < N; ++j) {
     const double z = (double(x[j]) - rms.mean()[j]) / std::sqrt(rms.variance()[j] + 1e-8);

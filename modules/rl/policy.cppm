@@ -3,7 +3,6 @@
 // are the same maths), log_std clamped, a reparameterised sample a = tanh(mu + sigma eps) and
 // log pi(a|s) with the tanh correction summed over action dimensions.
 module;
-#include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -68,7 +67,7 @@ class SquashedGaussianPolicy {
   /// `states`, and log pi(a~|s). Results: actions() and log_probs(); backward() follows them.
   /// With a two-thread runner each thread takes half of the columns (the same bits).
   template <class X>
-  void sample(const Eigen::MatrixBase<X>& states, Rng& rng, PairRunner* runner = nullptr) {
+  void sample(const nn::MatrixBase<X>& states, Rng& rng, PairRunner* runner = nullptr) {
     expects_batch(states.cols());
     net_.load(states);
     batch_ = states.cols();
@@ -85,7 +84,7 @@ class SquashedGaussianPolicy {
   /// sample the same policy, which changes only after step 3). actions(), log_probs() and
   /// backward() then refer to `states`; next_actions() and next_log_probs() to `next_states`.
   template <class X, class X2>
-  void sample_pair(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<X2>& next_states, Rng& rng,
+  void sample_pair(const nn::MatrixBase<X>& states, const nn::MatrixBase<X2>& next_states, Rng& rng,
                    PairRunner* runner = nullptr) {
     expects_batch(states.cols());
     expects_batch(next_states.cols());
@@ -130,7 +129,7 @@ class SquashedGaussianPolicy {
   /// Given dL/da~ (A x B) and dL/dlog pi (1 x B) for the last sample(), stores dL/dparameters
   /// (on two threads with a two-thread runner, with the same bits).
   template <class GA, class GL>
-  void backward(const Eigen::MatrixBase<GA>& grad_action, const Eigen::MatrixBase<GL>& grad_log_prob,
+  void backward(const nn::MatrixBase<GA>& grad_action, const nn::MatrixBase<GL>& grad_log_prob,
                 PairRunner* runner = nullptr) {
     expects(grad_action.cols() == batch_ && grad_log_prob.cols() == batch_, "policy backward: batch differs from the last sample");
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.output();
@@ -162,7 +161,7 @@ class SquashedGaussianPolicy {
   /// log pi(a|s) of given actions in (-1, 1) (z = atanh(a)), 1 x B; for densities and tests
   /// (training uses sample()).
   template <class X, class U>
-  nn::ConstBatchMap<1, Scalar> log_prob(const Eigen::MatrixBase<X>& states, const Eigen::MatrixBase<U>& actions) {
+  nn::ConstBatchMap<1, Scalar> log_prob(const nn::MatrixBase<X>& states, const nn::MatrixBase<U>& actions) {
     static_assert(U::RowsAtCompileTime == A, "SAC_POLICY_ACTION_ROWS_MISMATCH: actions must have A rows");
     expects_batch(states.cols());
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
@@ -183,7 +182,7 @@ class SquashedGaussianPolicy {
 
   /// The deterministic action tanh(mu(s)) for every column of `states` (A x B, a workspace view).
   template <class X>
-  nn::ConstBatchMap<A, Scalar> deterministic(const Eigen::MatrixBase<X>& states) {
+  nn::ConstBatchMap<A, Scalar> deterministic(const nn::MatrixBase<X>& states) {
     expects_batch(states.cols());
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.forward(states);
     batch_ = states.cols();
@@ -222,12 +221,12 @@ class SquashedGaussianPolicy {
   //   log_std = clamp(raw, min, max), sigma = exp(log_std), z = mu + sigma eps, a = tanh(z),
   //   log pi = sum_j (log N(z_j; mu_j, sigma_j) - log|d tanh(z_j)/dz_j|).
   void squash_columns(nn::Index begin, nn::Index count) {
-    using Block = Eigen::Map<Eigen::Array<Scalar, A, Eigen::Dynamic>>;
+    using Block = nn::ArrayMap<A, Scalar>;
     const nn::ConstBatchMap<2 * A, Scalar> out = net_.output_columns(begin, count);
-    const Eigen::Map<const Eigen::Array<Scalar, A, Eigen::Dynamic>> eps(eps_.data() + A * begin, A, count);
+    const nn::ConstArrayMap<A, Scalar> eps(eps_.data() + A * begin, A, count);
     Block sigma(sigma_.data() + A * begin, A, count);
     Block a(action_.data() + A * begin, A, count);
-    Eigen::Map<Eigen::Array<Scalar, 1, Eigen::Dynamic>> log_prob(log_prob_.data() + begin, 1, count);
+    nn::ArrayMap<1, Scalar> log_prob(log_prob_.data() + begin, 1, count);
     const Scalar lo = Scalar(options_.log_std_min), hi = Scalar(options_.log_std_max);
     const Scalar half_log_2pi = Scalar(0.5 * std::log(2.0 * std::numbers::pi));
     // log_std (held in sigma's buffer until the exp below) = clamp(raw, lo, hi); NaN stays NaN, as in torch.clamp

@@ -18,7 +18,6 @@
 // from CleanRL: a time-limit truncation bootstraps, r_t += gamma V(s_final) (as SB3 does), where
 // CleanRL cuts the return as at a real end.
 module;
-#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -320,7 +319,7 @@ class PpoAgent {
   /// log N(a; mu, sigma^2) summed over the action's dimensions:
   /// sum_j -(a_j - mu_j)^2 / (2 sigma_j^2) - log sigma_j - log sqrt(2 pi)  (torch's Normal.log_prob).
   template <class Mu>
-  [[nodiscard]] Scalar log_prob(const nn::Vector<A, Scalar>& a, const Eigen::MatrixBase<Mu>& mu) const {
+  [[nodiscard]] Scalar log_prob(const nn::Vector<A, Scalar>& a, const nn::MatrixBase<Mu>& mu) const {
     Scalar lp = 0;
     for (int j = 0; j < A; ++j) {
       const Scalar d = a[j] - mu[j], log_sigma = log_std_.data()[j];

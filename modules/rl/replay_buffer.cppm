@@ -2,7 +2,6 @@
 // column by column so a sampled batch is gathered with one contiguous copy per sample, and sampled
 // uniformly with the project's RNG into a preallocated batch.
 module;
-#include <Eigen/Core>
 #include <array>
 #include <cstddef>
 #include <cstdint>

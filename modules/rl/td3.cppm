@@ -14,7 +14,6 @@
 // DDPG is the same update with ddpg_options(): one critic, no smoothing noise, policy_delay 1
 // (as SB3 builds its DDPG from its TD3).
 module;
-#include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -282,7 +281,7 @@ class Td3Agent {
   // f(x) for every column of `states` into the network's output workspace: two halves of the
   // columns at once with a two-thread runner (column ranges are independent: the same bits).
   template <class X>
-  void forward_actor(Actor& net, const Eigen::MatrixBase<X>& states) {
+  void forward_actor(Actor& net, const nn::MatrixBase<X>& states) {
     net.load(states);
     Actor::split_columns(states.cols(), actor_runner(), [&](nn::Index begin, nn::Index count) { net.forward_columns(begin, count); });
   }

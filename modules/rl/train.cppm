@@ -7,7 +7,6 @@
 // The agent is SAC's Agent or any other TrainableAgent (Td3Agent: TD3 and DDPG); PPO's on-policy
 // loop is train_ppo (ppo.cppm), which shares evaluate().
 module;
-#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>

@@ -1,7 +1,6 @@
 // Environment wrappers: a time limit, action rescaling from the policy's [-1, 1] to the task's
 // bounds, and a guard that turns NaN/Inf from an environment into an Error value.
 module;
-#include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
 #include <string>
