@@ -10,6 +10,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(SAC_NATIVE "Optimise for the build machine (-march=native); consumers inherit it" OFF)
 option(SAC_BUILD_TESTS "Build the doctest suites" ${PROJECT_IS_TOP_LEVEL})
+option(SAC_BUILD_LEARNING_TESTS "Build the learning suites too (ctest -L learning; the asan preset leaves them out)" ON)
 option(SAC_BUILD_BENCH "Build the Google Benchmark microbenchmarks" ${PROJECT_IS_TOP_LEVEL})
 option(SAC_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 

@@ -62,14 +62,18 @@ sac_test(rl_tests LABELS unit
           rl/critic_test.cpp rl/agent_test.cpp rl/td3_test.cpp rl/checkpoint_test.cpp rl/normalizer_test.cpp
           rl/ppo_test.cpp
   LIBS sac::envs)
-sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)
+if(SAC_BUILD_LEARNING_TESTS)
+  sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)
+endif()
 sac_test(rl_allocation_tests LABELS allocation SOURCES rl/allocation_test.cpp support/allocation_counter.cpp LIBS sac::rl)
 
 sac_test(envs_tests LABELS unit SOURCES envs/pendulum_test.cpp envs/point_reach_test.cpp LIBS sac::envs)
 sac_test(box2d_tests LABELS unit SOURCES envs/box2d_test.cpp LIBS sac::box2d)
 sac_test(golden_tests LABELS "determinism" SOURCES envs/golden_test.cpp LIBS sac::box2d)
 target_compile_definitions(golden_tests PRIVATE SAC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/envs/golden")
-sac_test(point_reach_learning_tests LABELS learning SOURCES envs/point_reach_learning_test.cpp LIBS sac::envs)
+if(SAC_BUILD_LEARNING_TESTS)
+  sac_test(point_reach_learning_tests LABELS learning SOURCES envs/point_reach_learning_test.cpp LIBS sac::envs)
+endif()
 
 # Under AddressSanitizer (the asan preset): a probe that reads one past a vector's end. Its report
 # must name the function, file and line; bare addresses mean the symbolizer is missing.
