@@ -1,10 +1,12 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <array>
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <span>
 #include <utility>
 #include <vector>
@@ -465,4 +467,157 @@ TEST_CASE("gemm_dot gives the bits of Eigen's matrix-vector product, signed zero
       if (zeros != 0) CHECK(!std::signbit(dots(0)));  // Eigen's +0, not the products' -0
     }
   }
+}
+
+namespace {
+// The float a bfloat16 stands for.
+float from_bf16(std::uint16_t h) { return std::bit_cast<float>(std::uint32_t(h) << 16); }
+}  // namespace
+
+TEST_CASE("to_bf16 rounds to nearest with ties to even, quiets NaNs and flushes subnormals") {
+  using sac::nn::to_bf16;
+  CHECK(to_bf16(1.0f) == 0x3f80);
+  CHECK(to_bf16(-2.0f) == 0xc000);
+  CHECK(to_bf16(1.0f + 0x1p-8f) == 0x3f80);         // halfway between 1 and 1 + 2^-7: to the even one, 1
+  CHECK(to_bf16(1.0f + 3 * 0x1p-8f) == 0x3f82);     // halfway between 1 + 2^-7 and 1 + 2^-6: to the even one, up
+  CHECK(to_bf16(1.0f + 0x1p-8f + 0x1p-20f) == 0x3f81);  // just above halfway: up
+  CHECK(to_bf16(3.4028235e38f) == 0x7f80);          // the largest float rounds to infinity
+  CHECK(to_bf16(-INFINITY) == 0xff80);
+  CHECK(to_bf16(std::bit_cast<float>(0x7f800001u)) == 0x7fc0);  // a signalling NaN comes out quiet
+  CHECK(to_bf16(std::bit_cast<float>(0x00000001u)) == 0x0000);  // the smallest subnormal: zero
+  CHECK(to_bf16(std::bit_cast<float>(0x807fffffu)) == 0x8000);  // the largest negative subnormal: -0
+  CHECK(to_bf16(1.17549435e-38f) == 0x0080);        // the smallest normal stays
+}
+
+TEST_CASE("to_bf16_pairs and interleave_bf16 give to_bf16's bits, in the vector loop and its tail") {
+  sac::Rng rng(21);
+  std::vector<float> u = random_floats(97, rng), v = random_floats(97, rng);
+  // special values among them, in the vector part and in the tail
+  const std::array<std::uint32_t, 6> special{0x7f800001u, 0xff800000u, 0x00000003u, 0x80400000u, 0x3f808000u, 0x3f818000u};
+  for (std::size_t i = 0; i < special.size(); ++i) {
+    u[3 + 17 * i] = std::bit_cast<float>(special[i]);
+    v[5 + 13 * i] = std::bit_cast<float>(special[i]);
+  }
+  for (Index n : {0, 2, 16, 30, 32, 34, 64, 96}) {
+    std::vector<std::uint32_t> pairs(std::size_t(n / 2) + 1, 0xdeadbeefu);
+    sac::nn::to_bf16_pairs(u.data(), n, pairs.data());
+    for (Index p = 0; p < n / 2; ++p) {
+      CHECK(pairs[std::size_t(p)] == (std::uint32_t(sac::nn::to_bf16(u[std::size_t(2 * p)])) |
+                                      std::uint32_t(sac::nn::to_bf16(u[std::size_t(2 * p + 1)])) << 16));
+    }
+    CHECK(pairs[std::size_t(n / 2)] == 0xdeadbeefu);  // nothing written past the pairs
+  }
+  for (Index n : {0, 1, 15, 16, 17, 33, 97}) {
+    std::vector<std::uint32_t> both(std::size_t(n) + 1, 0xdeadbeefu), alone(std::size_t(n) + 1, 0xdeadbeefu);
+    sac::nn::interleave_bf16(u.data(), v.data(), n, both.data());
+    sac::nn::interleave_bf16(u.data(), nullptr, n, alone.data());
+    for (Index i = 0; i < n; ++i) {
+      const std::uint32_t lo = sac::nn::to_bf16(u[std::size_t(i)]), hi = sac::nn::to_bf16(v[std::size_t(i)]);
+      CHECK(both[std::size_t(i)] == (lo | hi << 16));
+      CHECK(alone[std::size_t(i)] == lo);
+    }
+    CHECK(both[std::size_t(n)] == 0xdeadbeefu);
+    CHECK(alone[std::size_t(n)] == 0xdeadbeefu);
+  }
+}
+
+namespace {
+// gemm_bf16 on A (m x k, column-major) and B (k x n, column-major) made into pairs as Sequential
+// makes them, against the product of the rounded operands summed in double. Returns C.
+std::vector<float> check_bf16_product(Index m, Index k, Index n, std::uint64_t seed, sac::nn::GemmEpilogue e = {}) {
+  sac::Rng rng(seed);
+  const Index kp = (k + 1) / 2;  // an odd k: the last pair's high halves are 0
+  const std::vector<float> a = random_floats(std::size_t(m * k), rng), b = random_floats(std::size_t(k * n), rng);
+  std::vector<std::uint32_t> ap(std::size_t(m * kp)), bp(std::size_t(kp * n));
+  for (Index p = 0; p < kp; ++p) {  // A's columns 2p and 2p + 1 interleaved: the layout of W's copy for the forward
+    sac::nn::interleave_bf16(a.data() + 2 * p * m, 2 * p + 1 < k ? a.data() + (2 * p + 1) * m : nullptr, m, ap.data() + p * m);
+  }
+  for (Index j = 0; j < n; ++j) {  // B's columns as pairs along k (its column j, padded to an even length)
+    std::vector<float> col(std::size_t(2 * kp), 0.0f);
+    std::copy(b.begin() + j * k, b.begin() + (j + 1) * k, col.begin());
+    sac::nn::to_bf16_pairs(col.data(), 2 * kp, bp.data() + j * kp);
+  }
+  std::vector<float> c(std::size_t(m * n) + 1, 7.0f);
+  sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, kp, kp, c.data(), n, e);
+  if (e.bias == nullptr && !e.relu && e.mask == nullptr) {
+    double worst = 0;
+    for (Index j = 0; j < n; ++j) {
+      for (Index i = 0; i < m; ++i) {
+        double sum = 0, scale = 0;
+        for (Index kk = 0; kk < k; ++kk) {
+          const double term = double(from_bf16(sac::nn::to_bf16(a[std::size_t(kk * m + i)]))) *
+                              double(from_bf16(sac::nn::to_bf16(b[std::size_t(j * k + kk)])));
+          sum += term;
+          scale += std::abs(term);
+        }
+        worst = std::max(worst, std::abs(double(c[std::size_t(j * m + i)]) - sum) / (scale + 1e-30));
+      }
+    }
+    INFO("m " << m << " k " << k << " n " << n);
+    CHECK(worst < 1e-6);  // float sums of exact products of the rounded operands
+  }
+  CHECK(c[std::size_t(m * n)] == 7.0f);  // nothing written past C
+  return c;
+}
+}  // namespace
+
+TEST_CASE("gemm_bf16 computes the product of the bfloat16-rounded operands for every panel and block shape") {
+  if (!sac::nn::bf16_gemm_available) {
+    MESSAGE("built without AVX512-BF16: gemm_bf16 is not used");
+    return;
+  }
+  std::uint64_t seed = 100;
+  for (Index m : {16, 32, 48, 64, 80, 176}) {
+    for (Index k : {0, 1, 2, 7, 64, 256, 300, 600}) {  // 600: three passes of 128 pairs
+      for (Index n : {1, 5, 6, 7, 13}) (void)check_bf16_product(m, k, n, seed++);
+    }
+  }
+}
+
+TEST_CASE("gemm_bf16 is not the float product: the operands are rounded") {
+  if (!sac::nn::bf16_gemm_available) return;
+  sac::Rng rng(5);
+  const std::vector<float> a = random_floats(16 * 2, rng), b = random_floats(2, rng);
+  std::vector<std::uint32_t> ap(16), bp(1);
+  sac::nn::interleave_bf16(a.data(), a.data() + 16, 16, ap.data());
+  sac::nn::to_bf16_pairs(b.data(), 2, bp.data());
+  std::array<float, 16> c{}, exact{};
+  sac::nn::gemm_bf16(16, ap.data(), 16, bp.data(), 1, 1, 1, c.data(), 1);
+  sac::nn::gemm_broadcast(16, a.data(), 16, b.data(), 1, 2, 2, exact.data(), 1);
+  int differ = 0;
+  for (int i = 0; i < 16; ++i) differ += c[std::size_t(i)] != exact[std::size_t(i)];
+  CHECK(differ > 8);  // normal draws carry 24 bits, bfloat16 8: nearly every entry moves
+}
+
+TEST_CASE("gemm_bf16 gives each column the same bits however the columns are split, and its epilogue the bits of applying it afterwards") {
+  if (!sac::nn::bf16_gemm_available) return;
+  const Index m = 64, k = 256, n = 37;
+  const std::vector<float> whole = check_bf16_product(m, k, n, 77);
+  // The same operands, columns 0..15 and 16..36 in two calls: check_bf16_product rebuilds them from the seed.
+  sac::Rng rng(77);
+  const std::vector<float> a = random_floats(std::size_t(m * k), rng), b = random_floats(std::size_t(k * n), rng);
+  std::vector<std::uint32_t> ap(std::size_t(m * k / 2)), bp(std::size_t(k / 2 * n));
+  for (Index p = 0; p < k / 2; ++p) sac::nn::interleave_bf16(a.data() + 2 * p * m, a.data() + (2 * p + 1) * m, m, ap.data() + p * m);
+  for (Index j = 0; j < n; ++j) sac::nn::to_bf16_pairs(b.data() + j * k, k, bp.data() + j * k / 2);
+  std::vector<float> split(std::size_t(m * n));
+  sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, k / 2, k / 2, split.data(), 16);
+  sac::nn::gemm_bf16(m, ap.data(), m, bp.data() + 16 * k / 2, 1, k / 2, k / 2, split.data() + 16 * m, n - 16);
+  CHECK(std::memcmp(split.data(), whole.data(), split.size() * sizeof(float)) == 0);
+
+  std::vector<float> bias(static_cast<std::size_t>(m));
+  for (float& x : bias) x = rng.normal_float();
+  std::vector<float> fused(std::size_t(m * n)), masked(std::size_t(m * n));
+  sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, k / 2, k / 2, fused.data(), n, {.bias = bias.data(), .relu = true});
+  sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, k / 2, k / 2, masked.data(), n, {.mask = fused.data()});
+  int zeros = 0;
+  for (Index j = 0; j < n; ++j) {
+    for (Index i = 0; i < m; ++i) {
+      const std::size_t at = std::size_t(j * m + i);
+      const float v = whole[at] + bias[std::size_t(i)], r = 0.0f > v ? 0.0f : v;
+      CHECK(std::bit_cast<std::uint32_t>(fused[at]) == std::bit_cast<std::uint32_t>(r));
+      CHECK(std::bit_cast<std::uint32_t>(masked[at]) == std::bit_cast<std::uint32_t>(r > 0.0f ? whole[at] : 0.0f));
+      zeros += r == 0.0f;
+    }
+  }
+  CHECK(zeros > m * n / 4);  // the ReLU and the mask had work to do
 }
