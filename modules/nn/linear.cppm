@@ -6,6 +6,7 @@ module;
 #include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <type_traits>
 
@@ -185,6 +186,54 @@ struct LinearKernel {
     } else {
       dx.noalias() = weight(p).transpose() * dy;
     }
+  }
+
+  /// Whether the layer can take bfloat16 products (Products::bfloat16): float, In and Out
+  /// multiples of 16 (the hidden-by-hidden layers) and a build with AVX512-BF16.
+  static constexpr bool takes_bf16 = bf16_gemm_available && tiled_gemm_serves<Scalar, In>() && tiled_gemm_serves<Scalar, Out>();
+  /// Words of forward_bf16's copy of W (and of backward_input_relu_bf16's): W's Out x In entries, two to a word.
+  static constexpr std::size_t pair_words = weight_count / 2;
+  /// forward_bf16's copy of W from its column-major copy (to_column_major): word (i, p) at
+  /// w_pairs[p * Out + i] holds W(i, 2p) and W(i, 2p + 1) in bfloat16, gemm_bf16's A.
+  static void pack_forward_pairs(const Scalar* w_columns, std::uint32_t* w_pairs) {
+    static_assert(takes_bf16, "pack_forward_pairs: the layer takes no bfloat16 products");
+    for (int p = 0; p < In / 2; ++p) interleave_bf16(w_columns + 2 * p * Out, w_columns + (2 * p + 1) * Out, Out, w_pairs + p * Out);
+  }
+  /// forward() in bfloat16 (the tiled kernel's epilogue as in forward()): y = f(W x + b) with W
+  /// from pack_forward_pairs and x's columns rounded into x_pairs (In / 2 words per column).
+  template <class Activation = Identity>
+  static void forward_bf16(const Scalar* p, const std::uint32_t* w_pairs, ConstBatchMap<In, Scalar> x, std::uint32_t* x_pairs,
+                           BatchMap<Out, Scalar> y) {
+    static_assert(takes_bf16, "forward_bf16: the layer takes no bfloat16 products");
+    constexpr bool relu = std::is_same_v<Activation, Relu>;
+    to_bf16_pairs(x.data(), In * x.cols(), x_pairs);  // column j's pairs of k at x_pairs + j In / 2
+    gemm_bf16(Out, w_pairs, Out, x_pairs, 1, In / 2, In / 2, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
+    if constexpr (!relu) Activation::forward(y);
+  }
+  /// backward_parameters() in bfloat16: dW^T = x dy^T over pairs of columns (x's and dy's columns
+  /// 2q and 2q + 1 interleaved into x_pairs, In words each, and dy_pairs, Out words each; an odd
+  /// batch's last pair has a high half of 0); db in float, as backward_parameters() sums it.
+  static void backward_parameters_bf16(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy, std::uint32_t* x_pairs,
+                                       std::uint32_t* dy_pairs) {
+    static_assert(takes_bf16, "backward_parameters_bf16: the layer takes no bfloat16 products");
+    const Index n = x.cols(), kp = (n + 1) / 2;
+    for (Index q = 0; q < kp; ++q) {
+      const bool two = 2 * q + 1 < n;
+      interleave_bf16(x.data() + 2 * q * In, two ? x.data() + (2 * q + 1) * In : nullptr, In, x_pairs + q * In);
+      interleave_bf16(dy.data() + 2 * q * Out, two ? dy.data() + (2 * q + 1) * Out : nullptr, Out, dy_pairs + q * Out);
+    }
+    // column-major dW^T (In x Out) is row-major dW; B(q, o) = dy_pairs[q * Out + o]
+    gemm_bf16(In, x_pairs, In, dy_pairs, Out, 1, kp, g, Out);
+    column_sums(Out, dy.data(), n, g + weight_count);
+  }
+  /// backward_input_relu() in bfloat16: dx = f'(y) * W^T dy, with W^T's pairs (rows 2q and 2q + 1
+  /// of W interleaved, In words each) written into w_pairs and dy's columns into dy_pairs.
+  static void backward_input_relu_bf16(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
+                                       const Index* columns, std::uint32_t* w_pairs, std::uint32_t* dy_pairs) {
+    static_assert(takes_bf16, "backward_input_relu_bf16: the layer takes no bfloat16 products");
+    for (int q = 0; q < Out / 2; ++q) interleave_bf16(p + 2 * q * In, p + (2 * q + 1) * In, In, w_pairs + q * In);
+    to_bf16_pairs(dy.data(), Out * dy.cols(), dy_pairs);
+    gemm_bf16(In, w_pairs, In, dy_pairs, 1, Out / 2, Out / 2, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
   }
 
  private:

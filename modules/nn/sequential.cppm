@@ -6,6 +6,7 @@
 module;
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <type_traits>
 #include <utility>
@@ -31,6 +32,13 @@ struct Dense {
 template <int... H>
 struct Hidden {
   static constexpr std::size_t count = sizeof...(H);  ///< number of hidden layers
+};
+
+/// How a Sequential computes the products of its hidden-by-hidden layers (In and Out multiples
+/// of 16: LinearKernel::takes_bf16); the other layers' products are float32 either way.
+enum class Products : std::uint8_t {
+  float32,   ///< float operands and sums (the default)
+  bfloat16,  ///< operands rounded to bfloat16, sums in float (gemm_bf16, AVX512-BF16): forwards of tiled_batch columns or more and every backward
 };
 
 /// A stack of fully connected layers with `Activation` after all but the last.
@@ -81,6 +89,15 @@ class Sequential {
   /// (LinearKernel::columns_at_any_batch). Which one serves depends only on the batch loaded,
   /// never on how its columns are split, so forward_columns() keeps forward()'s bits.
   static constexpr Index tiled_batch = 32;
+  /// Where layer l's bfloat16 copies of W start in their workspace, in words of two entries
+  /// (Products::bfloat16): the forward's (pack_forward_pairs), then the backward's (W^T's), each
+  /// of In x Out / 2 words; layers that take no bfloat16 products take no room.
+  static constexpr std::array<std::size_t, L + 1> pair_offsets = [] {
+    constexpr std::array<bool, L> takes{LinearKernel<Layers::in, Layers::out, Scalar>::takes_bf16...};
+    std::array<std::size_t, L + 1> o{};
+    for (std::size_t l = 0; l < L; ++l) o[l + 1] = o[l] + (takes[l] ? std::size_t(ins[l]) * outs[l] : 0);
+    return o;
+  }();
   /// Multiply-adds of one sample through the layers (the FLOP count of a forward is twice this).
   static constexpr std::size_t macs_per_sample = [] {
     std::size_t m = 0;
@@ -103,6 +120,25 @@ class Sequential {
     for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(std::size_t(outs[l]) * std::size_t(max_batch));
     init_layers(rng, std::make_index_sequence<L>{});
   }
+
+  /// Sets how the hidden-by-hidden layers' products are computed from the next load() on
+  /// (Products::float32 until then). bfloat16 needs bf16_gemm_available; its workspaces are
+  /// allocated here, on the first call that asks for it.
+  void set_products(Products p) {
+    expects(p == Products::float32 || bf16_gemm_available,
+            "Sequential::set_products: bfloat16 products need a build with AVX512-BF16 (bf16_gemm_available)");
+    products_ = p;
+    if (p == Products::bfloat16 && pair_offsets[L] > 0 && w_pairs_.size() == 0) {
+      const std::size_t wide = std::size_t(widest > in ? widest : in), half = std::size_t(max_batch_ + 1) / 2;
+      w_pairs_ = AlignedBuffer<std::uint32_t>(pair_offsets[L]);
+      x_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
+      dw_x_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
+      dw_dy_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
+      dy_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
+    }
+  }
+  /// How the hidden-by-hidden layers' products are computed.
+  [[nodiscard]] Products products() const noexcept { return products_; }
 
   /// The largest batch the workspaces hold.
   [[nodiscard]] Index max_batch() const noexcept { return max_batch_; }
@@ -268,6 +304,14 @@ class Sequential {
   void forward_layer(Index begin, Index count, bool tiled, bool one) {
     BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
     using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
+    if constexpr (Kernel<l>::takes_bf16) {
+      if (staged_bf16_ && tiled) {  // x's columns [begin, begin + count) into x_pairs_ from column begin on
+        Kernel<l>::template forward_bf16<F>(params_.data() + offsets[l], w_pairs_.data() + pair_offsets[l],
+                                            batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count),
+                                            x_pairs_.data() + std::size_t(ins[l] / 2) * std::size_t(begin), y);
+        return;
+      }
+    }
     const Scalar* w_columns = uses_columns<l>(tiled) ? w_columns_.data() + column_offsets[l] : nullptr;
     Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y,
                                    one);
@@ -275,6 +319,7 @@ class Sequential {
   // Copies W column-major for every layer whose forward will take it: all such layers when a loaded
   // batch has tiled_batch columns or more, else the narrow input layers only.
   void stage_weights() {
+    staged_bf16_ = products_ == Products::bfloat16;
     stage_layers(batch_ >= tiled_batch || second_batch() >= tiled_batch, std::make_index_sequence<L>{});
   }
   // Whether layer l's forward reads the column-major copy, for a batch that is `tiled` or not: the
@@ -293,6 +338,9 @@ class Sequential {
   void stage_layer(bool tiled) {
     if constexpr (Kernel<l>::stages_columns) {  // (to_column_major is float-only: not named for other layers)
       if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
+      if constexpr (Kernel<l>::takes_bf16) {
+        if (tiled && staged_bf16_) Kernel<l>::pack_forward_pairs(w_columns_.data() + column_offsets[l], w_pairs_.data() + pair_offsets[l]);
+      }
     }
   }
 
@@ -344,6 +392,13 @@ class Sequential {
   template <std::size_t l>
   void backward_weight_step() {
     ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), batch_);
+    if constexpr (Kernel<l>::takes_bf16) {
+      if (products_ == Products::bfloat16) {
+        Kernel<l>::backward_parameters_bf16(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g, dw_x_pairs_.data(),
+                                            dw_dy_pairs_.data());
+        return;
+      }
+    }
     Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
   }
   // g_(l-1) = f'(x_l) * W_l^T g_l into the other ping-pong buffer (for l = 0: dL/dx when Input).
@@ -358,7 +413,15 @@ class Sequential {
       const ConstBatchMap<ins[l], Scalar> x = batch_map<ins[l]>(layer_input<l>(), batch_);
       if constexpr (std::is_same_v<Activation, Relu> && Kernel<l>::fuses_relu_backward) {
         // f'(x_l) applied as the product is stored (the same bits as the second pass below)
-        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr);
+        bool done = false;
+        if constexpr (Kernel<l>::takes_bf16) {
+          if (products_ == Products::bfloat16) {
+            Kernel<l>::backward_input_relu_bf16(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr,
+                                                w_pairs_.data() + pair_offsets[l] + Kernel<l>::pair_words, dy_pairs_.data());
+            done = true;
+          }
+        }
+        if (!done) Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr);
       } else {
         Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
         if constexpr (Gathered) {
@@ -384,6 +447,16 @@ class Sequential {
   AlignedBuffer<Scalar> grad_b_;
   AlignedBuffer<Scalar> grad_x_;
   AlignedBuffer<Scalar> w_columns_;  // column-major W of the layers whose forward takes it, as of the last load
+  // Products::bfloat16's workspaces (empty until set_products asks for it): W's pairs per layer
+  // (the forward's as of the last load, then the backward's), the forward's input columns, the
+  // weight gradient's interleaved x and dy columns, and the input gradient's dy columns.
+  AlignedBuffer<std::uint32_t> w_pairs_;
+  AlignedBuffer<std::uint32_t> x_pairs_;
+  AlignedBuffer<std::uint32_t> dw_x_pairs_;
+  AlignedBuffer<std::uint32_t> dw_dy_pairs_;
+  AlignedBuffer<std::uint32_t> dy_pairs_;
+  Products products_ = Products::float32;
+  bool staged_bf16_ = false;  // whether the last load staged the forward's bfloat16 pairs
   Index max_batch_;
   Index batch_ = 0;   // columns of the batch that output() and backward() refer to
   Index loaded_ = 0;  // columns loaded (batch_, or load_pair()'s two batches and the gap between)

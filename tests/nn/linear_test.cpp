@@ -2,6 +2,8 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <vector>
 
 #include "../support/gradcheck.hpp"
@@ -102,4 +104,60 @@ TEST_CASE("backward_input leaves the parameter gradients untouched") {
   layer.backward_input(dy, dx);
   for (double g : layer.gradients()) CHECK(g == 0.0);
   CHECK(dx(0, 0) == doctest::Approx(layer.weight().col(0).sum()));
+}
+
+namespace {
+// LinearKernel's bfloat16 products against its float32 ones on the same operands: within
+// bfloat16's rounding (8 significant bits per operand; 0.1-0.3% here), never equal, and the bias
+// gradient (summed in float either way) bit for bit.
+template <int In, int Out>
+void check_bf16_kernel(int n, std::uint64_t seed) {
+  using K = sac::nn::LinearKernel<In, Out, float>;
+  using sac::nn::BatchMap;
+  using sac::nn::ConstBatchMap;
+  sac::Rng rng(seed);
+  std::vector<float> p(K::parameter_count), g16(K::parameter_count), g32(K::parameter_count), w_columns(K::weight_count);
+  for (float& v : p) v = rng.normal_float();
+  const Batch<In, float> x = Batch<In, float>::Random(In, n);
+  const Batch<Out, float> dy = Batch<Out, float>::Random(Out, n);
+  const ConstBatchMap<In, float> xm(x.data(), In, n);
+  const ConstBatchMap<Out, float> dym(dy.data(), Out, n);
+  std::vector<std::uint32_t> w_pairs(K::pair_words), x_pairs(std::size_t(In) * std::size_t(n + 1) / 2),
+      dy_pairs(std::size_t(Out) * std::size_t(n + 1) / 2);
+  auto rel = [](const auto& a, const auto& b) { return double((a - b).norm() / b.norm()); };
+
+  sac::nn::to_column_major(Out, In, p.data(), w_columns.data());
+  K::pack_forward_pairs(w_columns.data(), w_pairs.data());
+  Batch<Out, float> y16(Out, n), y32(Out, n);
+  K::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), BatchMap<Out, float>(y16.data(), Out, n));
+  K::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, BatchMap<Out, float>(y32.data(), Out, n));
+  CHECK(rel(y16, y32) < 0.01);
+  CHECK(rel(y16, y32) > 0.0);
+
+  K::backward_parameters_bf16(g16.data(), xm, dym, x_pairs.data(), dy_pairs.data());
+  K::backward_parameters(g32.data(), xm, dym);
+  const Eigen::Map<const Eigen::VectorXf> dw16(g16.data(), Eigen::Index(K::weight_count)), dw32(g32.data(), Eigen::Index(K::weight_count));
+  CHECK(rel(dw16, dw32) < 0.01);
+  CHECK(rel(dw16, dw32) > 0.0);
+  CHECK(std::memcmp(g16.data() + K::weight_count, g32.data() + K::weight_count, sizeof(float) * Out) == 0);  // db
+
+  Batch<In, float> dx16(In, n), dx32(In, n);
+  K::backward_input_relu_bf16(p.data(), dym, BatchMap<In, float>(dx16.data(), In, n), x.data(), nullptr, w_pairs.data(), dy_pairs.data());
+  K::backward_input_relu(p.data(), dym, BatchMap<In, float>(dx32.data(), In, n), x.data());
+  CHECK(rel(dx16, dx32) < 0.01);
+  CHECK(rel(dx16, dx32) > 0.0);
+}
+}  // namespace
+
+TEST_CASE("LinearKernel's bfloat16 products are float32's to bfloat16's rounding, at even and odd batches") {
+  if (!sac::nn::LinearKernel<64, 64, float>::takes_bf16) {
+    MESSAGE("built without AVX512-BF16: no layer takes bfloat16 products");
+    return;
+  }
+  static_assert(!sac::nn::LinearKernel<4, 256, float>::takes_bf16 && !sac::nn::LinearKernel<256, 1, float>::takes_bf16 &&
+                !sac::nn::LinearKernel<64, 64, double>::takes_bf16);  // input layers, heads and double stay as they are
+  check_bf16_kernel<64, 64>(20, 1);
+  check_bf16_kernel<256, 256>(256, 2);
+  check_bf16_kernel<32, 64>(7, 3);    // an odd batch: the weight gradient's last pair is half empty
+  check_bf16_kernel<256, 64>(33, 4);
 }

@@ -2,6 +2,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <cstring>
 #include <span>
 #include <vector>
 
@@ -312,4 +313,79 @@ TEST_CASE("split_columns covers [0, b) once: whole on one thread, at a multiple 
       CHECK(ranges[1][1] == c.b - c.first_count);
     }
   }
+}
+
+namespace {
+// Products::bfloat16 against float32 on the same network and batch: outputs and gradients close
+// (bfloat16 keeps 8 significant bits of each operand) but not equal; the split forward, the gathered input
+// gradient and the two-thread backward keep bfloat16's own bits; a batch under tiled_batch keeps
+// float32's.
+template <int In, class H>
+void check_bf16(int batch, std::uint64_t seed) {
+  using Net = sac::nn::Mlp<In, 1, H>;
+  sac::Rng rng(seed);
+  Net f32(rng, batch);
+  Net b16 = f32;  // the same parameters
+  b16.set_products(sac::nn::Products::bfloat16);
+  CHECK(b16.products() == sac::nn::Products::bfloat16);
+  const Batch<In, float> x = Batch<In, float>::Random(In, batch);
+  const Batch<1, float> dy = Batch<1, float>::Random(1, batch);
+  const Batch<1, float> y32 = f32.forward(x), y16 = b16.forward(x);
+  CHECK((y16 - y32).norm() <= 0.01 * y32.norm());  // 0.1-0.3% in these cases
+  CHECK((y16 - y32).norm() > 0.0f);
+  f32.backward(dy);
+  b16.backward(dy);
+  const Eigen::Map<const Eigen::VectorXf> g32(f32.gradients().data(), Eigen::Index(Net::parameter_count));
+  const Eigen::Map<const Eigen::VectorXf> g16(b16.gradients().data(), Eigen::Index(Net::parameter_count));
+  // 1-4% in these cases: a unit whose input sits within rounding of 0 flips its ReLU mask for that
+  // sample, and takes or drops a whole term of the gradient (LinearKernel's own products, without
+  // masks from a forward, stay within 0.3%: linear_test)
+  CHECK((g16 - g32).norm() <= 0.08 * g32.norm());
+  CHECK((g16 - g32).norm() > 0.0f);
+  const std::vector<float> g16_one(b16.gradients().begin(), b16.gradients().end());
+
+  // the forward in two column ranges (as two threads run it): the same bits
+  Net split = b16;
+  split.load(x);
+  split.forward_columns(0, 16);
+  split.forward_columns(16, batch - 16);
+  CHECK(std::memcmp(split.output().data(), y16.data(), sizeof(float) * std::size_t(batch)) == 0);
+  // the two-thread backward: the same bits as one thread's
+  sac::PairRunner two(2);
+  b16.backward(dy, two);
+  CHECK(std::memcmp(b16.gradients().data(), g16_one.data(), sizeof(float) * g16_one.size()) == 0);
+  // the gathered input gradient: backward_input()'s bits for each listed column
+  const Batch<In, float> dx = b16.backward_input(dy);
+  const std::vector<Eigen::Index> columns{7, 2, Eigen::Index(batch - 1)};
+  Batch<1, float> dy_some(1, 3);
+  dy_some << dy(0, 7), dy(0, 2), dy(0, batch - 1);
+  const Batch<In, float> some = b16.backward_input_columns(dy_some, columns);
+  for (int j = 0; j < 3; ++j) {
+    CHECK(std::memcmp(some.col(j).data(), dx.col(columns[std::size_t(j)]).data(), sizeof(float) * In) == 0);
+  }
+  const Batch<In, float> dx32 = f32.backward_input(dy);
+  CHECK((dx - dx32).norm() <= 0.08 * dx32.norm());
+  // a batch under tiled_batch (act's one state): float32's bits
+  const Batch<In, float> one = x.leftCols(1);
+  const Batch<1, float> a32 = f32.forward(one), a16 = b16.forward(one);
+  CHECK(a16(0, 0) == a32(0, 0));
+  // back to float32: float32's bits again
+  b16.set_products(sac::nn::Products::float32);
+  CHECK(std::memcmp(b16.forward(x).data(), y32.data(), sizeof(float) * std::size_t(batch)) == 0);
+}
+}  // namespace
+
+TEST_CASE("bfloat16 products stay close to float32's and keep their own bits however the work is split") {
+  if (!sac::nn::bf16_gemm_available) {
+    MESSAGE("built without AVX512-BF16: Products::bfloat16 is not available");
+    sac::Rng rng(1);
+    sac::nn::Mlp<4, 1, Hidden<64, 64>> net(rng, 8);
+    sac::test::ThrowOnContract guard;
+    CHECK_THROWS_AS(net.set_products(sac::nn::Products::bfloat16), sac::test::ContractBroken);
+    return;
+  }
+  check_bf16<4, Hidden<256, 256>>(256, 41);  // the tutorial's Pendulum critic
+  check_bf16<23, Hidden<256, 256>>(101, 42); // HalfCheetah's, an odd batch (the weight gradient's last pair half empty)
+  check_bf16<4, Hidden<64, 64>>(100, 43);
+  check_bf16<4, Hidden<64, 128, 64>>(64, 44); // three hidden layers: two take bfloat16
 }
