@@ -32,12 +32,13 @@ constexpr double update_macs_per_sample() {
 }
 
 // An agent at the given sizes with the tutorial's other options.
-template <int S, int A, int H, int B, int Threads, bool Twin = true>
+template <int S, int A, int H, int B, int Threads, bool Twin = true, sac::nn::Products P = sac::nn::Products::float32>
 sac::rl::Agent<S, A, sac::nn::Hidden<H, H>> bench_agent() {
   sac::rl::SacOptions options;
   options.batch_size = B;
   options.threads = Threads;
   options.twin_critics = Twin;
+  options.products = P;
   return sac::rl::Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
 }
 
@@ -68,9 +69,13 @@ void time_updates(benchmark::State& state, AgentT& agent, int batch_size) {
   state.counters["updates/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
 }
 
-template <int S, int A, int H, int B, int Threads = 1>
+template <int S, int A, int H, int B, int Threads = 1, sac::nn::Products P = sac::nn::Products::float32>
 void BM_Update(benchmark::State& state) {
-  auto agent = bench_agent<S, A, H, B, Threads>();
+  if (P == sac::nn::Products::bfloat16 && !sac::nn::bf16_gemm_available) {
+    state.SkipWithError("built without AVX512-BF16");
+    return;
+  }
+  auto agent = bench_agent<S, A, H, B, Threads, true, P>();
   time_updates<S, A>(state, agent, B);
   state.counters["FLOPS"] = benchmark::Counter(2.0 * update_macs_per_sample<S, A, H>() * B,
                                                benchmark::Counter::kIsIterationInvariantRate);
@@ -223,6 +228,14 @@ BENCHMARK(BM_Update<3, 1, 64, 100>)->Name("Update/pendulum/h64/b100")->Unit(benc
 BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<17, 6, 256, 256, 2>)->Name("Update/halfcheetah/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Update<3, 1, 64, 100, 2>)->Name("Update/pendulum/h64/b100/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+// The same updates with bfloat16 products (SacOptions::products; AVX512-BF16 builds).
+constexpr sac::nn::Products bf16 = sac::nn::Products::bfloat16;
+BENCHMARK(BM_Update<3, 1, 256, 256, 1, bf16>)->Name("Update/pendulum/h256/b256/bf16")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Update<17, 6, 256, 256, 1, bf16>)->Name("Update/halfcheetah/h256/b256/bf16")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Update<3, 1, 64, 100, 1, bf16>)->Name("Update/pendulum/h64/b100/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 256, 2, bf16>)->Name("Update/pendulum/h256/b256/bf16/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Update<17, 6, 256, 256, 2, bf16>)->Name("Update/halfcheetah/h256/b256/bf16/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Update<3, 1, 64, 100, 2, bf16>)->Name("Update/pendulum/h64/b100/bf16/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_Td3Update<3, 1, 256, 256>)->Name("Td3Update/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2>)->Name("Td3Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, true>)->Name("DdpgUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);

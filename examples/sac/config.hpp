@@ -22,6 +22,7 @@ struct RunConfig {
   bool quiet = false;
   bool plot = true;                   // render the learning curve at the end
   std::string config_file;            // --config (expanded into flags before parsing)
+  std::string products = "float32";   // --products, into sac.products (float32 or bfloat16)
 };
 
 /// A task the command line can train on.

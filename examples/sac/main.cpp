@@ -34,6 +34,9 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   cmd.add_option("--log-every", t.log_interval, "log losses every N updates")->check(CLI::PositiveNumber)->capture_default_str();
   cmd.add_option("--batch-size", s.batch_size, "transitions per update")->check(CLI::PositiveNumber)->capture_default_str();
   cmd.add_option("--threads", s.threads, threads_help)->check(CLI::IsMember({1, 2}))->capture_default_str();
+  cmd.add_option("--products", c.products, "hidden-by-hidden layers' products: float32, or bfloat16 (faster, other bits; AVX512-BF16 builds)")
+      ->check(CLI::IsMember({"float32", "bfloat16"}))
+      ->capture_default_str();
   cmd.add_option("--actor-lr", s.actor_lr, "policy learning rate")->capture_default_str();
   cmd.add_option("--critic-lr", s.critic_lr, "critic learning rate")->capture_default_str();
   cmd.add_option("--alpha-lr", s.alpha_lr, "temperature learning rate")->capture_default_str();
@@ -101,6 +104,7 @@ bool finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, co
                         CLI::App& cmd, double target_entropy) {
   c.sac.alpha_mode = alpha_mode == "fixed" ? sac::rl::AlphaMode::fixed : sac::rl::AlphaMode::automatic;
   c.sac.policy.log_prob = log_prob == "exact" ? sac::rl::LogProbForm::exact : sac::rl::LogProbForm::tutorial;
+  c.sac.products = c.products == "bfloat16" ? sac::nn::Products::bfloat16 : sac::nn::Products::float32;
   if (single_q) c.sac.twin_critics = false;
   if (cmd.count("--target-entropy") > 0) c.sac.target_entropy = target_entropy;
   for (auto valid : {c.sac.validate(), c.train.validate()}) {

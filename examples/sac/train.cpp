@@ -64,7 +64,8 @@ std::string config_text(const RunConfig& c) {
   if (s.target_entropy) o << "target-entropy = " << g17(*s.target_entropy) << "\n";
   o << "twin-critics = " << (s.twin_critics ? "true" : "false") << "\nlog-std-min = " << g17(s.policy.log_std_min)
     << "\nlog-std-max = " << g17(s.policy.log_std_max)
-    << "\nlog-prob = " << (s.policy.log_prob == sac::rl::LogProbForm::tutorial ? "tutorial" : "exact") << "\n";
+    << "\nlog-prob = " << (s.policy.log_prob == sac::rl::LogProbForm::tutorial ? "tutorial" : "exact")
+    << "\nproducts = " << (s.products == sac::nn::Products::float32 ? "float32" : "bfloat16") << "\n";
   return o.str();
 }
 

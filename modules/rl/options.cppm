@@ -9,6 +9,7 @@ module;
 export module sac.rl:options;
 
 import sac.core;
+import sac.nn;
 import :policy;
 
 export namespace sac::rl {
@@ -37,6 +38,10 @@ struct SacOptions {
   double adam_beta2 = 0.999;      ///< Adam's beta2 (PyTorch default)
   double adam_eps = 1e-8;         ///< Adam's eps (PyTorch default)
   int threads = 1;                ///< 1, or 2 to split each update over two cores (the same bits either way)
+  /// The hidden-by-hidden layers' products in the update (nn::Products): float32 (the default), or
+  /// bfloat16 operands with float sums, about 1.7x the updates/s at hidden 256 and other bits
+  /// (AVX512-BF16 builds only; act's single state stays float32).
+  nn::Products products = nn::Products::float32;
 
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {
@@ -59,6 +64,9 @@ struct SacOptions {
     if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
     if (!(adam_eps >= 0.0) || !std::isfinite(adam_eps)) return bad("adam_eps must be >= 0 and finite");
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
+    if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
+      return bad("products = bfloat16 needs a build with AVX512-BF16 (SAC_NATIVE=ON on a CPU that has it)");
+    }
     return ok();
   }
 };

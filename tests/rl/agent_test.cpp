@@ -367,3 +367,48 @@ TEST_CASE("two threads give the same bits as one at the tutorial's sizes, with a
     CHECK(sac::nn::bitwise_equal(a.critic_optimizer().second_moments(), b.critic_optimizer().second_moments()));
   }
 }
+
+TEST_CASE("bfloat16 products: refused without AVX512-BF16; else one or two threads give the same bits, float32 others") {
+  SacOptions bf16;
+  bf16.products = sac::nn::Products::bfloat16;
+  if (!sac::nn::bf16_gemm_available) {
+    const auto refused = bf16.validate();
+    REQUIRE_FALSE(refused.has_value());
+    CHECK(refused.error().detail.find("products") != std::string::npos);
+    return;
+  }
+  CHECK(bf16.validate().has_value());
+  using Agent = sac::rl::Agent<3, 1>;  // hidden (256, 256): the 256 x 256 layers take bfloat16
+  for (const bool twin : {true, false}) {
+    SacOptions one = bf16;
+    one.batch_size = 101;  // an odd batch: the weight gradients' last pair of columns is half empty
+    one.twin_critics = twin;
+    SacOptions two = one, f32 = one;
+    two.threads = 2;
+    f32.products = sac::nn::Products::float32;
+    auto a = Agent::create(one, 6).value();
+    auto b = Agent::create(two, 6).value();
+    auto c = Agent::create(f32, 6).value();
+    CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), c.policy().network().parameters()));  // the same start
+    sac::rl::TransitionBatch<3, 1> batch(101);
+    sac::Rng data(9);
+    for (int step = 0; step < 3; ++step) {
+      fill_float_batch(batch, data, 0);
+      const auto sa = a.update(batch);
+      const auto sb = b.update(batch);
+      const auto sc = c.update(batch);
+      CAPTURE(twin);
+      CHECK(sac::nn::bits_of(sa.critic_loss) == sac::nn::bits_of(sb.critic_loss));
+      CHECK(sac::nn::bits_of(sa.actor_loss) == sac::nn::bits_of(sb.actor_loss));
+      CHECK(sa.critic_loss != sc.critic_loss);
+      CHECK(std::abs(sa.critic_loss - sc.critic_loss) <= 0.05 * std::abs(sc.critic_loss));  // the same update, to rounding
+    }
+    CAPTURE(twin);
+    CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), b.policy().network().parameters()));
+    CHECK(sac::nn::bitwise_equal(a.critic().q1_network().parameters(), b.critic().q1_network().parameters()));
+    CHECK(sac::nn::bitwise_equal(a.target_critic().q2_network().parameters(), b.target_critic().q2_network().parameters()));
+    CHECK_FALSE(sac::nn::bitwise_equal(a.policy().network().parameters(), c.policy().network().parameters()));
+    CHECK(a.policy().network().products() == sac::nn::Products::bfloat16);
+    CHECK(a.target_critic().q1_network().products() == sac::nn::Products::bfloat16);
+  }
+}

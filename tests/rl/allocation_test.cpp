@@ -45,6 +45,19 @@ TEST_CASE("act, replay sampling and update allocate nothing after construction, 
   }
 }
 
+TEST_CASE("with bfloat16 products too, act, replay sampling and update allocate nothing after construction") {
+  if (!sac::nn::bf16_gemm_available) return;
+  for (const int threads : {1, 2}) {
+    sac::rl::SacOptions options;
+    options.threads = threads;
+    options.products = sac::nn::Products::bfloat16;
+    auto agent = sac::rl::Agent<3, 1>::create(options, 1).value();
+    const std::size_t allocations = hot_path_allocations(agent, 3);
+    CAPTURE(threads);
+    CHECK(allocations == 0);
+  }
+}
+
 TEST_CASE("TD3 and DDPG: act and update allocate nothing after construction, on 1 and 2 threads") {
   for (const auto [threads, ddpg] : {std::pair{1, false}, std::pair{1, true}, std::pair{2, false}, std::pair{2, true}}) {
     sac::rl::Td3Options options = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};

@@ -2,6 +2,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <span>
 #include <vector>
 
@@ -129,6 +130,10 @@ TEST_CASE("dL/da through min(Q1, Q2) goes back through the smaller critic of eac
 }
 
 TEST_CASE("dL/dmin(Q1, Q2)/da matches central differences; a tie splits it in halves; single-Q is Q1") {
+  // Eigen's Random draws from std::rand: start it where a run of this test alone does, so that the
+  // tests before it cannot move its inputs (with some draws no action reaches a live unit of this
+  // small critic, and the central differences are all 0)
+  std::srand(1);
   sac::Rng rng(13);
   Critic critic(rng, 5);
   Batch<3, double> s = Batch<3, double>::Random(3, 5);
