@@ -38,11 +38,14 @@ if(SAC_BUILD_TESTS)
   add_test(NAME cli_resume_exact
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume
             -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_check.cmake)
+  add_test(NAME cli_resume_exact_bf16
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume-bf16 "-DEXTRA=--products;bfloat16"
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_check.cmake)
   add_test(NAME cli_list_envs COMMAND sac_cli list-envs)
   add_test(NAME cli_eval_missing_checkpoint COMMAND sac_cli eval --checkpoint ${CMAKE_BINARY_DIR}/no-such-file)
   set_tests_properties(cli_eval_missing_checkpoint PROPERTIES WILL_FAIL TRUE)
   # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
-  foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "eval" "frobnicate")
+  foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "train;--products;float16" "eval" "frobnicate")
     string(REPLACE ";" "_" id "${bad}")
     add_test(NAME cli_usage_error_${id}
       COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${bad}" -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
@@ -73,7 +76,7 @@ if(SAC_BUILD_TESTS)
               ${CMAKE_BINARY_DIR}/cli-ablate/auto-alpha-seed0/checkpoint.safetensors)
     set_tests_properties(cli_checkpoint_opens_in_python PROPERTIES DEPENDS cli_ablate LABELS cli)
   endif()
-  set_tests_properties(cli_resume_exact cli_list_envs cli_eval_missing_checkpoint cli_ablate PROPERTIES LABELS cli)
+  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_eval_missing_checkpoint cli_ablate PROPERTIES LABELS cli)
 endif()
 
 # The README's C++ snippet is built (not run: it trains for 20k steps), so it cannot go stale.

@@ -95,7 +95,8 @@ inline std::string options_text(const SacOptions& o) {
          " target_entropy=" + (o.target_entropy ? d(*o.target_entropy) : std::string("auto")) +
          " twin_critics=" + (o.twin_critics ? "true" : "false") + " log_std_min=" + d(o.policy.log_std_min) +
          " log_std_max=" + d(o.policy.log_std_max) +
-         " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact");
+         " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact") +
+         " products=" + (o.products == nn::Products::float32 ? "float32" : "bfloat16");
 }
 
 template <int S, int A, class H>
