@@ -4,8 +4,12 @@
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <array>
 #include <cstddef>
+#include <cstdint>
+#include <utility>
+#include <vector>
 
 #include "gemm_roofline.hpp"
 
@@ -116,6 +120,20 @@ void BM_TiledGemm(benchmark::State& state) {
   Eigen::MatrixXf a = Eigen::MatrixXf::Random(m, k), b = Eigen::MatrixXf::Random(bt ? n : k, bt ? k : n), c(m, n);
   for (auto _ : state) {
     sac::nn::gemm_broadcast(m, a.data(), m, b.data(), bt ? n : 1, bt ? 1 : k, k, c.data(), n);
+    benchmark::DoNotOptimize(c.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
+}
+// gemm_bf16 at BM_TiledGemm's shapes (B as stored), its operands already in pairs: the kernel alone.
+void BM_Bf16Gemm(benchmark::State& state) {
+  const auto m = state.range(0), k = state.range(1), n = state.range(2);
+  if (!sac::nn::bf16_gemm_available) return state.SkipWithError("built without AVX512-BF16");
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(m, k), b = Eigen::MatrixXf::Random(k, n), c(m, n);
+  std::vector<std::uint32_t> ap(std::size_t(m * k / 2)), bp(std::size_t(k / 2 * n));
+  for (Eigen::Index p = 0; p < k / 2; ++p) sac::nn::interleave_bf16(a.col(2 * p).data(), a.col(2 * p + 1).data(), m, ap.data() + p * m);
+  sac::nn::to_bf16_pairs(b.data(), k * n, bp.data());
+  for (auto _ : state) {
+    sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, k / 2, k / 2, c.data(), n);
     benchmark::DoNotOptimize(c.data());
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
@@ -248,9 +266,51 @@ void BM_BackwardInputRelu(benchmark::State& state) {
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * H * H * double(batch), benchmark::Counter::kIsIterationInvariantRate);
 }
+// An H x H ReLU layer's three products at batch n, as Sequential runs them in an update, with
+// every copy and conversion each one makes: the float32 path (0: load()'s column-major copy of W,
+// the tiled forward, backward_parameters, backward_input_relu) against bfloat16's (1: the copy and
+// pack_forward_pairs, forward_bf16, backward_parameters_bf16, backward_input_relu_bf16).
+template <int H>
+void BM_LayerProducts(benchmark::State& state) {
+  using Kernel = sac::nn::LinearKernel<H, H, float>;
+  const auto n = static_cast<Eigen::Index>(state.range(0));
+  const bool bf16 = state.range(1) == 1;
+  if (bf16 && !Kernel::takes_bf16) return state.SkipWithError("built without AVX512-BF16");
+  if (!sac::nn::small_gemm_available) return state.SkipWithError("built without AVX-512: no tiled kernel");
+  sac::Rng rng(1);
+  const std::size_t columns = std::size_t(H) * std::size_t(n);
+  sac::AlignedBuffer<float> p(Kernel::parameter_count), g(Kernel::parameter_count), w_columns(Kernel::weight_count), x(columns),
+      y(columns), dy(columns), dx(columns);
+  sac::AlignedBuffer<std::uint32_t> w_pairs(Kernel::pair_words), wt_pairs(Kernel::pair_words), x_pairs(columns), dw_x(columns),
+      dw_dy(columns), dy_pairs(columns);
+  Kernel::initialize(p.data(), rng);
+  for (float& v : x.span()) v = std::max(0.0f, rng.normal_float());  // a ReLU's output
+  for (float& v : dy.span()) v = rng.normal_float();
+  const sac::nn::ConstBatchMap<H, float> xm = sac::nn::batch_map<H>(std::as_const(x).data(), n);
+  const sac::nn::ConstBatchMap<H, float> dym = sac::nn::batch_map<H>(std::as_const(dy).data(), n);
+  const sac::nn::BatchMap<H, float> ym = sac::nn::batch_map<H>(y.data(), n), dxm = sac::nn::batch_map<H>(dx.data(), n);
+  for (auto _ : state) {
+    sac::nn::to_column_major(H, H, p.data(), w_columns.data());
+    if (bf16) {
+      Kernel::pack_forward_pairs(w_columns.data(), w_pairs.data());
+      Kernel::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), ym);
+      Kernel::backward_parameters_bf16(g.data(), xm, dym, dw_x.data(), dw_dy.data());
+      Kernel::backward_input_relu_bf16(p.data(), dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
+    } else {
+      Kernel::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, ym);
+      Kernel::backward_parameters(g.data(), xm, dym);
+      Kernel::backward_input_relu(p.data(), dym, dxm, x.data());
+    }
+    benchmark::DoNotOptimize(dx.data());
+    benchmark::DoNotOptimize(g.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(3 * 2.0 * H * H * double(n), benchmark::Counter::kIsIterationInvariantRate);
+}
 }  // namespace
 
 BENCHMARK(BM_FmaPeak);
+BENCHMARK(BM_LayerProducts<256>)->Args({256, 0})->Args({256, 1});
+BENCHMARK(BM_LayerProducts<64>)->Args({100, 0})->Args({100, 1});
 BENCHMARK(BM_LinearForward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_GemmForward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_LinearForwardBackward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
@@ -264,6 +324,7 @@ BENCHMARK(BM_MlpForward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
+BENCHMARK(BM_Bf16Gemm)->Args({256, 256, 256})->Args({256, 256, 100})->Args({64, 64, 100})->Args({512, 512, 256});
 BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
 BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->Args({256, 4})->Args({256, 17})->Args({4, 256})->Args({23, 256})->Args({512, 512});
 BENCHMARK(BM_BiasGradient)->Args({256, 256, 0})->Args({256, 256, 1})->Args({64, 100, 0})->Args({64, 100, 1});
