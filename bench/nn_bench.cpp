@@ -11,6 +11,10 @@
 #include <utility>
 #include <vector>
 
+#if defined(__AVX512BF16__)
+#include <immintrin.h>
+#endif
+
 #include "gemm_roofline.hpp"
 
 import sac.nn;
@@ -108,6 +112,27 @@ void BM_FmaPeak(benchmark::State& state) {
     for (int k = 0; k < kAcc; ++k) benchmark::DoNotOptimize(acc[k]);
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * kAcc * 16 * double(reps), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// The core's bfloat16 peak: 16 independent chains of vdpbf16ps, each two multiply-adds per float
+// lane (4 FLOP), beside BM_FmaPeak's one (2 FLOP).
+void BM_Bf16Peak(benchmark::State& state) {
+#if defined(__AVX512BF16__)
+  constexpr int kAcc = 16;
+  __m512 acc[kAcc];
+  for (int k = 0; k < kAcc; ++k) acc[k] = _mm512_set1_ps(float(k));
+  const __m512bh a = __m512bh(_mm512_set1_epi32(0x3f7f3f7f)), b = __m512bh(_mm512_set1_epi32(0x35863586));  // 0.996, 1e-6
+  const std::int64_t reps = 1000;
+  for (auto _ : state) {
+    for (std::int64_t r = 0; r < reps; ++r) {
+      for (int k = 0; k < kAcc; ++k) acc[k] = _mm512_dpbf16_ps(acc[k], a, b);
+    }
+    for (int k = 0; k < kAcc; ++k) benchmark::DoNotOptimize(acc[k]);
+  }
+  state.counters["FLOPS"] = benchmark::Counter(4.0 * kAcc * 16 * double(reps), benchmark::Counter::kIsIterationInvariantRate);
+#else
+  state.SkipWithError("built without AVX512-BF16");
+#endif
 }
 
 // C (M x N) = A (M x K) B by the library's tiled kernel and by Eigen, side by side, at the shapes
@@ -309,6 +334,7 @@ void BM_LayerProducts(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_FmaPeak);
+BENCHMARK(BM_Bf16Peak);
 BENCHMARK(BM_LayerProducts<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_LayerProducts<64>)->Args({100, 0})->Args({100, 1});
 BENCHMARK(BM_LinearForward<256, 256>)->Arg(1)->Arg(100)->Arg(256);
