@@ -316,12 +316,15 @@ void BM_LayerProducts(benchmark::State& state) {
   const sac::nn::BatchMap<H, float> ym = sac::nn::batch_map<H>(y.data(), n), dxm = sac::nn::batch_map<H>(dx.data(), n);
   for (auto _ : state) {
     sac::nn::to_column_major(H, H, p.data(), w_columns.data());
-    if (bf16) {
-      Kernel::pack_forward_pairs(w_columns.data(), w_pairs.data());
-      Kernel::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), ym);
-      Kernel::backward_parameters_bf16(g.data(), xm, dym, dw_x.data(), dw_dy.data());
-      Kernel::backward_input_relu_bf16(p.data(), dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
-    } else {
+    if constexpr (Kernel::takes_bf16) {  // (the bfloat16 functions exist only where the layer takes them)
+      if (bf16) {
+        Kernel::pack_forward_pairs(w_columns.data(), w_pairs.data());
+        Kernel::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), ym);
+        Kernel::backward_parameters_bf16(g.data(), xm, dym, dw_x.data(), dw_dy.data());
+        Kernel::backward_input_relu_bf16(p.data(), dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
+      }
+    }
+    if (!bf16) {
       Kernel::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, ym);
       Kernel::backward_parameters(g.data(), xm, dym);
       Kernel::backward_input_relu(p.data(), dym, dxm, x.data());

@@ -111,41 +111,43 @@ namespace {
 // bfloat16's rounding (8 significant bits per operand; 0.1-0.3% here), never equal, and the bias
 // gradient (summed in float either way) bit for bit.
 template <int In, int Out>
-void check_bf16_kernel(int n, std::uint64_t seed) {
+void check_bf16_kernel([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t seed) {
   using K = sac::nn::LinearKernel<In, Out, float>;
-  using sac::nn::BatchMap;
-  using sac::nn::ConstBatchMap;
-  sac::Rng rng(seed);
-  std::vector<float> p(K::parameter_count), g16(K::parameter_count), g32(K::parameter_count), w_columns(K::weight_count);
-  for (float& v : p) v = rng.normal_float();
-  const Batch<In, float> x = Batch<In, float>::Random(In, n);
-  const Batch<Out, float> dy = Batch<Out, float>::Random(Out, n);
-  const ConstBatchMap<In, float> xm(x.data(), In, n);
-  const ConstBatchMap<Out, float> dym(dy.data(), Out, n);
-  std::vector<std::uint32_t> w_pairs(K::pair_words), x_pairs(std::size_t(In) * std::size_t(n + 1) / 2),
-      dy_pairs(std::size_t(Out) * std::size_t(n + 1) / 2);
-  auto rel = [](const auto& a, const auto& b) { return double((a - b).norm() / b.norm()); };
+  if constexpr (K::takes_bf16) {  // (the bfloat16 functions exist only where the layer takes them)
+    using sac::nn::BatchMap;
+    using sac::nn::ConstBatchMap;
+    sac::Rng rng(seed);
+    std::vector<float> p(K::parameter_count), g16(K::parameter_count), g32(K::parameter_count), w_columns(K::weight_count);
+    for (float& v : p) v = rng.normal_float();
+    const Batch<In, float> x = Batch<In, float>::Random(In, n);
+    const Batch<Out, float> dy = Batch<Out, float>::Random(Out, n);
+    const ConstBatchMap<In, float> xm(x.data(), In, n);
+    const ConstBatchMap<Out, float> dym(dy.data(), Out, n);
+    std::vector<std::uint32_t> w_pairs(K::pair_words), x_pairs(std::size_t(In) * std::size_t(n + 1) / 2),
+        dy_pairs(std::size_t(Out) * std::size_t(n + 1) / 2);
+    auto rel = [](const auto& a, const auto& b) { return double((a - b).norm() / b.norm()); };
 
-  sac::nn::to_column_major(Out, In, p.data(), w_columns.data());
-  K::pack_forward_pairs(w_columns.data(), w_pairs.data());
-  Batch<Out, float> y16(Out, n), y32(Out, n);
-  K::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), BatchMap<Out, float>(y16.data(), Out, n));
-  K::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, BatchMap<Out, float>(y32.data(), Out, n));
-  CHECK(rel(y16, y32) < 0.01);
-  CHECK(rel(y16, y32) > 0.0);
+    sac::nn::to_column_major(Out, In, p.data(), w_columns.data());
+    K::pack_forward_pairs(w_columns.data(), w_pairs.data());
+    Batch<Out, float> y16(Out, n), y32(Out, n);
+    K::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), BatchMap<Out, float>(y16.data(), Out, n));
+    K::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, BatchMap<Out, float>(y32.data(), Out, n));
+    CHECK(rel(y16, y32) < 0.01);
+    CHECK(rel(y16, y32) > 0.0);
 
-  K::backward_parameters_bf16(g16.data(), xm, dym, x_pairs.data(), dy_pairs.data());
-  K::backward_parameters(g32.data(), xm, dym);
-  const Eigen::Map<const Eigen::VectorXf> dw16(g16.data(), Eigen::Index(K::weight_count)), dw32(g32.data(), Eigen::Index(K::weight_count));
-  CHECK(rel(dw16, dw32) < 0.01);
-  CHECK(rel(dw16, dw32) > 0.0);
-  CHECK(std::memcmp(g16.data() + K::weight_count, g32.data() + K::weight_count, sizeof(float) * Out) == 0);  // db
+    K::backward_parameters_bf16(g16.data(), xm, dym, x_pairs.data(), dy_pairs.data());
+    K::backward_parameters(g32.data(), xm, dym);
+    const Eigen::Map<const Eigen::VectorXf> dw16(g16.data(), Eigen::Index(K::weight_count)), dw32(g32.data(), Eigen::Index(K::weight_count));
+    CHECK(rel(dw16, dw32) < 0.01);
+    CHECK(rel(dw16, dw32) > 0.0);
+    CHECK(std::memcmp(g16.data() + K::weight_count, g32.data() + K::weight_count, sizeof(float) * Out) == 0);  // db
 
-  Batch<In, float> dx16(In, n), dx32(In, n);
-  K::backward_input_relu_bf16(p.data(), dym, BatchMap<In, float>(dx16.data(), In, n), x.data(), nullptr, w_pairs.data(), dy_pairs.data());
-  K::backward_input_relu(p.data(), dym, BatchMap<In, float>(dx32.data(), In, n), x.data());
-  CHECK(rel(dx16, dx32) < 0.01);
-  CHECK(rel(dx16, dx32) > 0.0);
+    Batch<In, float> dx16(In, n), dx32(In, n);
+    K::backward_input_relu_bf16(p.data(), dym, BatchMap<In, float>(dx16.data(), In, n), x.data(), nullptr, w_pairs.data(), dy_pairs.data());
+    K::backward_input_relu(p.data(), dym, BatchMap<In, float>(dx32.data(), In, n), x.data());
+    CHECK(rel(dx16, dx32) < 0.01);
+    CHECK(rel(dx16, dx32) > 0.0);
+  }
 }
 }  // namespace
 
