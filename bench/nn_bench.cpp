@@ -272,6 +272,7 @@ void BM_BackwardInputRelu(benchmark::State& state) {
   using Kernel = sac::nn::LinearKernel<H, H, float>;
   const auto batch = static_cast<Eigen::Index>(state.range(0));
   const bool fused = state.range(1) == 1;
+  if (fused && !Kernel::fuses_relu_backward) return state.SkipWithError("built without AVX-512: no fused kernel");
   sac::Rng rng(1);
   sac::AlignedBuffer<float> p(Kernel::parameter_count), g(std::size_t(H * batch)), y(std::size_t(H * batch)), g_in(std::size_t(H * batch));
   Kernel::initialize(p.data(), rng);
@@ -281,9 +282,10 @@ void BM_BackwardInputRelu(benchmark::State& state) {
   const sac::nn::ConstBatchMap<H, float> ym = sac::nn::batch_map<H>(std::as_const(y).data(), batch);
   sac::nn::BatchMap<H, float> out = sac::nn::batch_map<H>(g_in.data(), batch);
   for (auto _ : state) {
-    if (fused) {
-      Kernel::backward_input_relu(p.data(), gm, out, y.data());
-    } else {
+    if constexpr (Kernel::fuses_relu_backward) {  // (exists only with the tiled kernel)
+      if (fused) Kernel::backward_input_relu(p.data(), gm, out, y.data());
+    }
+    if (!fused) {
       Kernel::backward_input(p.data(), gm, out);
       sac::nn::Relu::backward(out, ym);
     }
@@ -324,10 +326,12 @@ void BM_LayerProducts(benchmark::State& state) {
         Kernel::backward_input_relu_bf16(p.data(), dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
       }
     }
-    if (!bf16) {
-      Kernel::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, ym);
-      Kernel::backward_parameters(g.data(), xm, dym);
-      Kernel::backward_input_relu(p.data(), dym, dxm, x.data());
+    if constexpr (Kernel::fuses_relu_backward) {
+      if (!bf16) {
+        Kernel::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, ym);
+        Kernel::backward_parameters(g.data(), xm, dym);
+        Kernel::backward_input_relu(p.data(), dym, dxm, x.data());
+      }
     }
     benchmark::DoNotOptimize(dx.data());
     benchmark::DoNotOptimize(g.data());
