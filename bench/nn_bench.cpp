@@ -155,7 +155,7 @@ void BM_Bf16Gemm(benchmark::State& state) {
   if (!sac::nn::bf16_gemm_available) return state.SkipWithError("built without AVX512-BF16");
   Eigen::MatrixXf a = Eigen::MatrixXf::Random(m, k), b = Eigen::MatrixXf::Random(k, n), c(m, n);
   std::vector<std::uint32_t> ap(std::size_t(m * k / 2)), bp(std::size_t(k / 2 * n));
-  for (Eigen::Index p = 0; p < k / 2; ++p) sac::nn::interleave_bf16(a.col(2 * p).data(), a.col(2 * p + 1).data(), m, ap.data() + p * m);
+  sac::nn::interleave_bf16_columns(m, k, a.data(), ap.data());
   sac::nn::to_bf16_pairs(b.data(), k * n, bp.data());
   for (auto _ : state) {
     sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, k / 2, k / 2, c.data(), n);

@@ -197,7 +197,7 @@ struct LinearKernel {
   /// w_pairs[p * Out + i] holds W(i, 2p) and W(i, 2p + 1) in bfloat16, gemm_bf16's A.
   static void pack_forward_pairs(const Scalar* w_columns, std::uint32_t* w_pairs) {
     static_assert(takes_bf16, "pack_forward_pairs: the layer takes no bfloat16 products");
-    for (int p = 0; p < In / 2; ++p) interleave_bf16(w_columns + 2 * p * Out, w_columns + (2 * p + 1) * Out, Out, w_pairs + p * Out);
+    interleave_bf16_columns(Out, In, w_columns, w_pairs);
   }
   /// forward() in bfloat16 (the tiled kernel's epilogue as in forward()): y = f(W x + b) with W
   /// from pack_forward_pairs and x's columns rounded into x_pairs (In / 2 words per column).
@@ -217,11 +217,8 @@ struct LinearKernel {
                                        std::uint32_t* dy_pairs) {
     static_assert(takes_bf16, "backward_parameters_bf16: the layer takes no bfloat16 products");
     const Index n = x.cols(), kp = (n + 1) / 2;
-    for (Index q = 0; q < kp; ++q) {
-      const bool two = 2 * q + 1 < n;
-      interleave_bf16(x.data() + 2 * q * In, two ? x.data() + (2 * q + 1) * In : nullptr, In, x_pairs + q * In);
-      interleave_bf16(dy.data() + 2 * q * Out, two ? dy.data() + (2 * q + 1) * Out : nullptr, Out, dy_pairs + q * Out);
-    }
+    interleave_bf16_columns(In, n, x.data(), x_pairs);
+    interleave_bf16_columns(Out, n, dy.data(), dy_pairs);
     // column-major dW^T (In x Out) is row-major dW; B(q, o) = dy_pairs[q * Out + o]
     gemm_bf16(In, x_pairs, In, dy_pairs, Out, 1, kp, g, Out);
     column_sums(Out, dy.data(), n, g + weight_count);
@@ -231,7 +228,7 @@ struct LinearKernel {
   static void backward_input_relu_bf16(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
                                        const Index* columns, std::uint32_t* w_pairs, std::uint32_t* dy_pairs) {
     static_assert(takes_bf16, "backward_input_relu_bf16: the layer takes no bfloat16 products");
-    for (int q = 0; q < Out / 2; ++q) interleave_bf16(p + 2 * q * In, p + (2 * q + 1) * In, In, w_pairs + q * In);
+    interleave_bf16_columns(In, Out, p, w_pairs);  // row-major W is column-major W^T (In x Out)
     to_bf16_pairs(dy.data(), Out * dy.cols(), dy_pairs);
     gemm_bf16(In, w_pairs, In, dy_pairs, 1, Out / 2, Out / 2, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
   }

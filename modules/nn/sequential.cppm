@@ -413,15 +413,14 @@ class Sequential {
       const ConstBatchMap<ins[l], Scalar> x = batch_map<ins[l]>(layer_input<l>(), batch_);
       if constexpr (std::is_same_v<Activation, Relu> && Kernel<l>::fuses_relu_backward) {
         // f'(x_l) applied as the product is stored (the same bits as the second pass below)
-        bool done = false;
         if constexpr (Kernel<l>::takes_bf16) {
           if (products_ == Products::bfloat16) {
             Kernel<l>::backward_input_relu_bf16(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr,
                                                 w_pairs_.data() + pair_offsets[l] + Kernel<l>::pair_words, dy_pairs_.data());
-            done = true;
+            return;
           }
         }
-        if (!done) Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr);
+        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr);
       } else {
         Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
         if constexpr (Gathered) {

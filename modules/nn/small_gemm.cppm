@@ -556,6 +556,17 @@ void interleave_bf16(const float* u, const float* v, Index n, std::uint32_t* out
   for (; i < n; ++i) out[i] = std::uint32_t(to_bf16(u[i])) | (v != nullptr ? std::uint32_t(to_bf16(v[i])) << 16 : 0u);
 }
 
+/// interleave_bf16 down a rows x cols column-major matrix (leading dimension rows): word (i, q)
+/// at out[q * rows + i] holds a(i, 2q) and a(i, 2q + 1), the last column alone (a high half of
+/// 0) when cols is odd. That is gemm_bf16's A from consecutive columns, or its B from the
+/// columns of B^T (the weight gradient's x and dy, a row-major W's rows).
+void interleave_bf16_columns(Index rows, Index cols, const float* a, std::uint32_t* out) {
+  expects(rows >= 0 && cols >= 0, "interleave_bf16_columns: rows and cols must not be negative");
+  for (Index q = 0; 2 * q < cols; ++q) {
+    interleave_bf16(a + 2 * q * rows, 2 * q + 1 < cols ? a + (2 * q + 1) * rows : nullptr, rows, out + q * rows);
+  }
+}
+
 /// C = A^T B for a narrow C or a single column, overwriting C: C is m x n (column-major, leading
 /// dimension m, any m), A is k x m (column-major: column i, A's k entries for row i of C, starts at
 /// a + i * k; that is a row-major m x k matrix as it is), B is k x n (column-major, leading

@@ -489,7 +489,7 @@ TEST_CASE("to_bf16 rounds to nearest with ties to even, quiets NaNs and flushes 
   CHECK(to_bf16(1.17549435e-38f) == 0x0080);        // the smallest normal stays
 }
 
-TEST_CASE("to_bf16_pairs and interleave_bf16 give to_bf16's bits, in the vector loop and its tail") {
+TEST_CASE("to_bf16_pairs, interleave_bf16 and interleave_bf16_columns give to_bf16's bits, in the vector loop and its tail") {
   sac::Rng rng(21);
   std::vector<float> u = random_floats(97, rng), v = random_floats(97, rng);
   // special values among them, in the vector part and in the tail
@@ -519,6 +519,16 @@ TEST_CASE("to_bf16_pairs and interleave_bf16 give to_bf16's bits, in the vector 
     CHECK(both[std::size_t(n)] == 0xdeadbeefu);
     CHECK(alone[std::size_t(n)] == 0xdeadbeefu);
   }
+  // down a 16 x 5 column-major matrix: columns (0, 1), (2, 3), then 4 alone
+  std::vector<std::uint32_t> columns(3 * 16 + 1, 0xdeadbeefu);
+  sac::nn::interleave_bf16_columns(16, 5, u.data(), columns.data());
+  for (std::size_t q = 0; q < 3; ++q) {
+    for (std::size_t i = 0; i < 16; ++i) {
+      const std::uint32_t lo = sac::nn::to_bf16(u[2 * q * 16 + i]), hi = q < 2 ? sac::nn::to_bf16(u[(2 * q + 1) * 16 + i]) : 0u;
+      CHECK(columns[q * 16 + i] == (lo | hi << 16));
+    }
+  }
+  CHECK(columns[3 * 16] == 0xdeadbeefu);
 }
 
 namespace {
@@ -529,9 +539,7 @@ std::vector<float> check_bf16_product(Index m, Index k, Index n, std::uint64_t s
   const Index kp = (k + 1) / 2;  // an odd k: the last pair's high halves are 0
   const std::vector<float> a = random_floats(std::size_t(m * k), rng), b = random_floats(std::size_t(k * n), rng);
   std::vector<std::uint32_t> ap(std::size_t(m * kp)), bp(std::size_t(kp * n));
-  for (Index p = 0; p < kp; ++p) {  // A's columns 2p and 2p + 1 interleaved: the layout of W's copy for the forward
-    sac::nn::interleave_bf16(a.data() + 2 * p * m, 2 * p + 1 < k ? a.data() + (2 * p + 1) * m : nullptr, m, ap.data() + p * m);
-  }
+  sac::nn::interleave_bf16_columns(m, k, a.data(), ap.data());  // A's columns 2p and 2p + 1: the layout of W's copy for the forward
   for (Index j = 0; j < n; ++j) {  // B's columns as pairs along k (its column j, padded to an even length)
     std::vector<float> col(std::size_t(2 * kp), 0.0f);
     std::copy(b.begin() + j * k, b.begin() + (j + 1) * k, col.begin());
@@ -597,7 +605,7 @@ TEST_CASE("gemm_bf16 gives each column the same bits however the columns are spl
   sac::Rng rng(77);
   const std::vector<float> a = random_floats(std::size_t(m * k), rng), b = random_floats(std::size_t(k * n), rng);
   std::vector<std::uint32_t> ap(std::size_t(m * k / 2)), bp(std::size_t(k / 2 * n));
-  for (Index p = 0; p < k / 2; ++p) sac::nn::interleave_bf16(a.data() + 2 * p * m, a.data() + (2 * p + 1) * m, m, ap.data() + p * m);
+  sac::nn::interleave_bf16_columns(m, k, a.data(), ap.data());
   for (Index j = 0; j < n; ++j) sac::nn::to_bf16_pairs(b.data() + j * k, k, bp.data() + j * k / 2);
   std::vector<float> split(std::size_t(m * n));
   sac::nn::gemm_bf16(m, ap.data(), m, bp.data(), 1, k / 2, k / 2, split.data(), 16);
