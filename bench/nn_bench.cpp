@@ -163,6 +163,34 @@ void BM_Bf16Gemm(benchmark::State& state) {
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * m * k * double(n), benchmark::Counter::kIsIterationInvariantRate);
 }
+// act's 256 x 256 (or 64 x 64) layer for one column: float dot products on W as it is (0, gemm_dot,
+// float32's), bfloat16 dot products on W's row-major pairs (1, gemm_dot_bf16, bfloat16's), and
+// for comparison the broadcast kernel on the forward's column pairs (2, gemm_bf16 with n = 1).
+void BM_MatVec(benchmark::State& state) {
+  const auto m = state.range(0), k = state.range(1), kind = state.range(2);
+  if (kind > 0 && !sac::nn::bf16_gemm_available) return state.SkipWithError("built without AVX512-BF16");
+  if (!sac::nn::small_gemm_available) return state.SkipWithError("built without AVX-512");
+  using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const RowMajor w = RowMajor::Random(m, k);
+  const Eigen::VectorXf x = Eigen::VectorXf::Random(k);
+  Eigen::VectorXf y(m);
+  const Eigen::MatrixXf w_columns = w;  // column-major
+  std::vector<std::uint32_t> rows(std::size_t(m * k / 2)), columns(std::size_t(m * k / 2)), xp(std::size_t(k / 2));
+  sac::nn::to_bf16_pairs(w.data(), m * k, rows.data());
+  sac::nn::interleave_bf16_columns(m, k, w_columns.data(), columns.data());
+  sac::nn::to_bf16_pairs(x.data(), k, xp.data());
+  for (auto _ : state) {
+    if (kind == 0) {
+      sac::nn::gemm_dot(m, w.data(), x.data(), k, y.data(), 1);
+    } else if (kind == 1) {
+      sac::nn::gemm_dot_bf16(m, rows.data(), xp.data(), k / 2, y.data(), 1);
+    } else {
+      sac::nn::gemm_bf16(m, columns.data(), m, xp.data(), 1, k / 2, k / 2, y.data(), 1);
+    }
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * double(m) * double(k), benchmark::Counter::kIsIterationInvariantRate);
+}
 void BM_EigenGemm(benchmark::State& state) {
   const auto m = state.range(0), k = state.range(1), n = state.range(2);
   const bool bt = state.range(3) != 0;
@@ -358,6 +386,7 @@ BENCHMARK(BM_MlpForwardBackward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
 BENCHMARK(BM_Bf16Gemm)->Args({256, 256, 256})->Args({256, 256, 100})->Args({64, 64, 100})->Args({512, 512, 256});
+BENCHMARK(BM_MatVec)->ArgsProduct({{32, 64, 128, 256, 512}, {256}, {0, 1, 2}})->ArgsProduct({{64}, {64}, {0, 1, 2}});
 BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
 BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->Args({256, 4})->Args({256, 17})->Args({4, 256})->Args({23, 256})->Args({512, 512});
 BENCHMARK(BM_BiasGradient)->Args({256, 256, 0})->Args({256, 256, 1})->Args({64, 100, 0})->Args({64, 100, 1});

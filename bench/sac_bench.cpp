@@ -162,13 +162,26 @@ void BM_UpdateSteps(benchmark::State& state) {
   state.counters["q1_share"] = q1_columns / (double(B) * double(state.iterations()));
 }
 
-// One action for one state at hidden 256: Pendulum sizes (3, 1) or HalfCheetah sizes (17, 6).
-template <sac::rl::ActMode Mode, int S = 3, int A = 1>
+// One action for one state at hidden 256: Pendulum sizes (3, 1) or HalfCheetah sizes (17, 6),
+// with float32 or bfloat16 products (whose copy of W is packed at the first act and kept: the
+// parameters do not change here).
+// Repack: each act follows a change of the parameters (as in training, one update per step), so
+// with bfloat16 it packs W's pairs again: the difference to the row without it is that cost.
+template <sac::rl::ActMode Mode, int S = 3, int A = 1, sac::nn::Products P = sac::nn::Products::float32, bool Repack = false>
 void BM_Act(benchmark::State& state) {
-  auto agent = sac::rl::Agent<S, A>::create({}, 1).value();
+  if (P == sac::nn::Products::bfloat16 && !sac::nn::bf16_gemm_available) {
+    state.SkipWithError("built without AVX512-BF16");
+    return;
+  }
+  sac::rl::SacOptions options;
+  options.products = P;
+  auto agent = sac::rl::Agent<S, A>::create(options, 1).value();
   sac::rl::Observation<S> s;
   for (int i = 0; i < S; ++i) s(i) = i < 3 ? std::array<float, 3>{0.1f, -0.9f, 0.3f}[std::size_t(i)] : 0.1f * float(i % 7) - 0.3f;
-  for (auto _ : state) benchmark::DoNotOptimize(agent.act(s, Mode));
+  for (auto _ : state) {
+    if constexpr (Repack) benchmark::DoNotOptimize(agent.policy().network().parameters().data());  // handed out for writing
+    benchmark::DoNotOptimize(agent.act(s, Mode));
+  }
 }
 
 // One fork/join of the two-thread runner with empty tasks: the caller usually finishes its own
@@ -267,6 +280,10 @@ BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic, 17, 6>)->Name("Act/stochastic/halfcheetah/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic, 17, 6>)->Name("Act/deterministic/halfcheetah/h256");
+BENCHMARK(BM_Act<sac::rl::ActMode::stochastic, 3, 1, bf16>)->Name("Act/stochastic/h256/bf16");
+BENCHMARK(BM_Act<sac::rl::ActMode::deterministic, 3, 1, bf16>)->Name("Act/deterministic/h256/bf16");
+BENCHMARK(BM_Act<sac::rl::ActMode::deterministic, 3, 1, sac::nn::Products::float32, true>)->Name("Act/deterministic/h256/after_change");
+BENCHMARK(BM_Act<sac::rl::ActMode::deterministic, 3, 1, bf16, true>)->Name("Act/deterministic/h256/bf16/after_change");
 BENCHMARK(sac_bench::BM_Gemv<256, 1>)->Name("GemvRoofline/256x256");
 BENCHMARK(sac_bench::BM_Gemv<64, 16>)->Name("GemvRoofline/64x64x16");
 BENCHMARK(BM_PairRunner)->Name("PairRunner/fork_join")->UseRealTime();

@@ -210,6 +210,24 @@ struct LinearKernel {
     gemm_bf16(Out, w_pairs, Out, x_pairs, 1, In / 2, In / 2, y.data(), x.cols(), {.bias = p + weight_count, .relu = relu});
     if constexpr (!relu) Activation::forward(y);
   }
+  /// forward_dots_bf16's copy of W: W row-major in pairs (to_bf16_pairs), row i's In / 2 words at
+  /// w_pairs + i In / 2, word p holding W(i, 2p) and W(i, 2p + 1): gemm_dot_bf16's A.
+  static void pack_dot_pairs(const Scalar* p, std::uint32_t* w_pairs) {
+    static_assert(takes_bf16, "pack_dot_pairs: the layer takes no bfloat16 products");
+    to_bf16_pairs(p, Index(weight_count), w_pairs);
+  }
+  /// forward() of a batch of one column in bfloat16 (act's single state): y = f(W x + b) with one
+  /// dot product per row (gemm_dot_bf16) of W's pairs from pack_dot_pairs and x rounded into
+  /// x_pairs (In / 2 words); the bias and f added afterwards, as forward()'s dot products do.
+  template <class Activation = Identity>
+  static void forward_dots_bf16(const Scalar* p, const std::uint32_t* w_pairs, ConstBatchMap<In, Scalar> x, std::uint32_t* x_pairs,
+                                BatchMap<Out, Scalar> y) {
+    static_assert(takes_bf16, "forward_dots_bf16: the layer takes no bfloat16 products");
+    expects(x.cols() == 1, "LinearKernel::forward_dots_bf16: one column");
+    to_bf16_pairs(x.data(), In, x_pairs);
+    gemm_dot_bf16(Out, w_pairs, x_pairs, In / 2, y.data(), 1);
+    add_bias<Activation>(bias(p), y);
+  }
   /// backward_parameters() in bfloat16: dW^T = x dy^T over pairs of columns (x's and dy's columns
   /// 2q and 2q + 1 interleaved into x_pairs, In words each, and dy_pairs, Out words each; an odd
   /// batch's last pair has a high half of 0); db in float, as backward_parameters() sums it.

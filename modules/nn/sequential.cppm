@@ -38,7 +38,7 @@ struct Hidden {
 /// of 16: LinearKernel::takes_bf16); the other layers' products are float32 either way.
 enum class Products : std::uint8_t {
   float32,   ///< float operands and sums (the default)
-  bfloat16,  ///< operands rounded to bfloat16, sums in float (gemm_bf16, AVX512-BF16): forwards of tiled_batch columns or more and every backward
+  bfloat16,  ///< operands rounded to bfloat16, sums in float (AVX512-BF16): forwards of tiled_batch columns or more (gemm_bf16) and of one column (act's state: gemm_dot_bf16), and every backward
 };
 
 /// A stack of fully connected layers with `Activation` after all but the last.
@@ -135,6 +135,7 @@ class Sequential {
       dw_x_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
       dw_dy_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
       dy_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
+      dot_pairs_ = AlignedBuffer<std::uint32_t>(pair_offsets[L] / 2);
     }
   }
   /// How the hidden-by-hidden layers' products are computed.
@@ -142,18 +143,30 @@ class Sequential {
 
   /// The largest batch the workspaces hold.
   [[nodiscard]] Index max_batch() const noexcept { return max_batch_; }
-  /// All parameters, flat: layer 0's W (row by row) and b, then layer 1's, ...
-  [[nodiscard]] std::span<Scalar> parameters() noexcept { return params_.span(); }
+  /// All parameters, flat: layer 0's W (row by row) and b, then layer 1's, ... Writable until the
+  /// next forward: this call (as weight() and bias()) marks the bfloat16 copy of W that a
+  /// one-column forward keeps across forwards out of date, so write through a span taken after
+  /// the last forward.
+  [[nodiscard]] std::span<Scalar> parameters() noexcept {
+    dot_pairs_fresh_ = false;
+    return params_.span();
+  }
   /// All parameters, flat.
   [[nodiscard]] std::span<const Scalar> parameters() const noexcept { return params_.span(); }
   /// All gradients from the last backward, in the layout of parameters().
   [[nodiscard]] std::span<const Scalar> gradients() const noexcept { return grads_.span(); }
   /// Layer l's weight matrix.
   template <std::size_t l>
-  [[nodiscard]] auto weight() { return Kernel<l>::weight(params_.data() + offsets[l]); }
+  [[nodiscard]] auto weight() {
+    dot_pairs_fresh_ = false;
+    return Kernel<l>::weight(params_.data() + offsets[l]);
+  }
   /// Layer l's bias.
   template <std::size_t l>
-  [[nodiscard]] auto bias() { return Kernel<l>::bias(params_.data() + offsets[l]); }
+  [[nodiscard]] auto bias() {
+    dot_pairs_fresh_ = false;
+    return Kernel<l>::bias(params_.data() + offsets[l]);
+  }
 
   /// Runs the batch x (in x B, B <= max_batch) through the network and returns the output
   /// (out x B), a view into a workspace valid until the next forward.
@@ -305,10 +318,16 @@ class Sequential {
     BatchMap<outs[l], Scalar> y = batch_map<outs[l]>(acts_[l].data() + outs[l] * begin, count);
     using F = std::conditional_t<l + 1 < L, Activation, Identity>;  // a linear output layer
     if constexpr (Kernel<l>::takes_bf16) {
-      if (staged_bf16_ && tiled) {  // x's columns [begin, begin + count) into x_pairs_ from column begin on
+      // x's columns [begin, begin + count) into x_pairs_ from column begin on
+      std::uint32_t* const x_pairs = staged_bf16_ ? x_pairs_.data() + std::size_t(ins[l] / 2) * std::size_t(begin) : nullptr;
+      if (staged_bf16_ && tiled) {
         Kernel<l>::template forward_bf16<F>(params_.data() + offsets[l], w_pairs_.data() + pair_offsets[l],
-                                            batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count),
-                                            x_pairs_.data() + std::size_t(ins[l] / 2) * std::size_t(begin), y);
+                                            batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), x_pairs, y);
+        return;
+      }
+      if (staged_bf16_ && one) {
+        Kernel<l>::template forward_dots_bf16<F>(params_.data() + offsets[l], dot_pairs_.data() + pair_offsets[l] / 2,
+                                                 batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), x_pairs, y);
         return;
       }
     }
@@ -317,10 +336,24 @@ class Sequential {
                                    one);
   }
   // Copies W column-major for every layer whose forward will take it: all such layers when a loaded
-  // batch has tiled_batch columns or more, else the narrow input layers only.
+  // batch has tiled_batch columns or more, else the narrow input layers only. With bfloat16
+  // products a batch of one column also takes W's row-major pairs, kept until the parameters are
+  // next handed out for writing (act's state, once per update in training: about 2 us at 256 x 256).
   void stage_weights() {
     staged_bf16_ = products_ == Products::bfloat16;
     stage_layers(batch_ >= tiled_batch || second_batch() >= tiled_batch, std::make_index_sequence<L>{});
+    if (staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1)) {
+      pack_dot_layers(std::make_index_sequence<L>{});
+      dot_pairs_fresh_ = true;
+    }
+  }
+  template <std::size_t... I>
+  void pack_dot_layers(std::index_sequence<I...>) {
+    (pack_dot_layer<I>(), ...);
+  }
+  template <std::size_t l>
+  void pack_dot_layer() {
+    if constexpr (Kernel<l>::takes_bf16) Kernel<l>::pack_dot_pairs(params_.data() + offsets[l], dot_pairs_.data() + pair_offsets[l] / 2);
   }
   // Whether layer l's forward reads the column-major copy, for a batch that is `tiled` or not: the
   // one rule both staging and the forward follow.
@@ -448,13 +481,16 @@ class Sequential {
   AlignedBuffer<Scalar> w_columns_;  // column-major W of the layers whose forward takes it, as of the last load
   // Products::bfloat16's workspaces (empty until set_products asks for it): W's pairs per layer
   // (the forward's as of the last load, then the backward's), the forward's input columns, the
-  // weight gradient's interleaved x and dy columns, and the input gradient's dy columns.
+  // weight gradient's interleaved x and dy columns, the input gradient's dy columns, and W's
+  // row-major pairs for a forward of one column.
   AlignedBuffer<std::uint32_t> w_pairs_;
   AlignedBuffer<std::uint32_t> x_pairs_;
   AlignedBuffer<std::uint32_t> dw_x_pairs_;
   AlignedBuffer<std::uint32_t> dw_dy_pairs_;
   AlignedBuffer<std::uint32_t> dy_pairs_;
+  AlignedBuffer<std::uint32_t> dot_pairs_;  // W's row-major pairs per layer for one-column forwards, valid while dot_pairs_fresh_
   Products products_ = Products::float32;
+  bool dot_pairs_fresh_ = false;  // whether dot_pairs_ holds the parameters' W (cleared by handing them out for writing)
   bool staged_bf16_ = false;  // whether the last load staged the forward's bfloat16 pairs
   Index max_batch_;
   Index batch_ = 0;   // columns of the batch that output() and backward() refer to

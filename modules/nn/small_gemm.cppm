@@ -229,6 +229,63 @@ inline void dot_column(Index m, const float* a, const float* b, Index k_given, f
   }
 }
 
+#if defined(__AVX512BF16__)
+// c[0 .. R) for gemm_dot_bf16: R rows of A's pairs (row r's kp words at a + r kp) against one
+// column b of pairs, side by side. Each entry is its own chain: 16 lane sums from +0, lane l over
+// words l, l + 16, ... by vdpbf16ps in that order (a masked last vector when kp is not a multiple
+// of 16: its missing words count as pairs of zeros), then _mm512_reduce_add_ps; so its bits depend
+// on neither R nor KV. KV > 0: kp = 16 KV, with b's KV vectors already in registers (`bv`), and a
+// constant row stride (as dot_rows); KV = 0: any kp, b read as it goes.
+template <int R, int KV>
+inline void dot_rows_bf16(const std::uint32_t* a, const std::uint32_t* b, const __m512bh* bv, Index kp_given, float* c) {
+  const Index kp = KV > 0 ? Index{16 * KV} : kp_given;
+  __m512 acc[R];
+  for (int r = 0; r < R; ++r) acc[r] = _mm512_setzero_ps();
+  if constexpr (KV > 0) {
+    for (int v = 0; v < KV; ++v) {
+      for (int r = 0; r < R; ++r) acc[r] = _mm512_dpbf16_ps(acc[r], __m512bh(_mm512_loadu_si512(a + r * kp + 16 * v)), bv[v]);
+    }
+  } else {
+    Index p = 0;
+    for (; p + 16 <= kp; p += 16) {
+      const __m512bh bp = __m512bh(_mm512_loadu_si512(b + p));
+      for (int r = 0; r < R; ++r) acc[r] = _mm512_dpbf16_ps(acc[r], __m512bh(_mm512_loadu_si512(a + r * kp + p)), bp);
+    }
+    if (p < kp) {
+      const __mmask16 lanes = __mmask16((1u << (kp - p)) - 1u);
+      const __m512bh bp = __m512bh(_mm512_maskz_loadu_epi32(lanes, b + p));
+      for (int r = 0; r < R; ++r) acc[r] = _mm512_dpbf16_ps(acc[r], __m512bh(_mm512_maskz_loadu_epi32(lanes, a + r * kp + p)), bp);
+    }
+  }
+  for (int r = 0; r < R; ++r) c[r] = _mm512_reduce_add_ps(acc[r]);
+}
+
+// One column of gemm_dot_bf16: rows sixteen at a time (16 chains keep vdpbf16ps's pipes full
+// while A streams from L2), then eight, then the last 1 to 7.
+template <int KV>
+inline void dot_column_bf16(Index m, const std::uint32_t* a, const std::uint32_t* b, Index kp_given, float* c) {
+  const Index kp = KV > 0 ? Index{16 * KV} : kp_given;
+  __m512bh bv[KV > 0 ? KV : 1];
+  for (int v = 0; v < KV; ++v) bv[v] = __m512bh(_mm512_loadu_si512(b + 16 * v));
+  Index i = 0;
+  for (; i + 16 <= m; i += 16) dot_rows_bf16<16, KV>(a + i * kp, b, bv, kp, c + i);
+  if (i + 8 <= m) {
+    dot_rows_bf16<8, KV>(a + i * kp, b, bv, kp, c + i);
+    i += 8;
+  }
+  switch (m - i) {
+    case 7: dot_rows_bf16<7, KV>(a + i * kp, b, bv, kp, c + i); break;
+    case 6: dot_rows_bf16<6, KV>(a + i * kp, b, bv, kp, c + i); break;
+    case 5: dot_rows_bf16<5, KV>(a + i * kp, b, bv, kp, c + i); break;
+    case 4: dot_rows_bf16<4, KV>(a + i * kp, b, bv, kp, c + i); break;
+    case 3: dot_rows_bf16<3, KV>(a + i * kp, b, bv, kp, c + i); break;
+    case 2: dot_rows_bf16<2, KV>(a + i * kp, b, bv, kp, c + i); break;
+    case 1: dot_rows_bf16<1, KV>(a + i * kp, b, bv, kp, c + i); break;
+    default: break;
+  }
+}
+#endif
+
 // out(j, i) = in(i, j) for one block of `in` (rows ldi apart; rows of `out` ldo apart): 16 x 16
 // when Full, else h x w (h, w <= 16), whose masked loads and stores touch the block's entries only.
 template <bool Full>
@@ -565,6 +622,28 @@ void interleave_bf16_columns(Index rows, Index cols, const float* a, std::uint32
   for (Index q = 0; 2 * q < cols; ++q) {
     interleave_bf16(a + 2 * q * rows, 2 * q + 1 < cols ? a + (2 * q + 1) * rows : nullptr, rows, out + q * rows);
   }
+}
+
+/// gemm_dot with bfloat16 operands and float sums (act's single state, Products::bfloat16): C is
+/// m x n (column-major, leading dimension m, any m), A's row i is kp words at a + i kp (a row-major
+/// m x 2 kp matrix as to_bf16_pairs makes it: W's row i, entries 2p and 2p + 1 in word p) and B's
+/// column j is kp words at b + j kp (to_bf16_pairs of a column), kp >= 1. Each entry is one dot
+/// product: 16 lane sums from +0 by vdpbf16ps over words p = l, l + 16, ... (lane l), then a fixed
+/// reduction tree; sixteen rows run side by side, and each entry has the bits it has when computed alone (m = 1).
+void gemm_dot_bf16(Index m, const std::uint32_t* a, const std::uint32_t* b, Index kp, float* c, Index n) {
+  expects(kp >= 1 && m >= 0 && n >= 0, "gemm_dot_bf16: kp must be positive; m and n must not be negative");
+#if defined(__AVX512F__) && defined(__AVX512BF16__)
+  for (Index j = 0; j < n; ++j) {
+    switch (kp) {  // the networks' hidden widths keep B's column in registers
+      case 128: tiled::dot_column_bf16<8>(m, a, b + j * kp, kp, c + j * m); break;
+      case 32: tiled::dot_column_bf16<2>(m, a, b + j * kp, kp, c + j * m); break;
+      default: tiled::dot_column_bf16<0>(m, a, b + j * kp, kp, c + j * m); break;
+    }
+  }
+#else
+  expects(false, "gemm_dot_bf16: built without AVX512-BF16 (check bf16_gemm_available first)");
+  (void)a, (void)b, (void)c;
+#endif
 }
 
 /// C = A^T B for a narrow C or a single column, overwriting C: C is m x n (column-major, leading

@@ -187,10 +187,13 @@ class TwinCritic {
     expects(!twin_, "TwinCritic::single_step: for single-Q mode only");
     const std::span<Scalar> p = q1_.parameters();
     const std::span<const Scalar> g = std::as_const(q1_).gradients();
+    // (the target's span taken here, once: handing parameters out for writing marks a network's
+    // copies of W out of date, which two threads must not do at once)
+    const std::span<Scalar> target_p = target != nullptr ? target->q1_.parameters() : std::span<Scalar>{};
     auto part = [&](std::size_t begin, std::size_t count) {
       adam.apply(c, begin, p.subspan(begin, count), g.subspan(begin, count));
       if (target != nullptr) {
-        nn::polyak_update(target->q1_.parameters().subspan(begin, count), std::as_const(q1_).parameters().subspan(begin, count), tau);
+        nn::polyak_update(target_p.subspan(begin, count), std::as_const(q1_).parameters().subspan(begin, count), tau);
       }
     };
     const std::size_t half = p.size() / 2;

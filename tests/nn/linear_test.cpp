@@ -147,6 +147,20 @@ void check_bf16_kernel([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t se
     K::backward_input_relu(p.data(), dym, BatchMap<In, float>(dx32.data(), In, n), x.data());
     CHECK(rel(dx16, dx32) < 0.01);
     CHECK(rel(dx16, dx32) > 0.0);
+
+    // one column (act's state) by dot products on W's row-major pairs: float32's dot products
+    // (forward with dots) to bfloat16's rounding
+    std::vector<std::uint32_t> dot_pairs(K::pair_words);
+    K::pack_dot_pairs(p.data(), dot_pairs.data());
+    Batch<Out, float> one16(Out, 1), one32(Out, 1);
+    const ConstBatchMap<In, float> x0(x.data(), In, 1);
+    K::template forward_dots_bf16<sac::nn::Relu>(p.data(), dot_pairs.data(), x0, x_pairs.data(), BatchMap<Out, float>(one16.data(), Out, 1));
+    K::template forward<sac::nn::Relu>(p.data(), nullptr, x0, BatchMap<Out, float>(one32.data(), Out, 1), true);
+    CHECK(rel(one16, one32) < 0.01);
+    CHECK(rel(one16, one32) > 0.0);
+    // the same rounding of the same products as the batch's bfloat16 forward: equal to float
+    // rounding of the sums' order (the two kernels add the pairs in other orders)
+    CHECK(rel(one16, y16.leftCols(1)) < 1e-5);
   }
 }
 }  // namespace

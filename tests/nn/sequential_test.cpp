@@ -1,9 +1,11 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "../support/contract_throw.hpp"
@@ -365,10 +367,32 @@ void check_bf16(int batch, std::uint64_t seed) {
   }
   const Batch<In, float> dx32 = f32.backward_input(dy);
   CHECK((dx - dx32).norm() <= 0.08 * dx32.norm());
-  // a batch under tiled_batch (act's one state): float32's bits
+  // one column (act's state): bfloat16 dot products, close to float32's, not equal
   const Batch<In, float> one = x.leftCols(1);
   const Batch<1, float> a32 = f32.forward(one), a16 = b16.forward(one);
-  CHECK(a16(0, 0) == a32(0, 0));
+  CHECK(std::abs(a16(0, 0) - a32(0, 0)) <= 0.01f * (std::abs(a32(0, 0)) + 0.01f));
+  CHECK(a16(0, 0) != a32(0, 0));
+  // its copy of W is kept across forwards until the parameters are handed out for writing: a
+  // change through weight() or parameters() after a forward is seen by the next one
+  CHECK(b16.forward(one)(0, 0) == a16(0, 0));
+  Net changed = b16;
+  changed.template weight<1>() *= 2.0f;  // the 1st hidden-by-hidden layer (for the 3-layer net, the 1st of two)
+  const float a_changed = changed.forward(one)(0, 0);
+  Net rebuilt(rng, batch);  // the changed parameters in a network that never packed its copy
+  rebuilt.set_products(sac::nn::Products::bfloat16);
+  std::copy(std::as_const(changed).parameters().begin(), std::as_const(changed).parameters().end(), rebuilt.parameters().begin());
+  CHECK(a_changed != a16(0, 0));
+  CHECK(rebuilt.forward(one)(0, 0) == a_changed);
+  const std::span<float> flat = changed.parameters();
+  for (std::size_t k = Net::offsets[1]; k < Net::offsets[2]; ++k) flat[k] = -flat[k];  // W_1 and b_1 negated through the flat span
+  const float a_changed2 = changed.forward(one)(0, 0);
+  CHECK(a_changed2 != a_changed);
+  std::copy(std::as_const(changed).parameters().begin(), std::as_const(changed).parameters().end(), rebuilt.parameters().begin());
+  CHECK(rebuilt.forward(one)(0, 0) == a_changed2);
+  // a batch of 2 to tiled_batch - 1 columns: float32's bits (Eigen's products)
+  const Batch<In, float> few = x.leftCols(5);
+  const Batch<1, float> f5_32 = f32.forward(few), f5_16 = b16.forward(few);
+  CHECK(std::memcmp(f5_16.data(), f5_32.data(), sizeof(float) * 5) == 0);
   // back to float32: float32's bits again
   b16.set_products(sac::nn::Products::float32);
   CHECK(std::memcmp(b16.forward(x).data(), y32.data(), sizeof(float) * std::size_t(batch)) == 0);

@@ -582,6 +582,57 @@ TEST_CASE("gemm_bf16 computes the product of the bfloat16-rounded operands for e
   }
 }
 
+// gemm_dot_bf16 (act's single state with bfloat16 products) runs 16 rows side by side, then 8,
+// then 1-7, keeps B's column in registers when kp is 32 or 128 and masks a last partial vector
+// otherwise: every entry must be the sum of the rounded operands' products, with the bits it has
+// alone, and words of zeros appended to a row must leave it as it is (each lane's chain is the
+// same on the register path and the general one).
+TEST_CASE("gemm_dot_bf16 computes the products of the rounded operands, each entry the same chain whatever the rows and kp") {
+  if (!sac::nn::bf16_gemm_available) return;
+  std::uint64_t seed = 300;
+  for (auto [m, kp, n] : {std::array<Index, 3>{256, 128, 1}, {64, 32, 2}, {23, 128, 1}, {31, 40, 1}, {16, 8, 3}, {9, 1, 1}, {7, 100, 2}}) {
+    sac::Rng rng(seed++);
+    const Index k = 2 * kp;
+    const std::vector<float> a = random_floats(std::size_t(m * k), rng), b = random_floats(std::size_t(k * n), rng);
+    std::vector<std::uint32_t> ap(std::size_t(m * kp)), bp(std::size_t(kp * n));
+    sac::nn::to_bf16_pairs(a.data(), m * k, ap.data());  // row-major A: row i's pairs at i kp
+    sac::nn::to_bf16_pairs(b.data(), k * n, bp.data());
+    std::vector<float> c(std::size_t(m * n) + 1, 7.0f);
+    sac::nn::gemm_dot_bf16(m, ap.data(), bp.data(), kp, c.data(), n);
+    CHECK(c[std::size_t(m * n)] == 7.0f);  // nothing written past C
+    double worst = 0;
+    std::size_t alone_differs = 0, padded_differs = 0;
+    // every row padded with 16 words of zeros: kp + 16 takes the general path
+    const Index kq = kp + 16;
+    std::vector<std::uint32_t> aq(std::size_t(m * kq), 0u), bq(std::size_t(kq * n), 0u);
+    for (Index i = 0; i < m; ++i) std::copy(ap.begin() + i * kp, ap.begin() + (i + 1) * kp, aq.begin() + i * kq);
+    for (Index j = 0; j < n; ++j) std::copy(bp.begin() + j * kp, bp.begin() + (j + 1) * kp, bq.begin() + j * kq);
+    std::vector<float> padded(std::size_t(m * n));
+    sac::nn::gemm_dot_bf16(m, aq.data(), bq.data(), kq, padded.data(), n);
+    for (Index j = 0; j < n; ++j) {
+      for (Index i = 0; i < m; ++i) {
+        const float got = c[std::size_t(j * m + i)];
+        double sum = 0, scale = 0;
+        for (Index kk = 0; kk < k; ++kk) {
+          const double term = double(from_bf16(sac::nn::to_bf16(a[std::size_t(i * k + kk)]))) *
+                              double(from_bf16(sac::nn::to_bf16(b[std::size_t(j * k + kk)])));
+          sum += term;
+          scale += std::abs(term);
+        }
+        worst = std::max(worst, std::abs(double(got) - sum) / (scale + 1e-30));
+        float alone = 0;
+        sac::nn::gemm_dot_bf16(1, ap.data() + i * kp, bp.data() + j * kp, kp, &alone, 1);
+        alone_differs += std::bit_cast<std::uint32_t>(alone) != std::bit_cast<std::uint32_t>(got) ? 1 : 0;
+        padded_differs += std::bit_cast<std::uint32_t>(padded[std::size_t(j * m + i)]) != std::bit_cast<std::uint32_t>(got) ? 1 : 0;
+      }
+    }
+    INFO("m " << m << " kp " << kp << " n " << n);
+    CHECK(worst < 1e-6);
+    CHECK(alone_differs == 0);
+    CHECK(padded_differs == 0);
+  }
+}
+
 TEST_CASE("gemm_bf16 is not the float product: the operands are rounded") {
   if (!sac::nn::bf16_gemm_available) return;
   sac::Rng rng(5);
