@@ -38,9 +38,9 @@ struct SacOptions {
   double adam_beta2 = 0.999;      ///< Adam's beta2 (PyTorch default)
   double adam_eps = 1e-8;         ///< Adam's eps (PyTorch default)
   int threads = 1;                ///< 1, or 2 to split each update over two cores (the same bits either way)
-  /// The hidden-by-hidden layers' products in the update (nn::Products): float32 (the default), or
-  /// bfloat16 operands with float sums: 1.5-1.7x the updates/s at hidden 256 on one core, other bits
-  /// (AVX512-BF16 builds only; act's single state stays float32).
+  /// The hidden-by-hidden layers' products in the update and in act (nn::Products): float32 (the
+  /// default), or bfloat16 operands with float sums: 1.5-1.7x the updates/s at hidden 256 on one
+  /// core and act in about two thirds of the time, other bits (AVX512-BF16 builds only).
   nn::Products products = nn::Products::float32;
 
   /// The first invalid field, as an Error whose detail names the field and the constraint.
