@@ -275,6 +275,29 @@ void BM_ToColumnMajor(benchmark::State& state) {
   state.counters["bytes"] = benchmark::Counter(4.0 * r * c, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// The bfloat16 copies of an r x c W (row-major, as in the parameters): the forward's pairs by a
+// column-major copy and interleave_bf16_columns (0, before the twentieth session) or straight from
+// W by interleave_bf16_row_major (1, the same words), and act's row-major pairs (2, to_bf16_pairs).
+void BM_PackPairs(benchmark::State& state) {
+  const auto r = state.range(0), c = state.range(1), kind = state.range(2);
+  if (!sac::nn::bf16_gemm_available) return state.SkipWithError("built without AVX512-BF16");
+  const Eigen::MatrixXf a = Eigen::MatrixXf::Random(r, c);
+  Eigen::MatrixXf columns(r, c);
+  std::vector<std::uint32_t> pairs(std::size_t(r * c / 2));
+  for (auto _ : state) {
+    if (kind == 0) {
+      sac::nn::to_column_major(r, c, a.data(), columns.data());
+      sac::nn::interleave_bf16_columns(r, c, columns.data(), pairs.data());
+    } else if (kind == 1) {
+      sac::nn::interleave_bf16_row_major(r, c, a.data(), pairs.data());
+    } else {
+      sac::nn::to_bf16_pairs(a.data(), r * c, pairs.data());
+    }
+    benchmark::DoNotOptimize(pairs.data());
+  }
+  state.counters["bytes"] = benchmark::Counter(4.0 * double(r * c), benchmark::Counter::kIsIterationInvariantRate);
+}
+
 // A layer's bias gradient, db = the sum of dy's columns (rows x batch): column_sums (arg 2 = 1)
 // against Eigen's rowwise().sum() (arg 2 = 0), which give the same bits (bytes of dy per second).
 void BM_BiasGradient(benchmark::State& state) {
@@ -323,8 +346,8 @@ void BM_BackwardInputRelu(benchmark::State& state) {
 }
 // An H x H ReLU layer's three products at batch n, as Sequential runs them in an update, with
 // every copy and conversion each one makes: the float32 path (0: load()'s column-major copy of W,
-// the tiled forward, backward_parameters, backward_input_relu) against bfloat16's (1: the copy and
-// pack_forward_pairs, forward_bf16, backward_parameters_bf16, backward_input_relu_bf16).
+// the tiled forward, backward_parameters, backward_input_relu) against bfloat16's (1:
+// pack_forward_pairs straight from W, forward_bf16, backward_parameters_bf16, backward_input_relu_bf16).
 template <int H>
 void BM_LayerProducts(benchmark::State& state) {
   using Kernel = sac::nn::LinearKernel<H, H, float>;
@@ -345,10 +368,10 @@ void BM_LayerProducts(benchmark::State& state) {
   const sac::nn::ConstBatchMap<H, float> dym = sac::nn::batch_map<H>(std::as_const(dy).data(), n);
   const sac::nn::BatchMap<H, float> ym = sac::nn::batch_map<H>(y.data(), n), dxm = sac::nn::batch_map<H>(dx.data(), n);
   for (auto _ : state) {
-    sac::nn::to_column_major(H, H, p.data(), w_columns.data());
+    if (!bf16) sac::nn::to_column_major(H, H, p.data(), w_columns.data());
     if constexpr (Kernel::takes_bf16) {  // (the bfloat16 functions exist only where the layer takes them)
       if (bf16) {
-        Kernel::pack_forward_pairs(w_columns.data(), w_pairs.data());
+        Kernel::pack_forward_pairs(p.data(), w_pairs.data());
         Kernel::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), ym);
         Kernel::backward_parameters_bf16(g.data(), xm, dym, dw_x.data(), dw_dy.data());
         Kernel::backward_input_relu_bf16(p.data(), dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
@@ -389,6 +412,7 @@ BENCHMARK(BM_Bf16Gemm)->Args({256, 256, 256})->Args({256, 256, 100})->Args({64, 
 BENCHMARK(BM_MatVec)->ArgsProduct({{32, 64, 128, 256, 512}, {256}, {0, 1, 2}})->ArgsProduct({{64}, {64}, {0, 1, 2}});
 BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
 BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->Args({256, 4})->Args({256, 17})->Args({4, 256})->Args({23, 256})->Args({512, 512});
+BENCHMARK(BM_PackPairs)->ArgsProduct({{256}, {256}, {0, 1, 2}})->ArgsProduct({{64}, {64}, {0, 1, 2}});
 BENCHMARK(BM_BiasGradient)->Args({256, 256, 0})->Args({256, 256, 1})->Args({64, 100, 0})->Args({64, 100, 1});
 BENCHMARK(BM_BackwardInputRelu<256>)->Args({256, 0})->Args({256, 1});
 BENCHMARK(BM_BackwardInputRelu<64>)->Args({100, 0})->Args({100, 1});

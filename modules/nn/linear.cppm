@@ -193,11 +193,11 @@ struct LinearKernel {
   static constexpr bool takes_bf16 = bf16_gemm_available && tiled_gemm_serves<Scalar, In>() && tiled_gemm_serves<Scalar, Out>();
   /// Words of forward_bf16's copy of W (and of backward_input_relu_bf16's): W's Out x In entries, two to a word.
   static constexpr std::size_t pair_words = weight_count / 2;
-  /// forward_bf16's copy of W from its column-major copy (to_column_major): word (i, p) at
+  /// forward_bf16's copy of W, from W as it is (interleave_bf16_row_major): word (i, p) at
   /// w_pairs[p * Out + i] holds W(i, 2p) and W(i, 2p + 1) in bfloat16, gemm_bf16's A.
-  static void pack_forward_pairs(const Scalar* w_columns, std::uint32_t* w_pairs) {
+  static void pack_forward_pairs(const Scalar* p, std::uint32_t* w_pairs) {
     static_assert(takes_bf16, "pack_forward_pairs: the layer takes no bfloat16 products");
-    interleave_bf16_columns(Out, In, w_columns, w_pairs);
+    interleave_bf16_row_major(Out, In, p, w_pairs);
   }
   /// forward() in bfloat16 (the tiled kernel's epilogue as in forward()): y = f(W x + b) with W
   /// from pack_forward_pairs and x's columns rounded into x_pairs (In / 2 words per column).

@@ -370,10 +370,13 @@ class Sequential {
   template <std::size_t l>
   void stage_layer(bool tiled) {
     if constexpr (Kernel<l>::stages_columns) {  // (to_column_major is float-only: not named for other layers)
-      if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
       if constexpr (Kernel<l>::takes_bf16) {
-        if (tiled && staged_bf16_) Kernel<l>::pack_forward_pairs(w_columns_.data() + column_offsets[l], w_pairs_.data() + pair_offsets[l]);
+        if (staged_bf16_) {  // the forward of a tiled batch takes the pairs, never the float copy
+          if (tiled) Kernel<l>::pack_forward_pairs(params_.data() + offsets[l], w_pairs_.data() + pair_offsets[l]);
+          return;
+        }
       }
+      if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
     }
   }
 

@@ -288,17 +288,10 @@ inline void dot_column_bf16(Index m, const std::uint32_t* a, const std::uint32_t
 
 // out(j, i) = in(i, j) for one block of `in` (rows ldi apart; rows of `out` ldo apart): 16 x 16
 // when Full, else h x w (h, w <= 16), whose masked loads and stores touch the block's entries only.
-template <bool Full>
-inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h = 16, int w = 16) {
-  __m512 r[16], t[16];
-  const auto lanes = [](int n) { return __mmask16((1u << n) - 1u); };  // the first n of 16 lanes
-  for (int i = 0; i < 16; ++i) {
-    if constexpr (Full) {
-      r[i] = _mm512_loadu_ps(in + i * ldi);
-    } else {
-      r[i] = i < h ? _mm512_maskz_loadu_ps(lanes(w), in + i * ldi) : _mm512_setzero_ps();
-    }
-  }
+// The 16 x 16 block of 32-bit entries in r transposed in registers: afterwards lane i of
+// r[transposed_row(j)] is the block's entry (i, j), that is lane j of r[i] before.
+inline void transpose16_registers(__m512 (&r)[16]) {
+  __m512 t[16];
   for (int i = 0; i < 8; ++i) {  // interleave pairs of rows, 32-bit elements
     t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
     t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
@@ -320,8 +313,24 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h
     r[h] = _mm512_shuffle_f32x4(t[h], t[8 + h], 0x88);
     r[8 + h] = _mm512_shuffle_f32x4(t[h], t[8 + h], 0xdd);
   }
-  for (int i = 0; i < 16; ++i) {  // the 64-bit step leaves columns 1 and 2 (mod 4) swapped
-    const int column = (i & 3) == 1 ? i + 1 : (i & 3) == 2 ? i - 1 : i;
+}
+// Where transpose16_registers leaves column j of the block: the 64-bit step swaps columns 1 and 2 (mod 4).
+constexpr int transposed_row(int j) { return (j & 3) == 1 ? j + 1 : (j & 3) == 2 ? j - 1 : j; }
+
+template <bool Full>
+inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h = 16, int w = 16) {
+  __m512 r[16];
+  const auto lanes = [](int n) { return __mmask16((1u << n) - 1u); };  // the first n of 16 lanes
+  for (int i = 0; i < 16; ++i) {
+    if constexpr (Full) {
+      r[i] = _mm512_loadu_ps(in + i * ldi);
+    } else {
+      r[i] = i < h ? _mm512_maskz_loadu_ps(lanes(w), in + i * ldi) : _mm512_setzero_ps();
+    }
+  }
+  transpose16_registers(r);
+  for (int i = 0; i < 16; ++i) {
+    const int column = transposed_row(i);  // (its own inverse)
     if constexpr (Full) {
       _mm512_storeu_ps(out + column * ldo, r[i]);
     } else if (column < w) {
@@ -329,6 +338,20 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h
     }
   }
 }
+
+#if defined(__AVX512BF16__)
+// interleave_bf16_row_major for one block of 16 rows and 32 columns of a row-major matrix (rows
+// lda apart): each row's 32 floats rounded into 16 words of pairs, then the 16 x 16 words
+// transposed in registers, so that word q of the block's rows lands at out + q ldo.
+inline void pair_block16(const float* a, Index lda, std::uint32_t* out, Index ldo) {
+  __m512 v[16];
+  for (int r = 0; r < 16; ++r) {
+    v[r] = _mm512_castsi512_ps(__m512i(_mm512_cvtne2ps_pbh(_mm512_loadu_ps(a + r * lda + 16), _mm512_loadu_ps(a + r * lda))));
+  }
+  transpose16_registers(v);
+  for (int q = 0; q < 16; ++q) _mm512_storeu_si512(out + q * ldo, _mm512_castps_si512(v[transposed_row(q)]));
+}
+#endif
 
 // Where column j of a block of 16 rows of C entries (row-major, so C vectors of 16 floats) finds
 // its lanes: lane r is entry p = j + r C, held in vector p / 16 at lane p % 16. The pair of
@@ -644,6 +667,29 @@ void gemm_dot_bf16(Index m, const std::uint32_t* a, const std::uint32_t* b, Inde
   expects(false, "gemm_dot_bf16: built without AVX512-BF16 (check bf16_gemm_available first)");
   (void)a, (void)b, (void)c;
 #endif
+}
+
+/// interleave_bf16_columns of a rows x cols row-major matrix (a W as it is), with its bits but
+/// without a column-major copy first: word (i, q) at out[q * rows + i] holds a(i, 2q) and
+/// a(i, 2q + 1) (a(i, j) at a[i * cols + j]), the last column alone when cols is odd. Blocks of
+/// 16 rows and 32 columns are rounded and transposed in registers when rows is a multiple of 16
+/// and cols of 32 (AVX512-BF16); other shapes go entry by entry.
+void interleave_bf16_row_major(Index rows, Index cols, const float* a, std::uint32_t* out) {
+  expects(rows >= 0 && cols >= 0, "interleave_bf16_row_major: rows and cols must not be negative");
+#if defined(__AVX512F__) && defined(__AVX512BF16__)
+  if (rows % 16 == 0 && cols % 32 == 0) {
+    for (Index j = 0; j < cols; j += 32) {  // down each strip of 32 columns, as to_column_major
+      for (Index i = 0; i < rows; i += 16) tiled::pair_block16(a + i * cols + j, cols, out + (j / 2) * rows + i, rows);
+    }
+    return;
+  }
+#endif
+  for (Index q = 0; 2 * q < cols; ++q) {
+    for (Index i = 0; i < rows; ++i) {
+      const std::uint32_t hi = 2 * q + 1 < cols ? std::uint32_t(to_bf16(a[i * cols + 2 * q + 1])) << 16 : 0u;
+      out[q * rows + i] = std::uint32_t(to_bf16(a[i * cols + 2 * q])) | hi;
+    }
+  }
 }
 
 /// C = A^T B for a narrow C or a single column, overwriting C: C is m x n (column-major, leading

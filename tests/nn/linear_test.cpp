@@ -128,7 +128,7 @@ void check_bf16_kernel([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t se
     auto rel = [](const auto& a, const auto& b) { return double((a - b).norm() / b.norm()); };
 
     sac::nn::to_column_major(Out, In, p.data(), w_columns.data());
-    K::pack_forward_pairs(w_columns.data(), w_pairs.data());
+    K::pack_forward_pairs(p.data(), w_pairs.data());
     Batch<Out, float> y16(Out, n), y32(Out, n);
     K::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), BatchMap<Out, float>(y16.data(), Out, n));
     K::template forward<sac::nn::Relu>(p.data(), w_columns.data(), xm, BatchMap<Out, float>(y32.data(), Out, n));

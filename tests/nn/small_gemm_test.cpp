@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <span>
 #include <utility>
 #include <vector>
@@ -579,6 +580,28 @@ TEST_CASE("gemm_bf16 computes the product of the bfloat16-rounded operands for e
     for (Index k : {0, 1, 2, 7, 64, 256, 300, 600}) {  // 600: three passes of 128 pairs
       for (Index n : {1, 5, 6, 7, 13}) (void)check_bf16_product(m, k, n, seed++);
     }
+  }
+}
+
+// The forward's pairs straight from W (Sequential's load, pack_forward_pairs) must be the words
+// of the column-major copy's interleave_bf16_columns, on the register path (16 x 32 blocks) and
+// entry by entry, with NaNs, subnormals, ties and infinities among the entries.
+TEST_CASE("interleave_bf16_row_major gives interleave_bf16_columns' words of the column-major copy") {
+  sac::Rng rng(17);
+  for (auto [rows, cols] : {std::array<Index, 2>{256, 256}, {64, 64}, {128, 64}, {64, 128}, {16, 32}, {48, 96}, {32, 33}, {17, 5}, {3, 7}, {1, 1}, {0, 4}}) {
+    std::vector<float> a = random_floats(std::size_t(rows * cols), rng);
+    const std::array<float, 6> specials{std::numeric_limits<float>::quiet_NaN(), -std::numeric_limits<float>::infinity(), 1e-40f, -0.0f,
+                                        std::bit_cast<float>(0x3f808000u), std::bit_cast<float>(0x3f818000u)};  // ties to even down and up
+    for (std::size_t s = 0; s < specials.size() && !a.empty(); ++s) a[(s * 7919u) % a.size()] = specials[s];
+    std::vector<float> columns(a.size());
+    sac::nn::to_column_major(rows, cols, a.data(), columns.data());
+    const std::size_t words = std::size_t(rows * ((cols + 1) / 2));
+    std::vector<std::uint32_t> expected(words + 1, 0xdeadbeefu), direct(words + 1, 0xdeadbeefu);
+    sac::nn::interleave_bf16_columns(rows, cols, columns.data(), expected.data());
+    sac::nn::interleave_bf16_row_major(rows, cols, a.data(), direct.data());
+    INFO("rows " << rows << " cols " << cols);
+    CHECK(direct == expected);
+    CHECK(direct[words] == 0xdeadbeefu);  // nothing written past the pairs
   }
 }
 
