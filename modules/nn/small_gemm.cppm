@@ -11,7 +11,8 @@
 // the number of columns and however a caller splits them. Outputs with fewer than 16 rows (the
 // critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
 // gemm_bf16 runs the same tiling on words of two bfloat16 values (vdpbf16ps, AVX512-BF16: two
-// multiply-adds per float lane, so twice the rate) for Products::bfloat16.
+// multiply-adds per float lane, so twice the rate) for Products::bfloat16, and gemm_dot_bf16 the
+// dot products of a single column on them.
 module;
 #include <algorithm>
 #include <array>
