@@ -86,7 +86,9 @@ class Sequential {
   /// copies every such layer's W column-major (about 5 us at 256 x 256); smaller ones go through
   /// Eigen on W as it is, and a batch of one column (act's single state) by dot products on W as
   /// it is (LinearKernel::forward_takes_dots), except the narrow input layers in both cases
-  /// (LinearKernel::columns_at_any_batch). Which one serves depends only on the batch loaded,
+  /// (LinearKernel::columns_at_any_batch). With Products::bfloat16 the layers that take it use
+  /// gemm_bf16 for the tiled batches and gemm_dot_bf16 for one column, and Eigen in float32 for
+  /// the batches in between. Which one serves depends only on the batch loaded,
   /// never on how its columns are split, so forward_columns() keeps forward()'s bits.
   static constexpr Index tiled_batch = 32;
   /// Where layer l's bfloat16 copies of W start in their workspace, in words of two entries

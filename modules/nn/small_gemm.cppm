@@ -287,8 +287,6 @@ inline void dot_column_bf16(Index m, const std::uint32_t* a, const std::uint32_t
 }
 #endif
 
-// out(j, i) = in(i, j) for one block of `in` (rows ldi apart; rows of `out` ldo apart): 16 x 16
-// when Full, else h x w (h, w <= 16), whose masked loads and stores touch the block's entries only.
 // The 16 x 16 block of 32-bit entries in r transposed in registers: afterwards lane i of
 // r[transposed_row(j)] is the block's entry (i, j), that is lane j of r[i] before.
 inline void transpose16_registers(__m512 (&r)[16]) {
@@ -318,6 +316,8 @@ inline void transpose16_registers(__m512 (&r)[16]) {
 // Where transpose16_registers leaves column j of the block: the 64-bit step swaps columns 1 and 2 (mod 4).
 constexpr int transposed_row(int j) { return (j & 3) == 1 ? j + 1 : (j & 3) == 2 ? j - 1 : j; }
 
+// out(j, i) = in(i, j) for one block of `in` (rows ldi apart; rows of `out` ldo apart): 16 x 16
+// when Full, else h x w (h, w <= 16), whose masked loads and stores touch the block's entries only.
 template <bool Full>
 inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h = 16, int w = 16) {
   __m512 r[16];
