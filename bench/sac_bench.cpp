@@ -164,9 +164,9 @@ void BM_UpdateSteps(benchmark::State& state) {
 
 // One action for one state at hidden 256: Pendulum sizes (3, 1) or HalfCheetah sizes (17, 6),
 // with float32 or bfloat16 products (whose copy of W is packed at the first act and kept: the
-// parameters do not change here).
-// Repack: each act follows a change of the parameters (as in training, one update per step), so
-// with bfloat16 it packs W's pairs again: the difference to the row without it is that cost.
+// parameters do not change here). With Repack each act follows a change of the parameters (as in
+// training, one update per step), so with bfloat16 it packs W's pairs again: the difference to
+// the row without it is that cost.
 template <sac::rl::ActMode Mode, int S = 3, int A = 1, sac::nn::Products P = sac::nn::Products::float32, bool Repack = false>
 void BM_Act(benchmark::State& state) {
   if (P == sac::nn::Products::bfloat16 && !sac::nn::bf16_gemm_available) {

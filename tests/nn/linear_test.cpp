@@ -158,8 +158,8 @@ void check_bf16_kernel([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t se
     K::template forward<sac::nn::Relu>(p.data(), nullptr, x0, BatchMap<Out, float>(one32.data(), Out, 1), true);
     CHECK(rel(one16, one32) < 0.01);
     CHECK(rel(one16, one32) > 0.0);
-    // the same rounding of the same products as the batch's bfloat16 forward: equal to float
-    // rounding of the sums' order (the two kernels add the pairs in other orders)
+    // the batch's bfloat16 forward takes the same rounded products and adds them in another
+    // order: its first column agrees to float rounding
     CHECK(rel(one16, y16.leftCols(1)) < 1e-5);
   }
 }
