@@ -343,19 +343,9 @@ class Sequential {
   // next handed out for writing (act's state, once per update in training: about 2 us at 256 x 256).
   void stage_weights() {
     staged_bf16_ = products_ == Products::bfloat16;
-    stage_layers(batch_ >= tiled_batch || second_batch() >= tiled_batch, std::make_index_sequence<L>{});
-    if (staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1)) {
-      pack_dot_layers(std::make_index_sequence<L>{});
-      dot_pairs_fresh_ = true;
-    }
-  }
-  template <std::size_t... I>
-  void pack_dot_layers(std::index_sequence<I...>) {
-    (pack_dot_layer<I>(), ...);
-  }
-  template <std::size_t l>
-  void pack_dot_layer() {
-    if constexpr (Kernel<l>::takes_bf16) Kernel<l>::pack_dot_pairs(params_.data() + offsets[l], dot_pairs_.data() + pair_offsets[l] / 2);
+    const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
+    stage_layers(batch_ >= tiled_batch || second_batch() >= tiled_batch, dots, std::make_index_sequence<L>{});
+    dot_pairs_fresh_ = dot_pairs_fresh_ || dots;
   }
   // Whether layer l's forward reads the column-major copy, for a batch that is `tiled` or not: the
   // one rule both staging and the forward follow.
@@ -366,15 +356,18 @@ class Sequential {
   // Columns of load_pair()'s second batch (0 after load()).
   [[nodiscard]] Index second_batch() const noexcept { return loaded_ > batch_ ? loaded_ - pair_offset(batch_) : 0; }
   template <std::size_t... I>
-  void stage_layers(bool tiled, std::index_sequence<I...>) {
-    (stage_layer<I>(tiled), ...);
+  void stage_layers(bool tiled, bool dots, std::index_sequence<I...>) {
+    (stage_layer<I>(tiled, dots), ...);
   }
+  // Layer l's copies for the loaded batches: the column-major float copy, or with bfloat16 products
+  // the forward's pairs (`tiled`) and the one-column forward's row-major pairs (`dots`).
   template <std::size_t l>
-  void stage_layer(bool tiled) {
+  void stage_layer(bool tiled, bool dots) {
     if constexpr (Kernel<l>::stages_columns) {  // (to_column_major is float-only: not named for other layers)
       if constexpr (Kernel<l>::takes_bf16) {
         if (staged_bf16_) {  // the forward of a tiled batch takes the pairs, never the float copy
           if (tiled) Kernel<l>::pack_forward_pairs(params_.data() + offsets[l], w_pairs_.data() + pair_offsets[l]);
+          if (dots) Kernel<l>::pack_dot_pairs(params_.data() + offsets[l], dot_pairs_.data() + pair_offsets[l] / 2);
           return;
         }
       }

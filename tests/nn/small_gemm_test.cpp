@@ -473,6 +473,19 @@ TEST_CASE("gemm_dot gives the bits of Eigen's matrix-vector product, signed zero
 namespace {
 // The float a bfloat16 stands for.
 float from_bf16(std::uint16_t h) { return std::bit_cast<float>(std::uint32_t(h) << 16); }
+// |c - sum over kk < k of bf16(a(kk)) bf16(b(kk))|, the products of the rounded operands summed in
+// double, relative to the sum of the products' magnitudes: a float sum of those exact products
+// stays well within 1e-6 of it.
+template <class A, class B>
+double rounded_sum_error(float c, Index k, A a, B b) {
+  double sum = 0, scale = 0;
+  for (Index kk = 0; kk < k; ++kk) {
+    const double term = double(from_bf16(sac::nn::to_bf16(a(kk)))) * double(from_bf16(sac::nn::to_bf16(b(kk))));
+    sum += term;
+    scale += std::abs(term);
+  }
+  return std::abs(double(c) - sum) / (scale + 1e-30);
+}
 }  // namespace
 
 TEST_CASE("to_bf16 rounds to nearest with ties to even, quiets NaNs and flushes subnormals") {
@@ -552,14 +565,8 @@ std::vector<float> check_bf16_product(Index m, Index k, Index n, std::uint64_t s
     double worst = 0;
     for (Index j = 0; j < n; ++j) {
       for (Index i = 0; i < m; ++i) {
-        double sum = 0, scale = 0;
-        for (Index kk = 0; kk < k; ++kk) {
-          const double term = double(from_bf16(sac::nn::to_bf16(a[std::size_t(kk * m + i)]))) *
-                              double(from_bf16(sac::nn::to_bf16(b[std::size_t(j * k + kk)])));
-          sum += term;
-          scale += std::abs(term);
-        }
-        worst = std::max(worst, std::abs(double(c[std::size_t(j * m + i)]) - sum) / (scale + 1e-30));
+        worst = std::max(worst, rounded_sum_error(c[std::size_t(j * m + i)], k, [&](Index kk) { return a[std::size_t(kk * m + i)]; },
+                                                  [&](Index kk) { return b[std::size_t(j * k + kk)]; }));
       }
     }
     INFO("m " << m << " k " << k << " n " << n);
@@ -635,14 +642,8 @@ TEST_CASE("gemm_dot_bf16 computes the products of the rounded operands, each ent
     for (Index j = 0; j < n; ++j) {
       for (Index i = 0; i < m; ++i) {
         const float got = c[std::size_t(j * m + i)];
-        double sum = 0, scale = 0;
-        for (Index kk = 0; kk < k; ++kk) {
-          const double term = double(from_bf16(sac::nn::to_bf16(a[std::size_t(i * k + kk)]))) *
-                              double(from_bf16(sac::nn::to_bf16(b[std::size_t(j * k + kk)])));
-          sum += term;
-          scale += std::abs(term);
-        }
-        worst = std::max(worst, std::abs(double(got) - sum) / (scale + 1e-30));
+        worst = std::max(worst, rounded_sum_error(got, k, [&](Index kk) { return a[std::size_t(i * k + kk)]; },
+                                                  [&](Index kk) { return b[std::size_t(j * k + kk)]; }));
         float alone = 0;
         sac::nn::gemm_dot_bf16(1, ap.data() + i * kp, bp.data() + j * kp, kp, &alone, 1);
         alone_differs += std::bit_cast<std::uint32_t>(alone) != std::bit_cast<std::uint32_t>(got) ? 1 : 0;
