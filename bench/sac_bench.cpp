@@ -276,6 +276,13 @@ BENCHMARK(BM_Update<3, 1, 256, 256, 2>)->Name("Scaling/h256/b256/threads:2")->Un
 BENCHMARK(BM_Update<3, 1, 512, 256, 2>)->Name("Scaling/h512/b256/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_Update<3, 1, 256, 64, 2>)->Name("Scaling/h256/b64/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_Update<3, 1, 256, 1024, 2>)->Name("Scaling/h256/b1024/threads:2")->Unit(benchmark::kMicrosecond)->UseRealTime();
+// The one-thread rows with bfloat16 products: how the gain grows with the hidden-by-hidden layer's share.
+BENCHMARK(BM_Update<3, 1, 64, 256, 1, bf16>)->Name("Scaling/h64/b256/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 128, 256, 1, bf16>)->Name("Scaling/h128/b256/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 256, 1, bf16>)->Name("Scaling/h256/b256/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 512, 256, 1, bf16>)->Name("Scaling/h512/b256/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 64, 1, bf16>)->Name("Scaling/h256/b64/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Update<3, 1, 256, 1024, 1, bf16>)->Name("Scaling/h256/b1024/bf16")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic>)->Name("Act/stochastic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::deterministic>)->Name("Act/deterministic/h256");
 BENCHMARK(BM_Act<sac::rl::ActMode::stochastic, 17, 6>)->Name("Act/stochastic/halfcheetah/h256");
