@@ -90,11 +90,16 @@ void BM_SingleQUpdate(benchmark::State& state) {
 
 // One Td3Agent update (TD3's defaults, or DDPG's preset) at SAC's sizes: the actor and the
 // targets move on every policy_delay-th update, so the rate is the mean over both kinds.
-template <int S, int A, int H, int B, int Threads = 1, bool Ddpg = false>
+template <int S, int A, int H, int B, int Threads = 1, bool Ddpg = false, sac::nn::Products P = sac::nn::Products::float32>
 void BM_Td3Update(benchmark::State& state) {
+  if (P == sac::nn::Products::bfloat16 && !sac::nn::bf16_gemm_available) {
+    state.SkipWithError("built without AVX512-BF16");
+    return;
+  }
   sac::rl::Td3Options options = Ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
   options.batch_size = B;
   options.threads = Threads;
+  options.products = P;
   auto agent = sac::rl::Td3Agent<S, A, sac::nn::Hidden<H, H>>::create(options, 1).value();
   time_updates<S, A>(state, agent, B);
 }
@@ -253,6 +258,8 @@ BENCHMARK(BM_Td3Update<3, 1, 256, 256>)->Name("Td3Update/pendulum/h256/b256")->U
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2>)->Name("Td3Update/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, true>)->Name("DdpgUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Td3Update<3, 1, 256, 256, 2, true>)->Name("DdpgUpdate/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, false, bf16>)->Name("Td3Update/pendulum/h256/b256/bf16")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Td3Update<3, 1, 256, 256, 1, true, bf16>)->Name("DdpgUpdate/pendulum/h256/b256/bf16")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SingleQUpdate<3, 1, 256, 256>)->Name("SingleQUpdate/pendulum/h256/b256")->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SingleQUpdate<3, 1, 256, 256, 2>)->Name("SingleQUpdate/pendulum/h256/b256/threads:2")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_PpoUpdate<3, 1>)->Name("PpoUpdate/pendulum/h64/rollout2048")->Unit(benchmark::kMillisecond);

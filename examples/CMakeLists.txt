@@ -32,6 +32,9 @@ if(SAC_BUILD_TESTS)
   add_test(NAME example_compare_algorithms_bad_flag COMMAND compare_algorithms --only a2c)
   set_tests_properties(example_compare_algorithms_bad_flag PROPERTIES LABELS example
     PASS_REGULAR_EXPRESSION "--only takes sac, td3, ddpg or ppo")
+  add_test(NAME example_compare_algorithms_bad_products COMMAND compare_algorithms --products fp8)
+  set_tests_properties(example_compare_algorithms_bad_products PROPERTIES LABELS example
+    PASS_REGULAR_EXPRESSION "--products takes float32 or bfloat16")
 endif()
 
 if(SAC_BUILD_TESTS)

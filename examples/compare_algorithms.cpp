@@ -8,10 +8,11 @@
 // policy) is printed as a CSV row; a summary gives, per algorithm, the mean and spread over seeds
 // of the final return, the first step whose mean return over the seeds reaches --threshold
 // (sample efficiency), the worst seed (stability) and the wall time per run and per step.
-// --threads applies to the off-policy agents (PPO's small networks run on one thread).
+// --threads and --products apply to the off-policy agents (PPO's small networks run on one
+// thread, in float32).
 // Usage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] [--ppo-steps N] [--start-steps N]
 //                           [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R]
-//                           [--only sac|td3|ddpg|ppo]
+//                           [--products float32|bfloat16] [--only sac|td3|ddpg|ppo]
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
@@ -30,7 +31,7 @@ int usage(const std::string& why) {
   std::fprintf(stderr,
                "compare_algorithms: %s\nusage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] "
                "[--ppo-steps N] [--start-steps N] [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R] "
-               "[--only sac|td3|ddpg|ppo]\n",
+               "[--products float32|bfloat16] [--only sac|td3|ddpg|ppo]\n",
                why.c_str());
   return 2;
 }
@@ -89,6 +90,7 @@ struct Settings {
   long long ppo_steps = 0;      // PPO's environment steps
   long long seeds = 3;
   int threads = 1;
+  sac::nn::Products products = sac::nn::Products::float32;  // the off-policy agents' hidden-by-hidden products
   double threshold = -200;  // the tutorial's exercise 1 on Pendulum: "about -200 within 20K steps"
   std::string only;         // one algorithm, or all four
 };
@@ -109,6 +111,7 @@ int compare(Settings c) {
       if (name == "sac") {
         sac::rl::SacOptions o;  // the tutorial's
         o.threads = c.threads;
+        o.products = c.products;
         auto agent = sac::rl::Agent<S, A>::create(o, seed);
         if (!agent) return usage(agent.error().message());
         curve = run_off_policy<Env>(*agent, name, seed, c.train);
@@ -124,6 +127,7 @@ int compare(Settings c) {
       } else {
         sac::rl::Td3Options o = name == "td3" ? sac::rl::Td3Options{} : sac::rl::ddpg_options();
         o.threads = c.threads;
+        o.products = c.products;
         auto agent = sac::rl::Td3Agent<S, A>::create(o, seed);
         if (!agent) return usage(agent.error().message());
         curve = run_off_policy<Env>(*agent, name, seed, c.train);
@@ -178,6 +182,12 @@ int main(int argc, char** argv) {
     if (flag == "--only") {
       c.only = value;
       if (c.only != "sac" && c.only != "td3" && c.only != "ddpg" && c.only != "ppo") return usage("--only takes sac, td3, ddpg or ppo");
+      continue;
+    }
+    if (flag == "--products") {
+      const std::string_view p = value;
+      if (p != "float32" && p != "bfloat16") return usage("--products takes float32 or bfloat16");
+      c.products = p == "bfloat16" ? sac::nn::Products::bfloat16 : sac::nn::Products::float32;
       continue;
     }
     if (flag == "--env") {

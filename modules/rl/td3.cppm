@@ -48,6 +48,9 @@ struct Td3Options {
   double adam_beta2 = 0.999;         ///< Adam's beta2 (PyTorch default)
   double adam_eps = 1e-8;            ///< Adam's eps (PyTorch default)
   int threads = 1;                   ///< 1, or 2 to run Q1 and Q2 (and the actor's halves) at once (the same bits)
+  /// The hidden-by-hidden layers' products in the update and in act, as SacOptions::products:
+  /// float32 (the default), or bfloat16 operands with float sums (AVX512-BF16 builds only).
+  nn::Products products = nn::Products::float32;
 
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {
@@ -67,6 +70,9 @@ struct Td3Options {
     if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
     if (!non_negative(adam_eps)) return bad("adam_eps must be >= 0 and finite");
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
+    if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
+      return bad("products = bfloat16 needs a build with AVX512-BF16 (SAC_NATIVE=ON on a CPU that has it)");
+    }
     return ok();
   }
 };
@@ -269,7 +275,14 @@ class Td3Agent {
         action_(std::size_t(A) * std::size_t(options.batch_size)),
         next_action_(std::size_t(A) * std::size_t(options.batch_size)),
         grad_action_(std::size_t(A) * std::size_t(options.batch_size)),
-        runner_(options.threads) {}
+        runner_(options.threads) {
+    actor_.set_products(options.products);
+    target_actor_.set_products(options.products);
+    for (int i = 0; i < 2; ++i) {
+      critic_.network(i).set_products(options.products);
+      target_.network(i).set_products(options.products);
+    }
+  }
 
   // The runner for the actor's own work (its forwards' column halves, its backward's weight
   // gradients): both cores only for wide actors, as Agent does for its policy. Same bits either way.

@@ -371,13 +371,7 @@ TEST_CASE("two threads give the same bits as one at the tutorial's sizes, with a
 TEST_CASE("bfloat16 products: refused without AVX512-BF16; else one or two threads give the same bits, float32 others") {
   SacOptions bf16;
   bf16.products = sac::nn::Products::bfloat16;
-  if (!sac::nn::bf16_gemm_available) {
-    const auto refused = bf16.validate();
-    REQUIRE_FALSE(refused.has_value());
-    CHECK(refused.error().detail.find("products") != std::string::npos);
-    return;
-  }
-  CHECK(bf16.validate().has_value());
+  if (!sac::test::bf16_options_usable(bf16, sac::nn::bf16_gemm_available)) return;
   using Agent = sac::rl::Agent<3, 1>;  // hidden (256, 256): the 256 x 256 layers take bfloat16
   for (const bool twin : {true, false}) {
     SacOptions one = bf16;

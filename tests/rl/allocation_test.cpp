@@ -58,16 +58,21 @@ TEST_CASE("with bfloat16 products too, act, replay sampling and update allocate 
   }
 }
 
-TEST_CASE("TD3 and DDPG: act and update allocate nothing after construction, on 1 and 2 threads") {
+TEST_CASE("TD3 and DDPG: act and update allocate nothing after construction, on 1 and 2 threads, in float32 and bfloat16") {
   for (const auto [threads, ddpg] : {std::pair{1, false}, std::pair{1, true}, std::pair{2, false}, std::pair{2, true}}) {
-    sac::rl::Td3Options options = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
-    options.threads = threads;
-    auto agent = sac::rl::Td3Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
-    // four rounds: both kinds of TD3 update (critics only; critics, actor and targets)
-    const std::size_t allocations = hot_path_allocations(agent, 4);
-    CAPTURE(ddpg);
-    CAPTURE(threads);
-    CHECK(allocations == 0);
+    for (const bool bf16 : {false, true}) {
+      if (bf16 && !sac::nn::bf16_gemm_available) continue;
+      sac::rl::Td3Options options = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
+      options.threads = threads;
+      options.products = bf16 ? sac::nn::Products::bfloat16 : sac::nn::Products::float32;
+      auto agent = sac::rl::Td3Agent<3, 1>::create(options, 1).value();  // hidden (256, 256), batch 256
+      // four rounds: both kinds of TD3 update (critics only; critics, actor and targets)
+      const std::size_t allocations = hot_path_allocations(agent, 4);
+      CAPTURE(ddpg);
+      CAPTURE(threads);
+      CAPTURE(bf16);
+      CHECK(allocations == 0);
+    }
   }
 }
 

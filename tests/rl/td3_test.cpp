@@ -39,6 +39,36 @@ template <class Net>
 Eigen::Matrix<double, Net::out, 1> output_of(Net net, const Eigen::Matrix<double, Net::in, 1>& x) {
   return net.forward(x).col(0);
 }
+
+// Four updates of a hidden-(256, 256) TD3 (or DDPG) agent on batches of 256, on `threads`
+// threads with `products`: per update L_Q, L_mu and a stochastic act, then the actor's, the
+// target critics' and Q1's parameters, for bit-for-bit comparisons.
+std::vector<float> td3_trace(bool ddpg, std::uint64_t seed, int threads, sac::nn::Products products = sac::nn::Products::float32) {
+  using Agent = sac::rl::Td3Agent<3, 1>;
+  Td3Options o = ddpg ? sac::rl::ddpg_options() : Td3Options{};
+  o.threads = threads;
+  o.products = products;
+  auto agent = Agent::create(o, seed).value();
+  CHECK(agent.actor().products() == products);
+  CHECK(agent.target_actor().products() == products);
+  CHECK(agent.target_critic().q1_network().products() == products);
+  Agent::Batch batch(256);
+  sac::Rng data(5);
+  std::vector<float> trace;
+  for (int u = 0; u < 4; ++u) {
+    fill_float_batch(batch, data, 11);
+    const sac::rl::UpdateStats s = agent.update(batch);
+    trace.push_back(float(s.critic_loss));
+    trace.push_back(float(s.actor_loss));
+    trace.push_back(agent.act(sac::rl::Observation<3>(0.1f, -0.2f, 0.3f), sac::rl::ActMode::stochastic)[0]);
+  }
+  for (float p : agent.actor().parameters()) trace.push_back(p);
+  for (float p : agent.target_critic().q1_network().parameters()) trace.push_back(p);
+  for (float p : agent.target_critic().q2_network().parameters()) trace.push_back(p);
+  for (float p : agent.critic().q1_network().parameters()) trace.push_back(p);
+  return trace;
+}
+
 }  // namespace
 
 TEST_CASE("TD3: every invalid option is refused with an error naming its field; DDPG's preset") {
@@ -255,33 +285,38 @@ TEST_CASE("TD3 update() gives the bits of its steps called one by one, in order"
 TEST_CASE("TD3 and DDPG determinism: one seed gives the same bits with 1 and 2 threads; another seed differs") {
   // Hidden 256 at batch 256: the actor's work is spread over both threads too, and DDPG's one
   // critic splits its own work (TwinCritic::splits_single).
-  using Agent = sac::rl::Td3Agent<3, 1>;
   for (const bool ddpg : {false, true}) {
-    auto run = [ddpg](std::uint64_t seed, int threads) {
-      Td3Options o = ddpg ? sac::rl::ddpg_options() : Td3Options{};
-      o.threads = threads;
-      auto agent = Agent::create(o, seed).value();
-      Agent::Batch batch(256);
-      sac::Rng data(5);
-      std::vector<float> trace;
-      for (int u = 0; u < 4; ++u) {
-        fill_float_batch(batch, data, 11);
-        const sac::rl::UpdateStats s = agent.update(batch);
-        trace.push_back(float(s.critic_loss));
-        trace.push_back(float(s.actor_loss));
-        trace.push_back(agent.act(sac::rl::Observation<3>(0.1f, -0.2f, 0.3f), sac::rl::ActMode::stochastic)[0]);
-      }
-      for (float p : agent.actor().parameters()) trace.push_back(p);
-      for (float p : agent.target_critic().q1_network().parameters()) trace.push_back(p);
-      for (float p : agent.target_critic().q2_network().parameters()) trace.push_back(p);
-      for (float p : agent.critic().q1_network().parameters()) trace.push_back(p);
-      return trace;
-    };
     CAPTURE(ddpg);
-    const std::vector<float> one = run(1, 1);
-    CHECK(sac::nn::bitwise_equal(run(1, 1), one));
-    CHECK(sac::nn::bitwise_equal(run(1, 2), one));
-    CHECK_FALSE(sac::nn::bitwise_equal(run(2, 1), one));
+    const std::vector<float> one = td3_trace(ddpg, 1, 1);
+    CHECK(sac::nn::bitwise_equal(td3_trace(ddpg, 1, 1), one));
+    CHECK(sac::nn::bitwise_equal(td3_trace(ddpg, 1, 2), one));
+    CHECK_FALSE(sac::nn::bitwise_equal(td3_trace(ddpg, 2, 1), one));
+  }
+}
+
+TEST_CASE("TD3 and DDPG with bfloat16 products: refused without AVX512-BF16; else one or two threads give the same bits, float32 others") {
+  Td3Options bf16;
+  bf16.products = sac::nn::Products::bfloat16;
+  if (!sac::test::bf16_options_usable(bf16, sac::nn::bf16_gemm_available)) return;
+  for (const bool ddpg : {false, true}) {
+    CAPTURE(ddpg);
+    const std::vector<float> one = td3_trace(ddpg, 3, 1, sac::nn::Products::bfloat16);
+    const std::vector<float> two = td3_trace(ddpg, 3, 2, sac::nn::Products::bfloat16);
+    const std::vector<float> f32 = td3_trace(ddpg, 3, 1, sac::nn::Products::float32);
+    CHECK(sac::nn::bitwise_equal(two, one));
+    CHECK_FALSE(sac::nn::bitwise_equal(f32, one));
+    for (std::size_t u = 0; u < 4; ++u) {  // the losses: trace[3u] (L_Q) and trace[3u + 1] (L_mu)
+      for (const std::size_t i : {3 * u, 3 * u + 1}) {
+        CAPTURE(i);
+        if (i == 1 && !ddpg) {  // TD3's first update moves no actor: no actor loss yet on either side
+          CHECK(one[i] == 0.0f);
+          CHECK(f32[i] == 0.0f);
+          continue;
+        }
+        CHECK(one[i] != f32[i]);  // other roundings ...
+        CHECK(std::abs(one[i] - f32[i]) <= 0.05f * std::abs(f32[i]) + 1e-3f);  // ... of the same update
+      }
+    }
   }
 }
 

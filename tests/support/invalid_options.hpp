@@ -39,4 +39,20 @@ void check_invalid_options(const std::vector<InvalidOption<Options>>& cases, Cre
   }
 }
 
+/// For options asking for bfloat16 products: true when this build can run them (and they
+/// validate); otherwise checks that validate() refuses them with an error naming `products`, and
+/// returns false, for the caller to stop there.
+template <class Options>
+bool bf16_options_usable(const Options& bf16, bool available) {
+  const auto valid = bf16.validate();
+  if (available) {
+    CHECK(valid.has_value());
+    return true;
+  }
+  REQUIRE_FALSE(valid.has_value());
+  CHECK(valid.error().code == sac::ErrorCode::invalid_options);
+  CHECK(valid.error().detail.find("products") != std::string::npos);
+  return false;
+}
+
 }  // namespace sac::test
