@@ -291,10 +291,8 @@ class Agent {
     log_alpha_[0] = Scalar(options.initial_log_alpha);
     alpha_ = options.alpha_mode == AlphaMode::automatic ? std::exp(log_alpha_[0]) : Scalar(options.alpha);
     policy_.network().set_products(options.products);
-    for (int i = 0; i < 2; ++i) {
-      critic_.network(i).set_products(options.products);
-      target_.network(i).set_products(options.products);
-    }
+    critic_.set_products(options.products);
+    target_.set_products(options.products);
   }
   static nn::Index max_batch(const SacOptions& o) { return nn::Index(o.batch_size); }
   static nn::AdamOptions adam(const SacOptions& o, double lr) {

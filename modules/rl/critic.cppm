@@ -88,6 +88,11 @@ class TwinCritic {
   }
   /// Q_i's network, i = 0 (Q1) or 1 (Q2).
   [[nodiscard]] Network& network(int i) noexcept { return i == 0 ? q1_ : q2_; }
+  /// Both networks' products from their next load on (nn::Sequential::set_products).
+  void set_products(nn::Products p) {
+    q1_.set_products(p);
+    q2_.set_products(p);
+  }
   /// Q1 of the last forward, 1 x B.
   [[nodiscard]] nn::ConstBatchMap<1, Scalar> q1() const { return q1_.output(); }
   /// Q2 of the last forward, 1 x B (Q1 again in single-Q mode).

@@ -14,6 +14,14 @@ import :policy;
 
 export namespace sac::rl {
 
+/// The `products` check of SacOptions and Td3Options: bfloat16 needs a build with AVX512-BF16.
+[[nodiscard]] inline Expected<void> validate_products(nn::Products products) {
+  if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
+    return fail(ErrorCode::invalid_options, "products = bfloat16 needs a build with AVX512-BF16 (SAC_NATIVE=ON on a CPU that has it)");
+  }
+  return ok();
+}
+
 /// How the temperature alpha is set.
 enum class AlphaMode : std::uint8_t {
   automatic,  ///< tuned by gradient descent on log_alpha towards target_entropy (the tutorial's default)
@@ -64,10 +72,7 @@ struct SacOptions {
     if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
     if (!(adam_eps >= 0.0) || !std::isfinite(adam_eps)) return bad("adam_eps must be >= 0 and finite");
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
-    if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
-      return bad("products = bfloat16 needs a build with AVX512-BF16 (SAC_NATIVE=ON on a CPU that has it)");
-    }
-    return ok();
+    return validate_products(products);
   }
 };
 

@@ -29,6 +29,7 @@ import :environment;
 import :critic;
 import :replay_buffer;
 import :agent;
+import :options;
 
 export namespace sac::rl {
 
@@ -70,10 +71,7 @@ struct Td3Options {
     if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
     if (!non_negative(adam_eps)) return bad("adam_eps must be >= 0 and finite");
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
-    if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
-      return bad("products = bfloat16 needs a build with AVX512-BF16 (SAC_NATIVE=ON on a CPU that has it)");
-    }
-    return ok();
+    return validate_products(products);
   }
 };
 
@@ -278,10 +276,8 @@ class Td3Agent {
         runner_(options.threads) {
     actor_.set_products(options.products);
     target_actor_.set_products(options.products);
-    for (int i = 0; i < 2; ++i) {
-      critic_.network(i).set_products(options.products);
-      target_.network(i).set_products(options.products);
-    }
+    critic_.set_products(options.products);
+    target_.set_products(options.products);
   }
 
   // The runner for the actor's own work (its forwards' column halves, its backward's weight
