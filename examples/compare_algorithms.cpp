@@ -20,6 +20,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -185,9 +186,9 @@ int main(int argc, char** argv) {
       continue;
     }
     if (flag == "--products") {
-      const std::string_view p = value;
-      if (p != "float32" && p != "bfloat16") return usage("--products takes float32 or bfloat16");
-      c.products = p == "bfloat16" ? sac::nn::Products::bfloat16 : sac::nn::Products::float32;
+      const std::optional<sac::nn::Products> p = sac::nn::parse_products(value);
+      if (!p) return usage("--products takes float32 or bfloat16");
+      c.products = *p;
       continue;
     }
     if (flag == "--env") {

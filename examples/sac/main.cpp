@@ -104,7 +104,7 @@ bool finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, co
                         CLI::App& cmd, double target_entropy) {
   c.sac.alpha_mode = alpha_mode == "fixed" ? sac::rl::AlphaMode::fixed : sac::rl::AlphaMode::automatic;
   c.sac.policy.log_prob = log_prob == "exact" ? sac::rl::LogProbForm::exact : sac::rl::LogProbForm::tutorial;
-  c.sac.products = c.products == "bfloat16" ? sac::nn::Products::bfloat16 : sac::nn::Products::float32;
+  c.sac.products = sac::nn::parse_products(c.products).value_or(sac::nn::Products::float32);  // CLI11 let through only the two names
   if (single_q) c.sac.twin_critics = false;
   if (cmd.count("--target-entropy") > 0) c.sac.target_entropy = target_entropy;
   for (auto valid : {c.sac.validate(), c.train.validate()}) {

@@ -65,7 +65,7 @@ std::string config_text(const RunConfig& c) {
   o << "twin-critics = " << (s.twin_critics ? "true" : "false") << "\nlog-std-min = " << g17(s.policy.log_std_min)
     << "\nlog-std-max = " << g17(s.policy.log_std_max)
     << "\nlog-prob = " << (s.policy.log_prob == sac::rl::LogProbForm::tutorial ? "tutorial" : "exact")
-    << "\nproducts = " << (s.products == sac::nn::Products::float32 ? "float32" : "bfloat16") << "\n";
+    << "\nproducts = " << sac::nn::products_name(s.products) << "\n";
   return o.str();
 }
 

@@ -7,7 +7,9 @@ module;
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <span>
+#include <string_view>
 #include <type_traits>
 #include <utility>
 
@@ -40,6 +42,17 @@ enum class Products : std::uint8_t {
   float32,   ///< float operands and sums (the default)
   bfloat16,  ///< operands rounded to bfloat16, sums in float (AVX512-BF16): forwards of tiled_batch columns or more (gemm_bf16) and of one column (act's state: gemm_dot_bf16), and every backward
 };
+
+/// The name of `p` in option files, checkpoints and flags: "float32" or "bfloat16".
+[[nodiscard]] constexpr std::string_view products_name(Products p) noexcept {
+  return p == Products::float32 ? "float32" : "bfloat16";
+}
+/// The Products named `name` (products_name's inverse), or nothing for any other name.
+[[nodiscard]] constexpr std::optional<Products> parse_products(std::string_view name) noexcept {
+  if (name == products_name(Products::float32)) return Products::float32;
+  if (name == products_name(Products::bfloat16)) return Products::bfloat16;
+  return std::nullopt;
+}
 
 /// A stack of fully connected layers with `Activation` after all but the last.
 template <class Scalar, class Activation, class... Layers>

@@ -96,7 +96,7 @@ inline std::string options_text(const SacOptions& o) {
          " twin_critics=" + (o.twin_critics ? "true" : "false") + " log_std_min=" + d(o.policy.log_std_min) +
          " log_std_max=" + d(o.policy.log_std_max) +
          " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact") +
-         " products=" + (o.products == nn::Products::float32 ? "float32" : "bfloat16");
+         " products=" + std::string(nn::products_name(o.products));
 }
 
 template <int S, int A, class H>

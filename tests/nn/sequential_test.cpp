@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <optional>
 #include <span>
 #include <utility>
 #include <vector>
@@ -398,6 +399,18 @@ void check_bf16(int batch, std::uint64_t seed) {
   CHECK(std::memcmp(b16.forward(x).data(), y32.data(), sizeof(float) * std::size_t(batch)) == 0);
 }
 }  // namespace
+
+TEST_CASE("Products by name: products_name and parse_products are inverses, and other names parse to nothing") {
+  for (const sac::nn::Products p : {sac::nn::Products::float32, sac::nn::Products::bfloat16}) {
+    CHECK(sac::nn::parse_products(sac::nn::products_name(p)) == p);
+  }
+  CHECK(sac::nn::products_name(sac::nn::Products::float32) == "float32");
+  CHECK(sac::nn::products_name(sac::nn::Products::bfloat16) == "bfloat16");
+  for (const char* other : {"", "fp8", "Float32", "bfloat16 ", "float"}) {
+    CAPTURE(other);
+    CHECK_FALSE(sac::nn::parse_products(other).has_value());
+  }
+}
 
 TEST_CASE("bfloat16 products stay close to float32's and keep their own bits however the work is split") {
   if (!sac::nn::bf16_gemm_available) {
