@@ -4,6 +4,7 @@ module;
 #include <algorithm>
 #include <cstddef>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <new>
 #include <span>
@@ -18,6 +19,14 @@ export namespace sac {
 
 /// Alignment of every AlignedBuffer: one AVX-512 register, also Eigen's EIGEN_MAX_ALIGN_BYTES.
 inline constexpr std::size_t buffer_alignment = 64;
+
+/// rows x cols, the element count of a buffer sized by a caller's numbers; throws
+/// std::bad_array_new_length (a std::bad_alloc, as std::allocator does) when the product does not
+/// fit a size_t, instead of wrapping into a small buffer that later writes would overrun.
+[[nodiscard]] inline std::size_t element_count(std::size_t rows, std::size_t cols) {
+  if (rows != 0 && cols > std::numeric_limits<std::size_t>::max() / rows) throw std::bad_array_new_length();
+  return rows * cols;
+}
 
 /// Whether a new AlignedBuffer's elements are zeroed or left for the owner to write first.
 enum class Init : bool {
@@ -90,6 +99,8 @@ class AlignedBuffer {
   };
   static std::unique_ptr<T[], Free> allocate(std::size_t size) {
     if (size == 0) return nullptr;
+    // Too many elements for the byte count below (and for any allocation): std::allocator's error.
+    if (size > (std::numeric_limits<std::size_t>::max() - buffer_alignment) / sizeof(T)) throw std::bad_array_new_length();
     // Round up so SIMD loads past the last element stay inside the allocation.
     const std::size_t bytes = (size * sizeof(T) + buffer_alignment - 1) / buffer_alignment * buffer_alignment;
     return std::unique_ptr<T[], Free>(static_cast<T*>(::operator new(bytes, std::align_val_t{buffer_alignment})));

@@ -24,6 +24,7 @@ enum class ErrorCode : std::uint8_t {
   corrupt_data,        ///< a file's contents are malformed, truncated or fail a checksum
   mismatch,            ///< data is well formed but does not fit (sizes, dtype, version)
   unsupported,         ///< a valid request that this build or version does not handle
+  out_of_memory,       ///< memory the request needs (workspaces, a replay buffer) could not be allocated
 };
 
 /// The name of an ErrorCode, as written in messages ("invalid_options").
@@ -36,6 +37,7 @@ enum class ErrorCode : std::uint8_t {
     case ErrorCode::corrupt_data: return "corrupt_data";
     case ErrorCode::mismatch: return "mismatch";
     case ErrorCode::unsupported: return "unsupported";
+    case ErrorCode::out_of_memory: return "out_of_memory";
   }
   return "unknown";
 }
@@ -168,5 +170,17 @@ class [[nodiscard]] Expected<void, E> {
 
 /// Shorthand for the success of an Expected<void>.
 [[nodiscard]] constexpr Expected<void> ok() noexcept { return {}; }
+
+/// make()'s value, or an out_of_memory Error saying that `what` could not be allocated when make()
+/// throws std::bad_alloc: where an allocation the caller sized (workspaces, a replay buffer)
+/// becomes an error value instead of ending the process.
+template <class F>
+[[nodiscard]] Expected<std::invoke_result_t<F&>> catching_bad_alloc(const std::string& what, F&& make) {
+  try {
+    return make();
+  } catch (const std::bad_alloc&) {
+    return fail(ErrorCode::out_of_memory, what + " could not be allocated");
+  }
+}
 
 }  // namespace sac

@@ -1,6 +1,9 @@
 #include <doctest/doctest.h>
 
+#include <cstddef>
 #include <cstdint>
+#include <limits>
+#include <new>
 
 #include "../support/contract_throw.hpp"
 
@@ -35,4 +38,16 @@ TEST_CASE("out-of-range access is a contract violation") {
   sac::test::ThrowOnContract guard;
   sac::AlignedBuffer<int> a(4);
   CHECK_THROWS_AS((void)a[4], sac::test::ContractBroken);
+}
+
+TEST_CASE("a count too large for a size_t is std::bad_array_new_length, never a wrapped small buffer") {
+  constexpr std::size_t max = std::numeric_limits<std::size_t>::max();
+  CHECK(sac::element_count(3, 7) == 21);
+  CHECK(sac::element_count(0, max) == 0);
+  CHECK(sac::element_count(1, max) == max);
+  CHECK_THROWS_AS((void)sac::element_count(3, max / 3 + 1), std::bad_array_new_length);
+  CHECK_THROWS_AS((void)sac::element_count(max, 2), std::bad_array_new_length);
+  // The byte count of max / 4 + 1 floats wraps: refused before any allocation is tried.
+  CHECK_THROWS_AS(sac::AlignedBuffer<float>(max / sizeof(float) + 1), std::bad_array_new_length);
+  CHECK_THROWS_AS(sac::AlignedBuffer<float>(max / sizeof(float) - 1), std::bad_array_new_length);
 }

@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <new>
 #include <string>
 
 #include "../support/contract_throw.hpp"
@@ -52,4 +53,18 @@ TEST_CASE("Expected moves its value out") {
   sac::Expected<std::string> s = std::string("weights");
   const std::string taken = std::move(s).value();
   CHECK(taken == "weights");
+}
+
+TEST_CASE("catching_bad_alloc turns std::bad_alloc into an out_of_memory Error and passes values through") {
+  const sac::Expected<int> made = sac::catching_bad_alloc("seven", [] { return 7; });
+  REQUIRE(made.has_value());
+  CHECK(*made == 7);
+  const sac::Expected<std::string> failed =
+      sac::catching_bad_alloc("a buffer of 10^20 floats", []() -> std::string { throw std::bad_alloc(); });
+  REQUIRE_FALSE(failed.has_value());
+  CHECK(failed.error().code == sac::ErrorCode::out_of_memory);
+  CHECK(failed.error().message() == "out_of_memory: a buffer of 10^20 floats could not be allocated");
+  // std::bad_array_new_length (a count that does not fit a size_t) is a bad_alloc too.
+  const sac::Expected<int> too_long = sac::catching_bad_alloc("x", []() -> int { throw std::bad_array_new_length(); });
+  CHECK(too_long.error().code == sac::ErrorCode::out_of_memory);
 }
