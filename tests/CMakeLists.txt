@@ -60,7 +60,7 @@ set_tests_properties(consumer PROPERTIES LABELS consumer RESOURCE_LOCK build_tre
 sac_test(rl_tests LABELS unit
   SOURCES rl/environment_static_test.cpp rl/wrappers_test.cpp rl/replay_buffer_test.cpp rl/policy_test.cpp
           rl/critic_test.cpp rl/agent_test.cpp rl/td3_test.cpp rl/checkpoint_test.cpp rl/normalizer_test.cpp
-          rl/ppo_test.cpp
+          rl/ppo_test.cpp rl/train_test.cpp
   LIBS sac::envs)
 if(SAC_BUILD_LEARNING_TESTS)
   sac_test(rl_learning_tests LABELS learning SOURCES rl/learning_test.cpp LIBS sac::rl)

@@ -125,14 +125,14 @@ class Sequential {
   Sequential(Rng& rng, Index max_batch)
       : params_(parameter_count),
         grads_(parameter_count),
-        input_(std::size_t(in) * std::size_t(max_batch)),
-        grad_a_(std::size_t(widest) * std::size_t(max_batch)),
-        grad_b_(std::size_t(widest) * std::size_t(max_batch)),
-        grad_x_(std::size_t(in) * std::size_t(max_batch)),
+        input_(element_count(in, std::size_t(max_batch))),  // (throws std::bad_alloc rather than wrap)
+        grad_a_(element_count(widest, std::size_t(max_batch))),
+        grad_b_(element_count(widest, std::size_t(max_batch))),
+        grad_x_(element_count(in, std::size_t(max_batch))),
         w_columns_(column_offsets[L]),
         max_batch_(max_batch) {
     expects(max_batch >= 1, "Sequential: max_batch must be at least 1");
-    for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(std::size_t(outs[l]) * std::size_t(max_batch));
+    for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(element_count(outs[l], std::size_t(max_batch)));
     init_layers(rng, std::make_index_sequence<L>{});
   }
 

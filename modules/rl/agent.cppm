@@ -21,6 +21,7 @@ module;
 #include <cstdint>
 #include <optional>
 #include <span>
+#include <string>
 #include <utility>
 
 export module sac.rl:agent;
@@ -62,10 +63,12 @@ class Agent {
   static constexpr int state_size = S;                     ///< dim(S)
   static constexpr int action_size = A;                    ///< dim(A)
 
-  /// An agent for `options` (validated first: an invalid field is an Error) seeded with `seed`.
+  /// An agent for `options` (validated first: an invalid field is an Error) seeded with `seed`;
+  /// an out_of_memory Error when its networks and batch workspaces cannot be allocated.
   static Expected<Agent> create(const SacOptions& options, std::uint64_t seed) {
     if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-    return Agent(options, seed);
+    return catching_bad_alloc("the agent's networks and workspaces for batch_size " + std::to_string(options.batch_size),
+                              [&] { return Agent(options, seed); });
   }
 
   /// One action for one observation; allocation-free.

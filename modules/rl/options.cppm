@@ -14,6 +14,20 @@ import :policy;
 
 export namespace sac::rl {
 
+/// The largest batch_size SacOptions and Td3Options take. Every network keeps workspaces of
+/// batch_size columns: at hidden 256 on Pendulum about 25 KB a sample in float32 and 37 KB in
+/// bfloat16 (`sac train --batch-size 65536` peaks at 1.6 and 2.4 GB).
+inline constexpr int max_batch_size = 65536;
+
+/// The batch_size check of SacOptions and Td3Options: 1 to max_batch_size.
+[[nodiscard]] inline Expected<void> validate_batch_size(int batch_size) {
+  if (batch_size < 1 || batch_size > max_batch_size) {
+    return fail(ErrorCode::invalid_options,
+                "batch_size must be in [1, " + std::to_string(max_batch_size) + "], not " + std::to_string(batch_size));
+  }
+  return ok();
+}
+
 /// The `products` check of SacOptions and Td3Options: bfloat16 needs a build with AVX512-BF16.
 [[nodiscard]] inline Expected<void> validate_products(nn::Products products) {
   if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
@@ -35,7 +49,7 @@ struct SacOptions {
   double alpha_lr = 3e-4;         ///< Adam learning rate of log_alpha (tutorial)
   double gamma = 0.99;            ///< discount (tutorial)
   double tau = 0.005;             ///< Polyak coefficient of the target critics (tutorial)
-  int batch_size = 256;           ///< transitions per update (tutorial)
+  int batch_size = 256;           ///< transitions per update (tutorial), 1 to max_batch_size
   AlphaMode alpha_mode = AlphaMode::automatic;  ///< tuned alpha (tutorial's auto_alpha=True)
   double alpha = 0.2;             ///< alpha when fixed (the tutorial's alpha=0.2 argument)
   double initial_log_alpha = 0.0; ///< log_alpha at the start when tuned (tutorial: zeros, so alpha = 1)
@@ -60,7 +74,7 @@ struct SacOptions {
     if (!positive(alpha_lr)) return bad("alpha_lr must be > 0 and finite");
     if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
     if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
-    if (batch_size < 1) return bad("batch_size must be >= 1");
+    if (Expected<void> b = validate_batch_size(batch_size); !b) return b;
     if (!(alpha >= 0.0) || !std::isfinite(alpha)) return bad("alpha must be >= 0 and finite");
     if (!std::isfinite(initial_log_alpha)) return bad("initial_log_alpha must be finite");
     if (target_entropy && !std::isfinite(*target_entropy)) return bad("target_entropy must be finite");

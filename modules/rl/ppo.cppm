@@ -269,10 +269,12 @@ class PpoAgent {
   /// Parameters under the one optimiser: mu's, then log sigma's A, then V's (gradients() has this layout).
   static constexpr std::size_t parameter_count = Actor::parameter_count + std::size_t(A) + Critic::parameter_count;
 
-  /// An agent for `options` (validated first: an invalid field is an Error) seeded with `seed`.
+  /// An agent for `options` (validated first: an invalid field is an Error) seeded with `seed`;
+  /// an out_of_memory Error when its networks and workspaces cannot be allocated.
   static Expected<PpoAgent> create(const PpoOptions& options, std::uint64_t seed) {
     if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-    return PpoAgent(options, seed);
+    return catching_bad_alloc("the agent's networks and workspaces for rollout_steps " + std::to_string(options.rollout_steps),
+                              [&] { return PpoAgent(options, seed); });
   }
 
   // --- Observations. ------------------------------------------------------------------------
@@ -618,7 +620,10 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
   if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
   const PpoOptions& o = agent.options();
   Rng reset_seeds(options.seed, 0), eval_seeds(options.seed, 3);  // the off-policy Trainer's stream numbers
-  PpoRollout<S, A, Scalar> rollout(nn::Index(o.rollout_steps));
+  Expected<PpoRollout<S, A, Scalar>> made = catching_bad_alloc("a rollout of " + std::to_string(o.rollout_steps) + " steps",
+                                                               [&] { return PpoRollout<S, A, Scalar>(nn::Index(o.rollout_steps)); });
+  if (!made) return Unexpected<Error>(made.error());
+  PpoRollout<S, A, Scalar>& rollout = *made;
   RewardScaler rewards(o.gamma, o.reward_clip);
   const Action<A> low = env.action_low(), high = env.action_high();
   const long long iterations = options.total_steps / o.rollout_steps;

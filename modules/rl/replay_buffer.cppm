@@ -67,12 +67,13 @@ class ReplayBuffer {
   static constexpr std::size_t bytes_per_transition = sizeof(float) * (2 * S + A + 1) + 1;
 
   /// An empty buffer for `capacity` transitions (the tutorial's default is 1,000,000). Memory is
-  /// reserved, not touched: pages count towards the process's memory only as they fill.
+  /// reserved, not touched: pages count towards the process's memory only as they fill. Throws
+  /// std::bad_alloc when it cannot be reserved (make_trainer returns that as an Error).
   explicit ReplayBuffer(std::size_t capacity = 1'000'000)
-      : states_(std::size_t(S) * capacity, Init::undefined),
-        actions_(std::size_t(A) * capacity, Init::undefined),
+      : states_(element_count(S, capacity), Init::undefined),
+        actions_(element_count(A, capacity), Init::undefined),
         rewards_(capacity, Init::undefined),
-        next_states_(std::size_t(S) * capacity, Init::undefined),
+        next_states_(element_count(S, capacity), Init::undefined),
         terminated_(capacity, Init::undefined),
         capacity_(capacity) {
     expects(capacity >= 1, "ReplayBuffer: capacity must be at least 1");

@@ -39,7 +39,7 @@ struct Td3Options {
   double critic_lr = 3e-4;           ///< Adam learning rate of the critics (CleanRL; the paper: 1e-3)
   double gamma = 0.99;               ///< discount
   double tau = 0.005;                ///< Polyak coefficient of every target network
-  int batch_size = 256;              ///< transitions per update (CleanRL; the paper: 100)
+  int batch_size = 256;              ///< transitions per update (CleanRL; the paper: 100), 1 to max_batch_size
   int policy_delay = 2;              ///< critic updates per actor and target update (the paper's d)
   double target_noise = 0.2;         ///< std of the smoothing noise on a', in policy units [-1, 1] (the paper's sigma~)
   double target_noise_clip = 0.5;    ///< the smoothing noise is clipped to [-c, c] (the paper's c)
@@ -62,7 +62,7 @@ struct Td3Options {
     if (!positive(critic_lr)) return bad("critic_lr must be > 0 and finite");
     if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
     if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
-    if (batch_size < 1) return bad("batch_size must be >= 1");
+    if (Expected<void> b = validate_batch_size(batch_size); !b) return b;
     if (policy_delay < 1) return bad("policy_delay must be >= 1");
     if (!non_negative(target_noise)) return bad("target_noise must be >= 0 and finite");
     if (!non_negative(target_noise_clip)) return bad("target_noise_clip must be >= 0 and finite");
@@ -102,7 +102,8 @@ class Td3Agent {
   /// An agent for `options` (validated first: an invalid field is an Error) seeded with `seed`.
   static Expected<Td3Agent> create(const Td3Options& options, std::uint64_t seed) {
     if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-    return Td3Agent(options, seed);
+    return catching_bad_alloc("the agent's networks and workspaces for batch_size " + std::to_string(options.batch_size),
+                              [&] { return Td3Agent(options, seed); });
   }
 
   /// mu(s), or clip(mu(s) + N(0, exploration_noise^2), -1, 1) when `mode` is stochastic; allocation-free.

@@ -68,6 +68,16 @@ struct TrainOptions {
     if (log_interval < 1) return bad("log_interval must be >= 1");
     return ok();
   }
+  /// validate(), then that the replay buffer holds one batch of `batch_size` (the agent's): the
+  /// loop updates once the buffer has a batch, so a smaller buffer would never train.
+  [[nodiscard]] Expected<void> validate_with(int batch_size) const {
+    if (Expected<void> valid = validate(); !valid) return valid;
+    if (batch_size >= 1 && buffer_capacity < std::size_t(batch_size)) {
+      return fail(ErrorCode::invalid_options, "buffer_capacity (" + std::to_string(buffer_capacity) + ") must hold one batch (batch_size " +
+                                                  std::to_string(batch_size) + "): no update would ever run");
+    }
+    return ok();
+  }
 };
 
 /// One finished training episode.
@@ -147,7 +157,8 @@ class Trainer {
                 "SAC_TRAINER_AGENT_SIZE_MISMATCH: the agent's state and action sizes must be the Trainer's S and A");
 
   /// A trainer for `agent` on `env`, evaluating on `eval_env` (all three must outlive it);
-  /// precondition: options.validate() succeeds (use make_trainer for an Expected).
+  /// precondition: options.validate_with(agent's batch_size) succeeds (make_trainer returns an
+  /// Expected instead, and an allocation failure of the replay buffer as an Error).
   Trainer(AgentType& agent, E& env, E& eval_env, const TrainOptions& options)
       : agent_(&agent),
         env_(&env),
@@ -161,7 +172,7 @@ class Trainer {
         buffer_(options.buffer_capacity),
         batch_(agent.options().batch_size) {
     require_environment_fits<E, S, A>();
-    expects(options.validate().has_value(), "Trainer: invalid TrainOptions (validate them first)");
+    expects(options.validate_with(agent.options().batch_size).has_value(), "Trainer: invalid TrainOptions (validate_with them first)");
   }
 
   /// Runs environment steps until `until` steps are done in total (capped at total_steps).
@@ -277,15 +288,29 @@ class Trainer {
   bool started_ = false;
 };
 
+/// The Trainer that trains `agent` on `env`.
+template <Environment E, TrainableAgent Ag>
+using TrainerFor = Trainer<E, Ag::state_size, Ag::action_size, typename Ag::HiddenLayers, Ag>;
+
+/// A Trainer for `agent` on `env`, evaluating on `eval_env` (all three must outlive it), or the
+/// Error that stops it: invalid options, a replay buffer smaller than one batch
+/// (TrainOptions::validate_with), or one that cannot be allocated (out_of_memory).
+template <Environment E, TrainableAgent Ag>
+Expected<TrainerFor<E, Ag>> make_trainer(Ag& agent, E& env, E& eval_env, const TrainOptions& options) {
+  require_environment_fits<E, Ag::state_size, Ag::action_size>();
+  if (Expected<void> valid = options.validate_with(agent.options().batch_size); !valid) return Unexpected<Error>(valid.error());
+  return catching_bad_alloc("a replay buffer of " + std::to_string(options.buffer_capacity) + " transitions",
+                            [&] { return TrainerFor<E, Ag>(agent, env, eval_env, options); });
+}
+
 /// Trains `agent` on `env` for options.total_steps steps, evaluating on `eval_env` every
-/// eval_interval steps and at the end. Invalid options and environment errors are Errors.
+/// eval_interval steps and at the end. make_trainer's errors and environment errors are Errors.
 template <Environment E, TrainableAgent Ag>
 Expected<TrainSummary> train(Ag& agent, E& env, E& eval_env, const TrainOptions& options,
                              const TrainCallbacks& callbacks = {}) {
-  constexpr int S = Ag::state_size, A = Ag::action_size;
-  require_environment_fits<E, S, A>();
-  if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-  Trainer<E, S, A, typename Ag::HiddenLayers, Ag> trainer(agent, env, eval_env, options);
+  Expected<TrainerFor<E, Ag>> made = make_trainer(agent, env, eval_env, options);
+  if (!made) return Unexpected<Error>(made.error());
+  TrainerFor<E, Ag>& trainer = *made;
   if (Expected<void> r = trainer.run(options.total_steps, callbacks); !r) return Unexpected<Error>(r.error());
   Expected<EvalRecord> e = trainer.evaluate_now();
   if (!e) return Unexpected<Error>(e.error());

@@ -41,6 +41,7 @@ TEST_CASE("every invalid option is refused with an error naming its field") {
           {"tau", [](O& o) { o.tau = 0.0; }},
           {"tau", [](O& o) { o.tau = 1.01; }},
           {"batch_size", [](O& o) { o.batch_size = 0; }},
+          {"batch_size must be in [1, 65536], not 65537", [](O& o) { o.batch_size = sac::rl::max_batch_size + 1; }},
           {"alpha must", [](O& o) { o.alpha = -0.2; }},
           {"initial_log_alpha", [](O& o) { o.initial_log_alpha = INFINITY; }},
           {"target_entropy", [](O& o) { o.target_entropy = NAN; }},
@@ -50,6 +51,14 @@ TEST_CASE("every invalid option is refused with an error naming its field") {
           {"adam_eps", [](O& o) { o.adam_eps = -1.0; }},
       },
       [](const O& o) { return sac::rl::Agent<3, 1, Hidden<4>>::create(o, 0); });
+}
+
+TEST_CASE("batch_size takes every value up to max_batch_size") {
+  SacOptions o;
+  for (int b : {1, 255, sac::rl::max_batch_size}) {
+    o.batch_size = b;
+    CHECK(o.validate().has_value());
+  }
 }
 
 TEST_CASE("the defaults are the tutorial's table") {

@@ -1,6 +1,9 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <cstddef>
+#include <limits>
+#include <new>
 #include <set>
 #include <span>
 
@@ -20,6 +23,13 @@ void add_numbered(Buffer& b, int k) {
 TEST_CASE("bytes per transition are what the fields need") {
   CHECK(Buffer::bytes_per_transition == 4 * (3 + 1 + 1 + 3) + 1);
   CHECK(Buffer(1000).reserved_bytes() == 1000 * 33);
+}
+
+TEST_CASE("a capacity whose arrays' sizes overflow a size_t throws std::bad_alloc before allocating") {
+  // 3 x (2^64 / 3 + 1) wraps to 2: before the check, the buffer took that for its states and
+  // wrote far past them.
+  const std::size_t wraps = std::numeric_limits<std::size_t>::max() / 3 + 1;
+  CHECK_THROWS_AS(Buffer{wraps}, std::bad_alloc);
 }
 
 TEST_CASE("the ring overwrites the oldest transition when full") {

@@ -80,6 +80,7 @@ TEST_CASE("TD3: every invalid option is refused with an error naming its field; 
           {"gamma", [](O& o) { o.gamma = 1.5; }},
           {"tau", [](O& o) { o.tau = 0; }},
           {"batch_size", [](O& o) { o.batch_size = 0; }},
+          {"batch_size must be in [1, 65536]", [](O& o) { o.batch_size = sac::rl::max_batch_size + 1; }},
           {"policy_delay", [](O& o) { o.policy_delay = 0; }},
           {"target_noise", [](O& o) { o.target_noise = -0.1; }},
           {"target_noise_clip", [](O& o) { o.target_noise_clip = INFINITY; }},
