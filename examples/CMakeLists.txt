@@ -54,6 +54,28 @@ if(SAC_BUILD_TESTS)
       COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${bad}" -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
     set_tests_properties(cli_usage_error_${id} PROPERTIES LABELS cli)
   endforeach()
+  # Numbers out of their range get a message naming the range or the field, never a saturated
+  # value, a silent run that cannot learn, or an abort on a failed allocation.
+  function(sac_cli_refuses id expect)
+    add_test(NAME cli_refuses_${id}
+      COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${ARGN}" "-DEXPECT=${expect}"
+              -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
+    set_tests_properties(cli_refuses_${id} PROPERTIES LABELS cli)
+  endfunction()
+  sac_cli_refuses(steps_overflow "--steps: 99999999999999999999 is not a whole number from 1 to 9223372036854775807"
+                  "train;--steps;99999999999999999999")
+  sac_cli_refuses(negative_seed "--seed: -1 is not a whole number from 0 to 18446744073709551615" "train;--seed;-1")
+  sac_cli_refuses(zero_batch "--batch-size: 0 is not a whole number from 1" "train;--batch-size;0")
+  sac_cli_refuses(huge_batch "batch_size must be in \\[1, 65536\\], not 100000" "train;--batch-size;100000")
+  sac_cli_refuses(buffer_below_batch "buffer_capacity \\(10\\) must hold one batch \\(batch_size 256\\)"
+                  "train;--buffer-size;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
+  sac_cli_refuses(buffer_size_overflows "out_of_memory: a replay buffer of 18446744073709551615 transitions could not be allocated"
+                  "train;--buffer-size;18446744073709551615;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
+  if(NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize=[^ ]*address")  # ASan ends the process on a failed operator new
+    sac_cli_refuses(buffer_too_large "out_of_memory: a replay buffer of 1000000000000000 transitions could not be allocated"
+                    "train;--buffer-size;1000000000000000;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
+  endif()
+  sac_cli_refuses(eval_episodes_fraction "--episodes: 1.5 is not a whole number" "eval;--checkpoint;x;--episodes;1.5")
   # sac ablate end to end with tiny budgets: four modes x two seeds, the table and the figure.
   add_test(NAME cli_ablate
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2

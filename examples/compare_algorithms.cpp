@@ -15,14 +15,17 @@
 //                           [--products float32|bfloat16] [--only sac|td3|ddpg|ppo]
 #include <Eigen/Core>
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <system_error>
 #include <vector>
 
 import sac;
@@ -40,6 +43,12 @@ bool parse_number(const char* text, double& out) {
   char* end = nullptr;
   out = std::strtod(text, &end);
   return end != text && *end == '\0' && std::isfinite(out);
+}
+// A whole decimal number of at least `min` that fits a long long ("1.5", "1e30" and overflow are refused).
+bool parse_whole(const char* text, long long min, long long& out) {
+  const char* const last = text + std::strlen(text);
+  const auto [end, ec] = std::from_chars(text, last, out);
+  return ec == std::errc{} && end == last && out >= min;
 }
 
 struct Curve {
@@ -196,25 +205,37 @@ int main(int argc, char** argv) {
       if (env != "pendulum" && env != "box2d-reacher") return usage("--env takes pendulum or box2d-reacher");
       continue;
     }
-    double v = 0;
-    if (!parse_number(value, v)) return usage("bad value for " + std::string(flag));
-    if (flag == "--steps" && v >= 1) {
-      steps = static_cast<long long>(v);
-    } else if (flag == "--ppo-steps" && v >= 1) {
-      ppo_steps = static_cast<long long>(v);
-    } else if (flag == "--start-steps" && v >= 0) {
-      start_steps = static_cast<long long>(v);
-    } else if (flag == "--seeds" && v >= 1) {
-      c.seeds = static_cast<long long>(v);
-    } else if (flag == "--eval-every" && v >= 1) {
-      eval_every = static_cast<long long>(v);
-    } else if (flag == "--threads" && (v == 1 || v == 2)) {
-      c.threads = static_cast<int>(v);
-    } else if (flag == "--threshold") {
-      c.threshold = v;
+    if (flag == "--threshold") {
+      if (!parse_number(value, c.threshold)) return usage("--threshold takes a finite number, not " + std::string(value));
       threshold_given = true;
+      continue;
+    }
+    long long v = 0;
+    auto whole = [&](long long min) {
+      if (parse_whole(value, min, v)) return true;
+      usage(std::string(flag) + " takes a whole number of at least " + std::to_string(min) + ", not " + value);
+      return false;
+    };
+    if (flag == "--steps") {
+      if (!whole(1)) return 2;
+      steps = v;
+    } else if (flag == "--ppo-steps") {
+      if (!whole(1)) return 2;
+      ppo_steps = v;
+    } else if (flag == "--start-steps") {
+      if (!whole(0)) return 2;
+      start_steps = v;
+    } else if (flag == "--seeds") {
+      if (!whole(1)) return 2;
+      c.seeds = v;
+    } else if (flag == "--eval-every") {
+      if (!whole(1)) return 2;
+      eval_every = v;
+    } else if (flag == "--threads") {
+      if (!parse_whole(value, 1, v) || v > 2) return usage("--threads takes 1 or 2, not " + std::string(value));
+      c.threads = static_cast<int>(v);
     } else {
-      return usage("unknown flag or bad value: " + std::string(flag) + " " + value);
+      return usage("unknown flag: " + std::string(flag));
     }
   }
   c.train.total_steps = steps;

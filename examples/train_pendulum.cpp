@@ -3,13 +3,16 @@
 // writes metrics.csv (per episode) and eval.csv to --out.
 // Usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]
 #include <Eigen/Core>
+#include <charconv>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <string_view>
+#include <system_error>
 
 import sac;
 
@@ -18,10 +21,11 @@ int usage(const char* why) {
   std::fprintf(stderr, "train_pendulum: %s\nusage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]\n", why);
   return 2;
 }
+// A whole decimal number that fits a long long (overflow is refused, not saturated).
 bool parse_int(const char* text, long long& out) {
-  char* end = nullptr;
-  out = std::strtoll(text, &end, 10);
-  return end != text && *end == '\0';
+  const char* const last = text + std::strlen(text);
+  const auto [end, ec] = std::from_chars(text, last, out);
+  return ec == std::errc{} && end == last;
 }
 }  // namespace
 

@@ -3,9 +3,13 @@
 // Unknown flags and bad values are usage errors with exit code 2.
 #include <CLI/CLI.hpp>
 
+#include <charconv>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include "config.hpp"
@@ -13,6 +17,23 @@
 import sac;
 
 namespace {
+
+// A whole decimal number that fits the option's type T and is at least `min`, as a CLI11
+// validator. CLI11's own PositiveNumber says "Value 0 not in range 0.000000 to 1797693..." (for
+// "abc" too), and its conversion saturates: --steps 99999999999999999999 read as 2^63 - 1.
+template <class T>
+CLI::Validator whole(const T& /*the option's variable, for its type*/, T min) {
+  const std::string range = "from " + std::to_string(min) + " to " + std::to_string(std::numeric_limits<T>::max());
+  return CLI::Validator(
+      [range, min](std::string& text) -> std::string {
+        T v{};
+        const char* const last = text.data() + text.size();
+        const auto [end, ec] = std::from_chars(text.data(), last, v);
+        if (ec != std::errc{} || end != last || v < min) return text + " is not a whole number " + range;
+        return {};
+      },
+      min == 0 ? "NONNEGATIVE" : min == 1 ? "POSITIVE" : "AT LEAST " + std::to_string(min));
+}
 
 void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mode, std::string& log_prob, bool& single_q,
                      double& target_entropy, const char* threads_help) {
@@ -23,16 +44,16 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   for (const auto& task : sac_cli::tasks()) names.push_back(task.name);
   cmd.add_option("--env", c.env, "task (sac list-envs)")->check(CLI::IsMember(names))->capture_default_str();
   cmd.add_option("--hidden", c.hidden, "hidden width of both layers: 256 (tutorial) or 64")->check(CLI::IsMember({64, 256}))->capture_default_str();
-  cmd.add_option("--steps", t.total_steps, "environment steps")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--seed", t.seed, "seed of everything random")->capture_default_str();
+  cmd.add_option("--steps", t.total_steps, "environment steps")->check(whole(t.total_steps, 1LL))->capture_default_str();
+  cmd.add_option("--seed", t.seed, "seed of everything random")->check(whole(t.seed, std::uint64_t{0}))->capture_default_str();
   cmd.add_option("--out", c.out, "run folder")->capture_default_str();
-  cmd.add_option("--start-steps", t.start_steps, "uniform random actions first")->check(CLI::NonNegativeNumber)->capture_default_str();
-  cmd.add_option("--updates-per-step", t.updates_per_step, "gradient steps per environment step")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--buffer-size", t.buffer_capacity, "replay capacity")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--eval-every", t.eval_interval, "evaluate every N steps (0: at the end only)")->check(CLI::NonNegativeNumber)->capture_default_str();
-  cmd.add_option("--eval-episodes", t.eval_episodes, "episodes per evaluation")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--log-every", t.log_interval, "log losses every N updates")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd.add_option("--batch-size", s.batch_size, "transitions per update")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd.add_option("--start-steps", t.start_steps, "uniform random actions first")->check(whole(t.start_steps, 0LL))->capture_default_str();
+  cmd.add_option("--updates-per-step", t.updates_per_step, "gradient steps per environment step")->check(whole(t.updates_per_step, 1))->capture_default_str();
+  cmd.add_option("--buffer-size", t.buffer_capacity, "replay capacity")->check(whole(t.buffer_capacity, std::size_t{1}))->capture_default_str();
+  cmd.add_option("--eval-every", t.eval_interval, "evaluate every N steps (0: at the end only)")->check(whole(t.eval_interval, 0LL))->capture_default_str();
+  cmd.add_option("--eval-episodes", t.eval_episodes, "episodes per evaluation")->check(whole(t.eval_episodes, 1))->capture_default_str();
+  cmd.add_option("--log-every", t.log_interval, "log losses every N updates")->check(whole(t.log_interval, 1LL))->capture_default_str();
+  cmd.add_option("--batch-size", s.batch_size, "transitions per update (at most 65536)")->check(whole(s.batch_size, 1))->capture_default_str();
   cmd.add_option("--threads", s.threads, threads_help)->check(CLI::IsMember({1, 2}))->capture_default_str();
   cmd.add_option("--products", c.products, "hidden-by-hidden layers' products: float32, or bfloat16 (faster, other bits; AVX512-BF16 builds)")
       ->check(CLI::IsMember({"float32", "bfloat16"}))
@@ -107,7 +128,7 @@ bool finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, co
   c.sac.products = sac::nn::parse_products(c.products).value_or(sac::nn::Products::float32);  // CLI11 let through only the two names
   if (single_q) c.sac.twin_critics = false;
   if (cmd.count("--target-entropy") > 0) c.sac.target_entropy = target_entropy;
-  for (auto valid : {c.sac.validate(), c.train.validate()}) {
+  for (auto valid : {c.sac.validate(), c.train.validate_with(c.sac.batch_size)}) {
     if (!valid) {
       std::fprintf(stderr, "sac %s: bad value: %s\n", cmd.get_name().c_str(), valid.error().detail.c_str());
       return false;
@@ -132,7 +153,7 @@ int main(int argc, char** argv) {
                   "1, or 2 to split each update over two cores (same results); default 2 when this process may use two CPUs, "
                   "1 for runs side by side");
   train->add_option("--resume", run.resume, "continue from this checkpoint (exact with its replay buffer)");
-  train->add_option("--checkpoint-every", run.checkpoint_every, "also save every N steps")->check(CLI::NonNegativeNumber);
+  train->add_option("--checkpoint-every", run.checkpoint_every, "also save every N steps")->check(whole(run.checkpoint_every, 0LL));
   train->add_flag("!--no-buffer", run.save_buffer, "leave the replay buffer out of the checkpoint (smaller; resume not exact)");
 
   std::string checkpoint;
@@ -141,8 +162,8 @@ int main(int argc, char** argv) {
   bool eval_quiet = false;
   CLI::App* eval = app.add_subcommand("eval", "evaluate a checkpoint's deterministic policy");
   eval->add_option("--checkpoint", checkpoint, "checkpoint written by sac train")->required();
-  eval->add_option("--episodes", episodes, "episodes")->check(CLI::PositiveNumber)->capture_default_str();
-  eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->capture_default_str();
+  eval->add_option("--episodes", episodes, "episodes")->check(whole(episodes, 1))->capture_default_str();
+  eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->check(whole(eval_seed, std::uint64_t{0}))->capture_default_str();
   eval->add_flag("--quiet,-q", eval_quiet, "print nothing but errors");
 
   std::vector<std::string> plot_runs;
@@ -151,7 +172,7 @@ int main(int argc, char** argv) {
   CLI::App* plot = app.add_subcommand("plot", "plot learning curves of run folders (runs named x-seedK are averaged)");
   plot->add_option("runs", plot_runs, "run folders")->required()->check(CLI::ExistingDirectory);
   plot->add_option("--out", plot_out, "output path without extension (.png, .svg, .dat, .gp)")->capture_default_str();
-  plot->add_option("--smooth", smooth, "episodes in the moving average")->check(CLI::PositiveNumber)->capture_default_str();
+  plot->add_option("--smooth", smooth, "episodes in the moving average")->check(whole(smooth, 1))->capture_default_str();
   plot->add_option("--title", plot_title, "figure title");
 
   sac_cli::RunConfig ablate_run;
@@ -163,8 +184,8 @@ int main(int argc, char** argv) {
   CLI::App* ablate = app.add_subcommand("ablate", "the tutorial's exercise 3: auto alpha, fixed 0.2, alpha 0, single Q over seeds");
   add_run_options(*ablate, ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, ab_target_entropy,
                   "threads per run: 1 (its runs go side by side, --jobs of them), or 2 to split each update over two cores");
-  ablate->add_option("--seeds", seeds, "seeds per mode")->check(CLI::PositiveNumber)->capture_default_str();
-  ablate->add_option("--jobs", jobs, "runs in parallel")->check(CLI::PositiveNumber)->capture_default_str();
+  ablate->add_option("--seeds", seeds, "seeds per mode")->check(whole(seeds, 1))->capture_default_str();
+  ablate->add_option("--jobs", jobs, "runs in parallel")->check(whole(jobs, 1))->capture_default_str();
 
   CLI::App* list = app.add_subcommand("list-envs", "list the tasks");
 

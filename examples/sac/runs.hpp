@@ -95,7 +95,12 @@ int train_on(const RunConfig& c) {
     return 2;
   }
   Env env, eval_env;
-  sac::rl::Trainer<Env, S, A, H> trainer(*agent, env, eval_env, c.train);
+  auto made = sac::rl::make_trainer(*agent, env, eval_env, c.train);
+  if (!made) {
+    std::fprintf(stderr, "sac train: %s\n", made.error().message().c_str());
+    return 2;
+  }
+  auto& trainer = *made;
   const fs::path out = c.out;
   std::error_code ec;
   fs::create_directories(out, ec);
