@@ -77,9 +77,10 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   cmd.add_option("--config", c.config_file, "read options from this file (key = value lines, as the options.ini a run writes)");
 }
 
-// Expands `--config FILE` into `--key value` arguments placed before the rest of the command
-// line, so flags given explicitly override the file. Returns false (with a message) on a bad file.
-bool expand_config(std::vector<std::string>& args) {
+// Expands `--config FILE` into `--key=value` arguments placed before the rest of the command
+// line, so flags given explicitly override the file. Returns false (with a message) on a bad file,
+// or on a key that `command` (the subcommand, when it takes --config) has no option for.
+bool expand_config(std::vector<std::string>& args, const CLI::App* command) {
   for (std::size_t i = 2; i < args.size(); ++i) {
     std::string path;
     std::size_t consumed = 0;
@@ -111,8 +112,13 @@ bool expand_config(std::vector<std::string>& args) {
         const auto b = t.find_first_not_of(" \t\r"), e = t.find_last_not_of(" \t\r");
         return b == std::string::npos ? std::string() : t.substr(b, e - b + 1);
       };
-      from_file.push_back("--" + trim(line.substr(0, eq)));
-      from_file.push_back(trim(line.substr(eq + 1)));
+      const std::string key = trim(line.substr(0, eq));
+      if (command != nullptr && command->get_option_no_throw("--" + key) == nullptr) {
+        std::fprintf(stderr, "sac: %s:%d: unknown key '%s' (the keys are sac %s's flags without the dashes)\n", path.c_str(), number,
+                     key.c_str(), command->get_name().c_str());
+        return false;
+      }
+      from_file.push_back("--" + key + "=" + trim(line.substr(eq + 1)));  // one argument: flags take `quiet = true` too
     }
     args.erase(args.begin() + std::ptrdiff_t(i), args.begin() + std::ptrdiff_t(i + consumed));
     args.insert(args.begin() + 2, from_file.begin(), from_file.end());
@@ -190,7 +196,8 @@ int main(int argc, char** argv) {
   CLI::App* list = app.add_subcommand("list-envs", "list the tasks");
 
   std::vector<std::string> args(argv, argv + argc);
-  if (!expand_config(args)) return 2;
+  const CLI::App* takes_config = args.size() > 1 && args[1] == "train" ? train : args.size() > 1 && args[1] == "ablate" ? ablate : nullptr;
+  if (!expand_config(args, takes_config)) return 2;
   std::vector<const char*> expanded;
   for (const std::string& a : args) expanded.push_back(a.c_str());
   try {
