@@ -107,11 +107,13 @@ struct TrainSummary {
   EvalRecord final_eval;     ///< the evaluation after the last step
 };
 
-/// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`).
+/// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`);
+/// fewer than one is an invalid_argument Error (the mean of none is not a number).
 template <Environment E, ActingAgent Ag>
 Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
   constexpr int S = Ag::state_size, A = Ag::action_size;
   require_environment_fits<E, S, A>();
+  if (episodes < 1) return fail(ErrorCode::invalid_argument, "evaluate: episodes must be >= 1, not " + std::to_string(episodes));
   const Action<A> low = env.action_low(), high = env.action_high();
   double sum = 0, sum_sq = 0;
   int successes = 0;

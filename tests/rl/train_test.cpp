@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <cstddef>
 #include <limits>
 #include <string>
@@ -100,4 +101,18 @@ TEST_CASE("a replay buffer that cannot be allocated is an out_of_memory Error, a
   const auto summary = sac::rl::train(agent, env, eval_env, t);
   REQUIRE(summary.has_value());
   CHECK(summary->updates == 60 - 20);  // from the first step after the 20 random ones
+}
+
+TEST_CASE("evaluate() over no episodes is an error, not a NaN mean") {
+  SmallAgent agent = small_agent(16);
+  TargetBandit env;
+  sac::Rng seeds(7);
+  const auto none = sac::rl::evaluate(agent, env, 0, seeds);
+  REQUIRE_FALSE(none.has_value());
+  CHECK(none.error().code == sac::ErrorCode::invalid_argument);
+  CHECK(names(none.error(), "episodes must be >= 1, not 0"));
+  const auto three = sac::rl::evaluate(agent, env, 3, seeds);
+  REQUIRE(three.has_value());
+  CHECK(std::isfinite(three->mean_return));
+  CHECK(three->success_rate == 1.0);  // every bandit episode ends terminated after one step
 }
