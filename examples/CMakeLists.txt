@@ -78,6 +78,12 @@ if(SAC_BUILD_TESTS)
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-key.ini "steps = 300\nbogus = 1\n")
   sac_cli_refuses(config_unknown_key "cli-bad-key.ini:2: unknown key 'bogus'" "train;--config;${CMAKE_BINARY_DIR}/cli-bad-key.ini")
   sac_cli_refuses(eval_episodes_fraction "--episodes: 1.5 is not a whole number" "eval;--checkpoint;x;--episodes;1.5")
+  if(EXISTS /dev/full)
+    add_test(NAME cli_full_disk
+      COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-full-disk
+              -P ${PROJECT_SOURCE_DIR}/tests/cli/full_disk.cmake)
+    set_tests_properties(cli_full_disk PROPERTIES LABELS cli)
+  endif()
   # sac ablate end to end with tiny budgets: four modes x two seeds, the table and the figure.
   add_test(NAME cli_ablate
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2

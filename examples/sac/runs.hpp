@@ -125,7 +125,16 @@ int train_on(const RunConfig& c) {
     metrics << "kind,step,return,length,critic_loss,actor_loss,alpha,entropy,mean_q\n";
     evals << "step,mean_return,std_return,success_rate\n";
   }
-  std::ofstream(out / "options.ini") << config_text(c);
+  if (std::ofstream options(out / "options.ini"); !(options << config_text(c)) || !options.flush()) {
+    std::fprintf(stderr, "sac train: cannot write %s\n", (out / "options.ini").c_str());
+    return 1;
+  }
+  // A stream that failed (a full disk) says so here, not after the run has pretended to succeed.
+  auto logs_written = [&] {
+    if (metrics.flush() && evals.flush()) return true;
+    std::fprintf(stderr, "sac train: writing %s or %s failed\n", (out / "metrics.csv").c_str(), (out / "eval.csv").c_str());
+    return false;
+  };
 
   Progress progress(c.train.total_steps, c.quiet);
   progress.set_first_step(trainer.steps());
@@ -156,7 +165,7 @@ int train_on(const RunConfig& c) {
       std::fprintf(stderr, "sac train: %s\n", r.error().message().c_str());
       return 1;
     }
-    metrics.flush();
+    if (!logs_written()) return 1;
   }
   progress.show(trainer.steps(), true);
   progress.done();
@@ -166,8 +175,7 @@ int train_on(const RunConfig& c) {
     return 1;
   }
   cb.on_eval(*final_eval);
-  evals.flush();
-  metrics.flush();
+  if (!logs_written()) return 1;
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!c.quiet) {
     std::printf("%s: %lld steps, %lld updates in %.1f s; final deterministic return %.1f +- %.1f over %d episodes",
