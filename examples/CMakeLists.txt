@@ -84,6 +84,11 @@ if(SAC_BUILD_TESTS)
               -P ${PROJECT_SOURCE_DIR}/tests/cli/full_disk.cmake)
     set_tests_properties(cli_full_disk PROPERTIES LABELS cli)
   endif()
+  # A malformed metrics.csv is named with its line, not an uncaught std::stod exception.
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-metrics/metrics.csv "kind,step,return\nepisode,200,abc\n")
+  add_test(NAME cli_plot_malformed_metrics COMMAND sac_cli plot ${CMAKE_BINARY_DIR}/cli-bad-metrics)
+  set_tests_properties(cli_plot_malformed_metrics PROPERTIES LABELS cli
+    PASS_REGULAR_EXPRESSION "metrics.csv:2: not an episode row \\(step,return,...\\): episode,200,abc")
   # sac ablate end to end with tiny budgets: four modes x two seeds, the table and the figure.
   add_test(NAME cli_ablate
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2

@@ -2,6 +2,7 @@
 // environment steps) for one or more runs; runs named <name>-seed<k> form one curve, their mean
 // with a band of one standard deviation. Renders PNG and SVG with gnuplot; the CSV is always there.
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -9,8 +10,8 @@
 #include <fstream>
 #include <map>
 #include <regex>
-#include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include "config.hpp"
@@ -24,25 +25,51 @@ struct Curve {
   std::vector<double> smoothed;
 };
 
-bool read_curve(const fs::path& dir, int smooth, Curve& curve) {
-  std::ifstream in(dir / "metrics.csv");
-  if (!in) return false;
+// Reads the episode rows of dir/metrics.csv into `curve`; false with `why` set when the file is
+// missing, has no episode, or holds a row whose step or return is not a number.
+bool read_curve(const fs::path& dir, int smooth, Curve& curve, std::string& why) {
+  const fs::path path = dir / "metrics.csv";
+  std::ifstream in(path);
+  if (!in) {
+    why = "cannot read " + path.string();
+    return false;
+  }
   std::string line;
   std::vector<double> window;
-  while (std::getline(in, line)) {
+  for (long long number = 1; std::getline(in, line); ++number) {
     if (line.rfind("episode,", 0) != 0) continue;
-    std::stringstream ss(line.substr(8));
-    std::string step, ret;
-    std::getline(ss, step, ',');
-    std::getline(ss, ret, ',');
-    window.push_back(std::stod(ret));
+    const char* const first = line.c_str() + 8;
+    const char* const last = line.c_str() + line.size();
+    long long step = 0;
+    const auto [comma, ec] = std::from_chars(first, last, step);
+    char* end = nullptr;
+    const double ret = ec == std::errc{} && comma != last && *comma == ',' ? std::strtod(comma + 1, &end) : NAN;
+    if (end == nullptr || end == comma + 1 || (*end != ',' && *end != '\0') || !std::isfinite(ret)) {
+      why = path.string() + ":" + std::to_string(number) + ": not an episode row (step,return,...): " + line;
+      return false;
+    }
+    window.push_back(ret);
     if (int(window.size()) > smooth) window.erase(window.begin());
     double mean = 0;
     for (double r : window) mean += r / double(window.size());
-    curve.steps.push_back(std::stoll(step));
+    curve.steps.push_back(step);
     curve.smoothed.push_back(mean);
   }
+  if (curve.steps.empty()) why = path.string() + " has no episodes";
   return !curve.steps.empty();
+}
+
+// s in single quotes, for the shell (a ' becomes '\'') and for gnuplot (a ' becomes ''): no
+// character of a path or a title is then read as syntax.
+std::string shell_quoted(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+std::string gnuplot_quoted(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("''") : std::string(1, ch);
+  return q + "'";
 }
 
 std::string group_name(const fs::path& dir) {
@@ -58,8 +85,9 @@ int run_plot(const std::vector<std::string>& runs, const std::string& out, int s
   std::map<std::string, std::vector<Curve>> groups;
   for (const std::string& r : runs) {
     Curve c;
-    if (!read_curve(r, smooth, c)) {
-      std::fprintf(stderr, "sac plot: %s/metrics.csv has no episodes\n", r.c_str());
+    std::string why;
+    if (!read_curve(r, smooth, c, why)) {
+      std::fprintf(stderr, "sac plot: %s\n", why.c_str());
       return 1;
     }
     groups[group_name(r)].push_back(std::move(c));
@@ -90,24 +118,33 @@ int run_plot(const std::vector<std::string>& runs, const std::string& out, int s
     names.push_back(name + (curves.size() > 1 ? " (" + std::to_string(curves.size()) + " seeds)" : ""));
   }
   dat.close();
+  if (!dat) {
+    std::fprintf(stderr, "sac plot: cannot write %s.dat\n", out.c_str());
+    return 1;
+  }
   if (std::system("command -v gnuplot >/dev/null 2>&1") != 0) {
     std::fprintf(stderr, "sac plot: gnuplot not found (Debian: apt-get install gnuplot-nox); the data is in %s.dat and the runs' metrics.csv\n",
                  out.c_str());
     return 1;
   }
   std::ofstream gp(out + ".gp");
-  gp << "set title \"" << title << "\" noenhanced\nset xlabel \"environment steps\"\nset ylabel \"episode return (mean of last "
+  gp << "set title " << gnuplot_quoted(title) << " noenhanced\nset xlabel \"environment steps\"\nset ylabel \"episode return (mean of last "
      << smooth << ")\"\nset key bottom right noenhanced\nset grid\nset style fill transparent solid 0.2 noborder\n";
   for (const char* term : {"pngcairo size 960,600", "svg size 960,600 dynamic"}) {
-    gp << "set terminal " << term << "\nset output \"" << out << (std::string(term).rfind("png", 0) == 0 ? ".png" : ".svg") << "\"\nplot ";
+    gp << "set terminal " << term << "\nset output " << gnuplot_quoted(out + (std::string(term).rfind("png", 0) == 0 ? ".png" : ".svg"))
+       << "\nplot ";
     for (std::size_t i = 0; i < names.size(); ++i) {
-      gp << (i ? ", " : "") << "\"" << out << ".dat\" index " << i << " using 1:($2-$3):($2+$3) with filledcurves lc " << i + 1
-         << " notitle, \"\" index " << i << " using 1:2 with lines lw 2 lc " << i + 1 << " title \"" << names[i] << "\"";
+      gp << (i ? ", " : "") << gnuplot_quoted(out + ".dat") << " index " << i << " using 1:($2-$3):($2+$3) with filledcurves lc " << i + 1
+         << " notitle, '' index " << i << " using 1:2 with lines lw 2 lc " << i + 1 << " title " << gnuplot_quoted(names[i]);
     }
     gp << "\n";
   }
   gp.close();
-  const std::string cmd = "gnuplot \"" + out + ".gp\"";
+  if (!gp) {
+    std::fprintf(stderr, "sac plot: cannot write %s.gp\n", out.c_str());
+    return 1;
+  }
+  const std::string cmd = "gnuplot " + shell_quoted(out + ".gp");
   if (std::system(cmd.c_str()) != 0) {
     std::fprintf(stderr, "sac plot: gnuplot failed on %s.gp\n", out.c_str());
     return 1;

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -148,7 +149,14 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
       std::ifstream in(dir / "eval.csv");
       std::string line, last;
       while (std::getline(in, line)) last = line;
-      const double r = std::stod(last.substr(last.find(',') + 1));
+      // the last row is the final evaluation: step,mean_return,...
+      const std::size_t comma = last.find(',');
+      char* end = nullptr;
+      const double r = comma == std::string::npos ? NAN : std::strtod(last.c_str() + comma + 1, &end);
+      if (end == nullptr || end == last.c_str() + comma + 1 || !std::isfinite(r)) {
+        std::fprintf(stderr, "sac ablate: %s has no final evaluation row (step,mean_return,...)\n", (dir / "eval.csv").c_str());
+        return 1;
+      }
       finals.push_back(r);
       csv << modes[m].name << ',' << k << ',' << g17(r) << '\n';
     }
@@ -157,7 +165,10 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
     for (double r : finals) sq += (r - mean) * (r - mean) / double(finals.size());
     if (!base.quiet) std::printf("%-16s %10.1f %10.1f\n", modes[m].name.c_str(), mean, std::sqrt(sq));
   }
-  csv.flush();
+  if (!csv.flush()) {
+    std::fprintf(stderr, "sac ablate: cannot write %s\n", (fs::path(base.out) / "ablation.csv").c_str());
+    return 1;
+  }
   if (base.plot) return run_plot(dirs, (fs::path(base.out) / "ablation").string(), 10, "SAC ablation on " + base.env);
   return 0;
 }
