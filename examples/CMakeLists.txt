@@ -29,6 +29,14 @@ if(SAC_BUILD_TESTS)
   # A bad flag is a usage error with exit code 2.
   add_test(NAME example_train_pendulum_bad_flag COMMAND train_pendulum --stepz 10)
   set_tests_properties(example_train_pendulum_bad_flag PROPERTIES LABELS example WILL_FAIL TRUE)
+  # A step count that is not a whole number is a usage error (atoi read "12abc" as 12, "abc" as 0).
+  add_test(NAME example_fit_sine_bad_steps COMMAND fit_sine 12abc)
+  add_test(NAME example_custom_env_bad_steps COMMAND custom_env abc)
+  add_test(NAME example_compare_algorithms_fractional_steps COMMAND compare_algorithms --steps 1e30)
+  set_tests_properties(example_fit_sine_bad_steps example_custom_env_bad_steps PROPERTIES LABELS example
+    PASS_REGULAR_EXPRESSION "usage: [a-z_]+ \\[steps, a whole number")
+  set_tests_properties(example_compare_algorithms_fractional_steps PROPERTIES LABELS example
+    PASS_REGULAR_EXPRESSION "--steps takes a whole number of at least 1, not 1e30")
   add_test(NAME example_compare_algorithms_bad_flag COMMAND compare_algorithms --only a2c)
   set_tests_properties(example_compare_algorithms_bad_flag PROPERTIES LABELS example
     PASS_REGULAR_EXPRESSION "--only takes sac, td3, ddpg or ppo")
