@@ -193,15 +193,20 @@ class TensorFile {
                    reinterpret_cast<const std::byte*>(file.data()) + file.size());
     std::vector<std::pair<std::size_t, std::size_t>> ranges;
     for (const auto& [name, info] : t.tensors_) {
-      std::size_t count = 1;
+      // The element count in bytes, which must not wrap: every count of a file that reads back is
+      // at most its size, so a larger product is corrupt data rather than a number to wrap.
+      std::size_t bytes = dtype_size(info.dtype);
       for (std::int64_t d : info.shape) {
         if (d < 0) return fail(ErrorCode::corrupt_data, where + name + ": negative dimension");
-        count *= std::size_t(d);
+        if (d != 0 && bytes > t.data_.size() / std::size_t(d)) {
+          return fail(ErrorCode::corrupt_data, where + name + ": shape larger than the file (truncated?)");
+        }
+        bytes *= std::size_t(d);
       }
       if (info.end < info.begin || info.end > t.data_.size()) {
         return fail(ErrorCode::corrupt_data, where + name + ": data outside the file (truncated?)");
       }
-      if (info.end - info.begin != count * dtype_size(info.dtype)) {
+      if (info.end - info.begin != bytes) {
         return fail(ErrorCode::corrupt_data, where + name + ": byte range does not match dtype and shape");
       }
       ranges.emplace_back(info.begin, info.end);

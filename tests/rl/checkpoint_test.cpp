@@ -162,6 +162,14 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
     REQUIRE(w.write_atomic(dir / "d").has_value());
     expect_error(dir / "d", sac::ErrorCode::mismatch, "dtype F64, expected F32");
   }
+  SUBCASE("a shape whose byte count wraps a size_t") {
+    // 2^62 x 4 floats are 2^66 bytes, 0 once wrapped: the empty byte range matched that before.
+    sac::TensorWriter w;
+    w.metadata("format", "sac.checkpoint");
+    w.add("policy.l0.weight", sac::Dtype::f32, {std::int64_t{1} << 62, 4}, std::span<const float>());
+    REQUIRE(w.write_atomic(dir / "w").has_value());
+    expect_error(dir / "w", sac::ErrorCode::corrupt_data, "policy.l0.weight: shape larger than the file");
+  }
   SUBCASE("unknown version") {
     sac::TensorWriter w;
     w.metadata("format", "sac.checkpoint");
