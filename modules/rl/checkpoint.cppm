@@ -7,6 +7,8 @@ module;
 #include <cstddef>
 #include <array>
 #include <cstdint>
+#include <cmath>
+#include <limits>
 #include <cstdio>
 #include <cstring>
 #include <type_traits>
@@ -197,6 +199,7 @@ Expected<void> load_agent_from(const TensorFile& f, Agent<S, A, H>& agent) {
   if (!rng) return Unexpected<Error>(rng.error());
   if ((*steps)[0] < 0 || (*steps)[1] < 0 || (*steps)[2] < 0) return fail(ErrorCode::corrupt_data, "negative optimiser step count");
   if (((*rng)[0] | (*rng)[1] | (*rng)[2] | (*rng)[3]) == 0) return fail(ErrorCode::corrupt_data, "all-zero random state");
+  if (!std::isfinite((*log_alpha)[0])) return fail(ErrorCode::corrupt_data, "log_alpha is not finite");
   apply(copies);
   agent.set_log_alpha((*log_alpha)[0]);
   agent.actor_optimizer().set_steps((*steps)[0]);
@@ -279,6 +282,18 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
     if (e != nullptr) return Unexpected<Error>(*e);
   }
   if ((*counters)[0] < 0 || (*counters)[1] < 0 || (*counters)[2] < 0) return fail(ErrorCode::corrupt_data, "negative loop counters");
+  // The episode in progress: a finite return and a whole length that fits an int (converting any
+  // other double to int would be undefined behaviour).
+  const double length = (*episode)[1];
+  if (!std::isfinite((*episode)[0]) || !(length >= 0 && length <= double(std::numeric_limits<int>::max())) || length != std::floor(length)) {
+    return fail(ErrorCode::corrupt_data, "checkpoint's episode in progress (return, length) is not a finite return and a whole length");
+  }
+  // xoshiro256++ never reaches the all-zero state, and would draw nothing but zeros from it.
+  for (const std::array<std::uint64_t, 4>* state : {&*resets, &*actions, &*sampling, &*evaluation}) {
+    if ((*state)[0] == 0 && (*state)[1] == 0 && (*state)[2] == 0 && (*state)[3] == 0) {
+      return fail(ErrorCode::corrupt_data, "checkpoint holds an all-zero generator state");
+    }
+  }
   std::vector<double> env_state;
   if constexpr (StatefulEnvironment<E>) {
     const auto shape = f->shape("env.state");

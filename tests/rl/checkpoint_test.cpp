@@ -1,9 +1,13 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <array>
+#include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <cstring>
+#include <limits>
 #include <fstream>
 #include <span>
 #include <string>
@@ -70,6 +74,29 @@ std::vector<char> read_bytes(const fs::path& p) {
 void write_bytes(const fs::path& p, const std::vector<char>& b) {
   std::ofstream out(p, std::ios::binary | std::ios::trunc);
   out.write(b.data(), std::streamsize(b.size()));
+}
+
+// The safetensors file `bytes` with tensor `name`'s first bytes replaced by `value`'s and the
+// checksum recomputed: a file that is well formed and passes the checksum but holds a bad value.
+template <class T>
+std::vector<char> with_value(std::vector<char> bytes, const std::string& name, const T& value) {
+  std::uint64_t n = 0;
+  std::memcpy(&n, bytes.data(), 8);
+  const std::string header(bytes.data() + 8, std::size_t(n));
+  const std::size_t entry = header.find("\"" + name + "\":{");
+  REQUIRE(entry != std::string::npos);
+  const std::size_t offsets = header.find("\"data_offsets\":[", entry);
+  REQUIRE(offsets != std::string::npos);
+  const std::size_t begin = std::stoull(header.substr(offsets + 16));
+  std::memcpy(bytes.data() + 8 + n + begin, &value, sizeof(T));
+  const auto* data = reinterpret_cast<const std::byte*>(bytes.data() + 8 + n);
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(sac::fnv1a({data, bytes.size() - 8 - n})));
+  const std::string key = "\"checksum_fnv1a64\":\"";
+  const std::size_t sum = header.find(key);
+  REQUIRE(sum != std::string::npos);
+  std::memcpy(bytes.data() + 8 + sum + key.size(), hex, 16);
+  return bytes;
 }
 }  // namespace
 
@@ -199,6 +226,51 @@ TEST_CASE("a failed save leaves the previous checkpoint intact") {
   REQUIRE_FALSE(r.has_value());
   CHECK(r.error().code == sac::ErrorCode::io);
   CHECK(read_bytes(path) == good);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a good checksum, and changes nothing") {
+  const fs::path dir = temp_dir();
+  std::vector<char> bytes;
+  {
+    auto agent = SmallAgent::create(small_options(), 11).value();
+    sac::envs::Pendulum env, eval;
+    SmallTrainer trainer(agent, env, eval, small_train());
+    REQUIRE(trainer.run(250).has_value());
+    REQUIRE(sac::rl::save_checkpoint(dir / "mid.safetensors", trainer).has_value());
+    bytes = read_bytes(dir / "mid.safetensors");
+  }
+  auto agent = SmallAgent::create(small_options(), 5).value();
+  sac::envs::Pendulum env, eval;
+  SmallTrainer trainer(agent, env, eval, small_train());
+  const std::uint64_t before = agent_hash(agent);
+  auto refused = [&](const std::vector<char>& file, const std::string& words) {
+    write_bytes(dir / "bad.safetensors", file);
+    const auto r = sac::rl::load_checkpoint(dir / "bad.safetensors", trainer);
+    REQUIRE_FALSE(r.has_value());
+    CAPTURE(r.error().message());
+    CHECK(r.error().code == sac::ErrorCode::corrupt_data);
+    CHECK(r.error().detail.find(words) != std::string::npos);
+    CHECK(agent_hash(agent) == before);
+    CHECK(trainer.steps() == 0);
+  };
+  // A patched but possible value loads: the checksum the patch recomputes is right, so each file
+  // below is refused for its value alone.
+  write_bytes(dir / "good.safetensors", with_value(bytes, "loop.episode", 0.0));
+  {
+    auto other = SmallAgent::create(small_options(), 6).value();
+    SmallTrainer t(other, env, eval, small_train());
+    CHECK(sac::rl::load_checkpoint(dir / "good.safetensors", t).has_value());
+  }
+  // A length of 1e300 steps, converted to int, was undefined behaviour.
+  struct Episode {
+    double episode_return, length;
+  };
+  refused(with_value(bytes, "loop.episode", Episode{-10.0, 1e300}), "episode in progress");
+  refused(with_value(bytes, "loop.episode", Episode{-10.0, 2.5}), "episode in progress");
+  refused(with_value(bytes, "loop.episode", Episode{std::nan(""), 3.0}), "episode in progress");
+  refused(with_value(bytes, "rng.sampling", std::array<std::uint64_t, 4>{}), "all-zero generator state");
+  refused(with_value(bytes, "log_alpha", std::numeric_limits<float>::infinity()), "log_alpha is not finite");
   fs::remove_all(dir);
 }
 
