@@ -101,6 +101,10 @@ class Pendulum {
     for (double v : s) {
       if (!std::isfinite(v)) return fail(ErrorCode::non_finite, "Pendulum state holds NaN or Inf");
     }
+    // the step count, whole and within the time limit (any other double's conversion to int is undefined)
+    if (!(s[3] >= 0 && s[3] <= def_.max_episode_steps && s[3] == std::floor(s[3]))) {
+      return fail(ErrorCode::corrupt_data, "Pendulum state's step count must be a whole number in [0, max_episode_steps]");
+    }
     th_ = s[0];
     thdot_ = s[1];
     last_u_ = s[2];

@@ -75,6 +75,10 @@ class PointReach {
     for (double v : s) {
       if (!std::isfinite(v)) return fail(ErrorCode::non_finite, "PointReach state holds NaN or Inf");
     }
+    // the step count, whole and within the time limit (any other double's conversion to int is undefined)
+    if (!(s[2] >= 0 && s[2] <= def_.max_episode_steps && s[2] == std::floor(s[2]))) {
+      return fail(ErrorCode::corrupt_data, "PointReach state's step count must be a whole number in [0, max_episode_steps]");
+    }
     x_ = s[0];
     y_ = s[1];
     steps_ = int(s[2]);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <vector>
 
 import sac.envs;
 
@@ -81,4 +82,26 @@ TEST_CASE("a NaN or Inf torque is an error, and the state is unchanged") {
   CHECK(bad.error().code == sac::ErrorCode::non_finite);
   CHECK_FALSE(env.step(sac::rl::Action<1>(std::numeric_limits<float>::infinity())).has_value());
   CHECK(env.theta() == 0.2);
+}
+
+TEST_CASE("Pendulum's saved state loads back exactly; a step count that is not whole or past the limit is refused") {
+  sac::envs::Pendulum a;
+  (void)a.reset(5);
+  for (int i = 0; i < 37; ++i) (void)a.step(sac::rl::Action<1>(0.3f));
+  const std::vector<double> state = a.save_state();
+  sac::envs::Pendulum b;
+  (void)b.reset(9);
+  REQUIRE(b.load_state(state).has_value());
+  CHECK(b.save_state() == state);
+  CHECK(b.step(sac::rl::Action<1>(-1.0f))->observation == a.step(sac::rl::Action<1>(-1.0f))->observation);
+  const std::vector<double> kept = b.save_state();
+  for (double steps : {1e300, -1.0, 2.5, 201.0}) {
+    CAPTURE(steps);
+    std::vector<double> bad = state;
+    bad[3] = steps;
+    const auto r = b.load_state(bad);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::corrupt_data);
+    CHECK(b.save_state() == kept);
+  }
 }

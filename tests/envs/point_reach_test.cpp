@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 import sac.envs;
 
@@ -41,4 +42,26 @@ TEST_CASE("PointReach clips the action and the position, and truncates at the ti
   CHECK(s.observation[0] == -1.0f);  // the position stays in [-1, 1]
   CHECK(s.truncated);
   CHECK_FALSE(s.terminated);
+}
+
+TEST_CASE("PointReach's saved state loads back exactly; a step count that is not whole or past the limit is refused") {
+  sac::envs::PointReach a;
+  (void)a.reset(5);
+  for (int i = 0; i < 7; ++i) (void)a.step(sac::rl::Action<2>(0.3f, -0.2f));
+  const std::vector<double> state = a.save_state();
+  sac::envs::PointReach b;
+  (void)b.reset(9);
+  REQUIRE(b.load_state(state).has_value());
+  CHECK(b.save_state() == state);
+  (void)b.step(sac::rl::Action<2>(-0.5f, 0.5f));  // a state other than the one the bad ones below differ from
+  const std::vector<double> kept = b.save_state();
+  for (double steps : {1e300, -1.0, 0.5, 101.0}) {
+    CAPTURE(steps);
+    std::vector<double> bad = state;
+    bad[2] = steps;
+    const auto r = b.load_state(bad);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::corrupt_data);
+    CHECK(b.save_state() == kept);
+  }
 }
