@@ -6,6 +6,8 @@
 #include <numbers>
 #include <vector>
 
+#include "../support/saved_state.hpp"
+
 import sac.envs;
 
 // Reference numbers computed by hand from Gymnasium's equations (double precision):
@@ -88,20 +90,9 @@ TEST_CASE("Pendulum's saved state loads back exactly; a step count that is not w
   sac::envs::Pendulum a;
   (void)a.reset(5);
   for (int i = 0; i < 37; ++i) (void)a.step(sac::rl::Action<1>(0.3f));
-  const std::vector<double> state = a.save_state();
   sac::envs::Pendulum b;
   (void)b.reset(9);
-  REQUIRE(b.load_state(state).has_value());
-  CHECK(b.save_state() == state);
+  sac::test::check_saved_state(b, a.save_state(), 3, sac::rl::Action<1>(-1.0f), {1e300, -1.0, 2.5, 201.0});
+  CHECK(b.load_state(a.save_state()).has_value());  // and from there both take the same step
   CHECK(b.step(sac::rl::Action<1>(-1.0f))->observation == a.step(sac::rl::Action<1>(-1.0f))->observation);
-  const std::vector<double> kept = b.save_state();
-  for (double steps : {1e300, -1.0, 2.5, 201.0}) {
-    CAPTURE(steps);
-    std::vector<double> bad = state;
-    bad[3] = steps;
-    const auto r = b.load_state(bad);
-    REQUIRE_FALSE(r.has_value());
-    CHECK(r.error().code == sac::ErrorCode::corrupt_data);
-    CHECK(b.save_state() == kept);
-  }
 }

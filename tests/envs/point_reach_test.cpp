@@ -5,6 +5,8 @@
 #include <cmath>
 #include <vector>
 
+#include "../support/saved_state.hpp"
+
 import sac.envs;
 
 TEST_CASE("PointReach: pos += 0.1 a, reward -distance, terminated within 0.05 of (0.5, 0.5)") {
@@ -48,20 +50,7 @@ TEST_CASE("PointReach's saved state loads back exactly; a step count that is not
   sac::envs::PointReach a;
   (void)a.reset(5);
   for (int i = 0; i < 7; ++i) (void)a.step(sac::rl::Action<2>(0.3f, -0.2f));
-  const std::vector<double> state = a.save_state();
   sac::envs::PointReach b;
   (void)b.reset(9);
-  REQUIRE(b.load_state(state).has_value());
-  CHECK(b.save_state() == state);
-  (void)b.step(sac::rl::Action<2>(-0.5f, 0.5f));  // a state other than the one the bad ones below differ from
-  const std::vector<double> kept = b.save_state();
-  for (double steps : {1e300, -1.0, 0.5, 101.0}) {
-    CAPTURE(steps);
-    std::vector<double> bad = state;
-    bad[2] = steps;
-    const auto r = b.load_state(bad);
-    REQUIRE_FALSE(r.has_value());
-    CHECK(r.error().code == sac::ErrorCode::corrupt_data);
-    CHECK(b.save_state() == kept);
-  }
+  sac::test::check_saved_state(b, a.save_state(), 2, sac::rl::Action<2>(-0.5f, 0.5f), {1e300, -1.0, 0.5, 101.0});
 }
