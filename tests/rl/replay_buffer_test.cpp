@@ -26,10 +26,11 @@ TEST_CASE("bytes per transition are what the fields need") {
 }
 
 TEST_CASE("a capacity whose arrays' sizes overflow a size_t throws std::bad_alloc before allocating") {
-  // 3 x (2^64 / 3 + 1) wraps to 2: before the check, the buffer took that for its states and
-  // wrote far past them.
-  const std::size_t wraps = std::numeric_limits<std::size_t>::max() / 3 + 1;
-  CHECK_THROWS_AS(Buffer{wraps}, std::bad_alloc);
+  // 2^62 + 5 transitions: every array's byte count wraps to a few dozen bytes (4 x 2^62 = 2^64),
+  // so before the checks each allocation succeeded and the first add() wrote past them.
+  CHECK_THROWS_AS(Buffer{(std::size_t{1} << 62) + 5}, std::bad_alloc);
+  // 3 x (2^64 / 3 + 1) wraps to 2 states.
+  CHECK_THROWS_AS(Buffer{std::numeric_limits<std::size_t>::max() / 3 + 1}, std::bad_alloc);
 }
 
 TEST_CASE("the ring overwrites the oldest transition when full") {
