@@ -26,10 +26,11 @@ TEST_CASE("bytes per transition are what the fields need") {
 }
 
 TEST_CASE("a capacity whose arrays' sizes overflow a size_t throws std::bad_alloc before allocating") {
-  // 2^62 + 5 transitions: every array's byte count wraps to a few dozen bytes (4 x 2^62 = 2^64),
-  // so before the checks each allocation succeeded and the first add() wrote past them.
+  // 2^62 + 5 transitions: the float arrays' byte counts wrap to a few dozen bytes (4 x 2^62 =
+  // 2^64), refused by AlignedBuffer's check. (Before it, the 1-byte flags' allocation of 2^62 + 5
+  // bytes was what failed; a float-only buffer of that count got 64 bytes.)
   CHECK_THROWS_AS(Buffer{(std::size_t{1} << 62) + 5}, std::bad_alloc);
-  // 3 x (2^64 / 3 + 1) wraps to 2 states.
+  // 3 x (2^64 / 3 + 1) states wrap to 2, refused by element_count.
   CHECK_THROWS_AS(Buffer{std::numeric_limits<std::size_t>::max() / 3 + 1}, std::bad_alloc);
 }
 
