@@ -15,18 +15,17 @@
 //                           [--products float32|bfloat16] [--only sac|td3|ddpg|ppo]
 #include <Eigen/Core>
 #include <algorithm>
-#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <map>
 #include <optional>
 #include <string>
 #include <string_view>
-#include <system_error>
 #include <vector>
+
+#include "whole_number.hpp"
 
 import sac;
 
@@ -45,11 +44,7 @@ bool parse_number(const char* text, double& out) {
   return end != text && *end == '\0' && std::isfinite(out);
 }
 // A whole decimal number of at least `min` that fits a long long ("1.5", "1e30" and overflow are refused).
-bool parse_whole(const char* text, long long min, long long& out) {
-  const char* const last = text + std::strlen(text);
-  const auto [end, ec] = std::from_chars(text, last, out);
-  return ec == std::errc{} && end == last && out >= min;
-}
+bool parse_whole(const char* text, long long min, long long& out) { return sac_examples::parse_whole(text, out) && out >= min; }
 
 struct Curve {
   std::vector<long long> steps;  // evaluation steps, in order

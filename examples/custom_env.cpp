@@ -4,13 +4,12 @@
 // Usage: custom_env [steps (default 20000)]
 #include <Eigen/Core>
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
-#include <system_error>
+
+#include "whole_number.hpp"
 
 import sac;
 
@@ -49,9 +48,7 @@ static_assert(sac::rl::Environment<Reaching>);
 int main(int argc, char** argv) {
   sac::rl::TrainOptions train;
   if (argc > 1) {  // the step budget, a whole number (20000 without one)
-    const char* const last = argv[1] + std::strlen(argv[1]);
-    const auto [end, ec] = std::from_chars(argv[1], last, train.total_steps);
-    if (ec != std::errc{} || end != last || train.total_steps < 1 || argc > 2) {
+    if (!sac_examples::parse_whole(argv[1], train.total_steps) || train.total_steps < 1 || argc > 2) {
       std::fprintf(stderr, "usage: custom_env [steps, a whole number >= 1 (default 20000)]\n");
       return 2;
     }

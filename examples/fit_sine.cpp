@@ -1,21 +1,18 @@
 // sac.nn on its own: fit y = sin(3x) on [-1, 1] with a 1 -> 64 -> 64 -> 1 ReLU network and Adam,
 // printing the mean squared error as it falls. Usage: fit_sine [steps (default 2000)]
 #include <Eigen/Core>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
-#include <system_error>
+
+#include "whole_number.hpp"
 
 import sac.nn;
 
 int main(int argc, char** argv) {
   int steps = 2000;
   if (argc > 1) {
-    const char* const last = argv[1] + std::strlen(argv[1]);
-    const auto [end, ec] = std::from_chars(argv[1], last, steps);
-    if (ec != std::errc{} || end != last || steps < 0 || argc > 2) {
+    if (!sac_examples::parse_whole(argv[1], steps) || steps < 0 || argc > 2) {
       std::fprintf(stderr, "usage: fit_sine [steps, a whole number >= 0 (default 2000)]\n");
       return 2;
     }

@@ -3,16 +3,15 @@
 // writes metrics.csv (per episode) and eval.csv to --out.
 // Usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]
 #include <Eigen/Core>
-#include <charconv>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <string_view>
-#include <system_error>
+
+#include "whole_number.hpp"
 
 import sac;
 
@@ -20,12 +19,6 @@ namespace {
 int usage(const char* why) {
   std::fprintf(stderr, "train_pendulum: %s\nusage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]\n", why);
   return 2;
-}
-// A whole decimal number that fits a long long (overflow is refused, not saturated).
-bool parse_int(const char* text, long long& out) {
-  const char* const last = text + std::strlen(text);
-  const auto [end, ec] = std::from_chars(text, last, out);
-  return ec == std::errc{} && end == last;
 }
 }  // namespace
 
@@ -39,7 +32,7 @@ int main(int argc, char** argv) {
     long long v = 0;
     if (flag == "--out") {
       out = argv[++i];
-    } else if (!parse_int(argv[++i], v) || v < 0) {
+    } else if (!sac_examples::parse_whole(argv[++i], v) || v < 0) {
       return usage(("bad value for " + std::string(flag)).c_str());
     } else if (flag == "--steps") {
       train.total_steps = v;

@@ -3,15 +3,14 @@
 // Unknown flags and bad values are usage errors with exit code 2.
 #include <CLI/CLI.hpp>
 
-#include <charconv>
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <limits>
 #include <string>
-#include <system_error>
 #include <vector>
 
+#include "../whole_number.hpp"
 #include "config.hpp"
 
 import sac;
@@ -27,9 +26,7 @@ CLI::Validator whole(const T& /*the option's variable, for its type*/, T min) {
   return CLI::Validator(
       [range, min](std::string& text) -> std::string {
         T v{};
-        const char* const last = text.data() + text.size();
-        const auto [end, ec] = std::from_chars(text.data(), last, v);
-        if (ec != std::errc{} || end != last || v < min) return text + " is not a whole number " + range;
+        if (!sac_examples::parse_whole(text, v) || v < min) return text + " is not a whole number " + range;
         return {};
       },
       min == 0 ? "NONNEGATIVE" : min == 1 ? "POSITIVE" : "AT LEAST " + std::to_string(min));
