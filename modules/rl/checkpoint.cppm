@@ -174,6 +174,10 @@ Expected<std::array<T, N>> read_array(const TensorFile& f, const std::string& na
   std::memcpy(out.data(), t->data(), sizeof(T) * N);
   return out;
 }
+
+// Whether a saved xoshiro256++ state is all zeros: the generator never reaches it, and would
+// draw nothing but zeros from it.
+inline bool all_zero(const std::array<std::uint64_t, 4>& state) { return (state[0] | state[1] | state[2] | state[3]) == 0; }
 }  // namespace detail
 
 /// Saves the agent: parameters, target critics, Adam moments and step counts, log_alpha and its
@@ -198,7 +202,7 @@ Expected<void> load_agent_from(const TensorFile& f, Agent<S, A, H>& agent) {
   if (!steps) return Unexpected<Error>(steps.error());
   if (!rng) return Unexpected<Error>(rng.error());
   if ((*steps)[0] < 0 || (*steps)[1] < 0 || (*steps)[2] < 0) return fail(ErrorCode::corrupt_data, "negative optimiser step count");
-  if (((*rng)[0] | (*rng)[1] | (*rng)[2] | (*rng)[3]) == 0) return fail(ErrorCode::corrupt_data, "all-zero random state");
+  if (all_zero(*rng)) return fail(ErrorCode::corrupt_data, "all-zero random state");
   if (!std::isfinite((*log_alpha)[0])) return fail(ErrorCode::corrupt_data, "log_alpha is not finite");
   apply(copies);
   agent.set_log_alpha((*log_alpha)[0]);
@@ -288,11 +292,8 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   if (!std::isfinite((*episode)[0]) || !(length >= 0 && length <= double(std::numeric_limits<int>::max())) || length != std::floor(length)) {
     return fail(ErrorCode::corrupt_data, "checkpoint's episode in progress (return, length) is not a finite return and a whole length");
   }
-  // xoshiro256++ never reaches the all-zero state, and would draw nothing but zeros from it.
-  for (const std::array<std::uint64_t, 4>* state : {&*resets, &*actions, &*sampling, &*evaluation}) {
-    if ((*state)[0] == 0 && (*state)[1] == 0 && (*state)[2] == 0 && (*state)[3] == 0) {
-      return fail(ErrorCode::corrupt_data, "checkpoint holds an all-zero generator state");
-    }
+  if (detail::all_zero(*resets) || detail::all_zero(*actions) || detail::all_zero(*sampling) || detail::all_zero(*evaluation)) {
+    return fail(ErrorCode::corrupt_data, "checkpoint holds an all-zero generator state");
   }
   std::vector<double> env_state;
   if constexpr (StatefulEnvironment<E>) {
