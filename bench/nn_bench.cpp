@@ -96,13 +96,16 @@ void BM_MlpForwardBackward(benchmark::State& state) {
   state.counters["FLOPS"] = benchmark::Counter(2.0 * macs * double(batch), benchmark::Counter::kIsIterationInvariantRate);
 }
 
-// The core's fp32 FMA peak: 16 independent accumulators of 16 floats (one zmm register each with
-// AVX-512), each iteration 16 vector FMAs, written as explicit FMAs (the build turns off contraction).
-using Vec16 = float __attribute__((ext_vector_type(16)));
+// The core's fp32 FMA peak: independent accumulators of the build's vector width (16 zmm of 16
+// floats with AVX-512; 12 ymm of 8 floats with AVX2, which has 16 registers and needs two for a
+// and b), each iteration one vector FMA per accumulator, written as explicit FMAs (the build turns
+// off contraction). Twelve chains cover the four-cycle FMA latency of two pipes with room to spare.
+constexpr int kLanes = sac::nn::simd_lanes > 1 ? sac::nn::simd_lanes : 4;
+using VecN = float __attribute__((ext_vector_type(kLanes)));
 void BM_FmaPeak(benchmark::State& state) {
-  constexpr int kAcc = 16;
-  Vec16 acc[kAcc];
-  const Vec16 a = 0.999f, b = 1e-6f;
+  constexpr int kAcc = kLanes == 16 ? 16 : 12;
+  VecN acc[kAcc];
+  const VecN a = 0.999f, b = 1e-6f;
   for (int k = 0; k < kAcc; ++k) acc[k] = float(k);
   const std::int64_t reps = 1000;
   for (auto _ : state) {
@@ -111,7 +114,7 @@ void BM_FmaPeak(benchmark::State& state) {
     }
     for (int k = 0; k < kAcc; ++k) benchmark::DoNotOptimize(acc[k]);
   }
-  state.counters["FLOPS"] = benchmark::Counter(2.0 * kAcc * 16 * double(reps), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["FLOPS"] = benchmark::Counter(2.0 * kAcc * kLanes * double(reps), benchmark::Counter::kIsIterationInvariantRate);
 }
 
 // The core's bfloat16 peak: 16 independent chains of vdpbf16ps, each two multiply-adds per float

@@ -47,7 +47,7 @@ struct LinearKernel {
   }
 
   /// Whether forward() can take W column-major from the caller (`w_columns`) for the tiled
-  /// kernel: the output has a multiple of 16 rows (and the build has AVX-512).
+  /// kernel: the output has a multiple of 16 rows (and the build has AVX-512 or AVX2).
   static constexpr bool forward_takes_columns = tiled_gemm_serves<Scalar, Out>();
   /// Whether forward() can take W column-major (`w_columns`) for gemm_few_rows instead of Eigen's
   /// product: a head of 4, 8 or 12 outputs after at least 16 inputs (where Eigen takes its general
@@ -67,7 +67,7 @@ struct LinearKernel {
 
   /// Whether forward() can compute a batch of one column as one dot product per row of W as it is
   /// (gemm_dot, eight rows at once): the input has a multiple of 16 features (and the build has
-  /// AVX-512). act's single state takes less time this way, whole, than Eigen's product of its
+  /// AVX-512 or AVX2). act's single state takes less time this way, whole, than Eigen's product of its
   /// 256 x 256 layer alone, with that product's bits (Eigen's row-major matrix-vector product).
   static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
   /// Whether forward() computes a one-output layer (a critic's Q head) as one dot product per
@@ -169,7 +169,7 @@ struct LinearKernel {
   /// is null): Relu::backward's bits, applied as the tiled kernel stores dx instead of in a second pass.
   static void backward_input_relu(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
                                   const Index* columns = nullptr) {
-    static_assert(fuses_relu_backward, "backward_input_relu needs the tiled kernel (float, In a multiple of 16, AVX-512)");
+    static_assert(fuses_relu_backward, "backward_input_relu needs the tiled kernel (float, In a multiple of 16, AVX-512 or AVX2)");
     gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
   }
   /// dx = W^T dy.

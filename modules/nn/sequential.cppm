@@ -286,7 +286,7 @@ class Sequential {
   /// dL/dy of column columns[j], and column j of the result (in x n, a workspace view) is dL/dx of
   /// that column. The other columns cost nothing: the actor's gradient through the smaller of two
   /// critics, where each critic is the smaller on about half the batch. Where the tiled kernels
-  /// serve every layer (float, AVX-512) each column has the bits backward_input() gives it; Eigen's
+  /// serve every layer (float, AVX-512 or AVX2) each column has the bits backward_input() gives it; Eigen's
   /// products may round a column differently for another column count.
   template <class DY>
   ConstBatchMap<in, Scalar> backward_input_columns(const MatrixBase<DY>& dy, std::span<const Index> columns) {

@@ -1,4 +1,4 @@
-// Register-tiled float products for the networks' layers, without packing. First written for
+// Register-tiled float products for the networks' layers, without packing on AVX-512. First written for
 // hidden 64, where Eigen's general GEMM spent about a third of the update on overhead: packing
 // operands into blocks, zeroing the destination, and a slower path for the last 16 of 64 rows
 // (profile in docs/benchmarks.md). It also beats Eigen on the 256 x 256 products (210-217 against
@@ -10,6 +10,9 @@
 // in C). Each entry of C is therefore the same chain of multiply-adds, with the same bits, whatever
 // the number of columns and however a caller splits them. Outputs with fewer than 16 rows (the
 // critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
+// The same kernels run on AVX2 with FMA (8-float vectors, 16 registers: blocks of 16 rows by 6
+// columns, B packed first). gemm_broadcast and column_sums give the same bits there, as no entry's
+// chain depends on the vector width; gemm_dot sums in the build's lanes, as Eigen's product does.
 // gemm_bf16 runs the same tiling on words of two bfloat16 values (vdpbf16ps, AVX512-BF16: two
 // multiply-adds per float lane, so twice the rate) for Products::bfloat16, and gemm_dot_bf16 the
 // dot products of a single column on them.
@@ -21,7 +24,14 @@ module;
 #include <cstddef>
 #include <cstdint>
 #include <type_traits>
+// The float vectors the tiled kernels run on: 16 lanes with AVX-512F, else 8 with AVX2 and FMA
+// (Zen 3, Haswell to Alder Lake); with neither, every product uses Eigen.
 #if defined(__AVX512F__)
+#define SAC_SIMD_AVX512 1
+#elif defined(__AVX2__) && defined(__FMA__)
+#define SAC_SIMD_AVX2 1
+#endif
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
 #include <immintrin.h>
 #endif
 
@@ -45,16 +55,37 @@ struct GemmEpilogue {
   const Index* mask_columns = nullptr;  ///< the column of Y that each column of C is masked by, or null (the same)
 };
 
-/// True where the register-tiled kernels are built (AVX-512F); elsewhere every product uses Eigen.
-#if defined(__AVX512F__)
+/// True where the register-tiled kernels (gemm_broadcast, gemm_dot, column_sums and the fast
+/// paths of to_column_major) are built: AVX-512F, or AVX2 with FMA. Elsewhere every product uses Eigen.
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
 inline constexpr bool small_gemm_available = true;
 #else
 inline constexpr bool small_gemm_available = false;
 #endif
 
-/// Whether gemm_broadcast serves a product with M output rows: float, AVX-512 and M a multiple of
-/// 16. It does so at every size the networks use (hidden 64 to 512, batch 1 to 1024); in
-/// `nn_bench`'s TiledGemm/EigenGemm rows it ran at 208-221 GFLOP/s against Eigen's 145-198.
+/// The float lanes of the build's vectors: 16 with AVX-512F, 8 with AVX2 (Eigen's packet size on
+/// the same build), 1 otherwise. gemm_dot sums in that many lanes, as Eigen's matrix-vector product does.
+#if defined(SAC_SIMD_AVX512)
+inline constexpr int simd_lanes = 16;
+#elif defined(SAC_SIMD_AVX2)
+inline constexpr int simd_lanes = 8;
+#else
+inline constexpr int simd_lanes = 1;
+#endif
+
+/// True where gemm_few_rows and gemm_under_four_rows are built (AVX-512F): they keep the bits of
+/// Eigen's general product on an AVX-512 build, whose order an AVX2 build's Eigen does not share.
+#if defined(SAC_SIMD_AVX512)
+inline constexpr bool head_gemm_available = true;
+#else
+inline constexpr bool head_gemm_available = false;
+#endif
+
+/// Whether gemm_broadcast serves a product with M output rows: float, a tiled build and M a
+/// multiple of 16. It does so at every size the networks use (hidden 64 to 512, batch 1 to 1024).
+/// In `nn_bench`'s TiledGemm/EigenGemm rows it ran at 208-221 GFLOP/s against Eigen's 145-198 on
+/// AVX-512 (Zen 5); on AVX2 (Zen 3) at 80-85 against Eigen's 80-91, where its fused epilogues
+/// (bias, ReLU, the backward's mask) and unpacked A still make the update faster.
 template <class Scalar, int M>
 [[nodiscard]] constexpr bool tiled_gemm_serves() {
   return small_gemm_available && std::is_same_v<Scalar, float> && M % 16 == 0;
@@ -64,24 +95,67 @@ template <class Scalar, int M>
 /// and M 4, 8 or 12, the policy's heads for 2, 4 or 6 actions.
 template <class Scalar, int M>
 [[nodiscard]] constexpr bool few_rows_gemm_serves() {
-  return small_gemm_available && std::is_same_v<Scalar, float> && (M == 4 || M == 8 || M == 12);
+  return head_gemm_available && std::is_same_v<Scalar, float> && (M == 4 || M == 8 || M == 12);
 }
 
 /// Whether gemm_under_four_rows serves a product with M output rows (in Eigen's bits): float,
 /// AVX-512 and M 2 or 3, as Pendulum's policy head (the mean and log-std of one action).
 template <class Scalar, int M>
 [[nodiscard]] constexpr bool under_four_rows_gemm_serves() {
-  return small_gemm_available && std::is_same_v<Scalar, float> && (M == 2 || M == 3);
+  return head_gemm_available && std::is_same_v<Scalar, float> && (M == 2 || M == 3);
 }
 
 }  // namespace sac::nn
 
 namespace sac::nn::tiled {
 
-#if defined(__AVX512F__)
-inline constexpr int nr = 6;  // columns per register block: 4 x 6 accumulators + 4 A vectors + 1 broadcast < 32 zmm
+#if defined(SAC_SIMD_AVX512)
+// The build's float vector and the few operations the kernels take from it, in two versions that
+// compute the same thing lane by lane: every entry's chain of operations, and so its bits, is the
+// same with either (but for Simd::reduce_add, which sums as Eigen's predux does on that build).
+struct Simd {
+  using F = __m512;
+  static constexpr int width = 16;  // float lanes
+  static constexpr int max_mr = 4;  // vectors of rows per register block: 4 x nr accumulators + 4 A + 1 broadcast < 32 zmm
+  static inline F zero() { return _mm512_setzero_ps(); }
+  static inline F load(const float* p) { return _mm512_loadu_ps(p); }
+  static inline void store(float* p, F v) { _mm512_storeu_ps(p, v); }
+  static inline F set1(float x) { return _mm512_set1_ps(x); }
+  static inline F add(F a, F b) { return _mm512_add_ps(a, b); }
+  static inline F fmadd(F a, F b, F c) { return _mm512_fmadd_ps(a, b, c); }  // a b + c, rounded once
+  static inline F max(F a, F b) { return _mm512_max_ps(a, b); }              // a > b ? a : b
+  // x where y > 0 (a NaN in y counts as not), +0 elsewhere.
+  static inline F keep_where_positive(F y, F x) { return _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(y, zero(), _CMP_GT_OQ), x); }
+  // Eigen's predux<Packet16f>: halves added, 256 bits, then 128 (lane i + lane i + 4), then i + 2, then 0 + 1.
+  static inline float reduce_add(F v) { return _mm512_reduce_add_ps(v); }
+};
+#elif defined(SAC_SIMD_AVX2)
+struct Simd {
+  using F = __m256;
+  static constexpr int width = 8;
+  static constexpr int max_mr = 2;  // 2 x nr accumulators + 2 A + 1 broadcast <= 16 ymm: blocks of 16 rows
+  static inline F zero() { return _mm256_setzero_ps(); }
+  static inline F load(const float* p) { return _mm256_loadu_ps(p); }
+  static inline void store(float* p, F v) { _mm256_storeu_ps(p, v); }
+  static inline F set1(float x) { return _mm256_set1_ps(x); }
+  static inline F add(F a, F b) { return _mm256_add_ps(a, b); }
+  static inline F fmadd(F a, F b, F c) { return _mm256_fmadd_ps(a, b, c); }
+  static inline F max(F a, F b) { return _mm256_max_ps(a, b); }
+  static inline F keep_where_positive(F y, F x) { return _mm256_and_ps(_mm256_cmp_ps(y, zero(), _CMP_GT_OQ), x); }  // all ones, or +0
+  // Eigen's predux<Packet8f>: the 128-bit halves added (lane i + lane i + 4), then i + 2, then 0 + 1.
+  static inline float reduce_add(F v) {
+    const __m128 h = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    const __m128 q = _mm_add_ps(h, _mm_movehl_ps(h, h));
+    return _mm_cvtss_f32(_mm_add_ss(q, _mm_shuffle_ps(q, q, 1)));
+  }
+};
+#endif
 
-inline constexpr Index kc = 256;  // k per pass: a pass's A (up to 16 MR x 256) and B (256 x n) stay in L2
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+inline constexpr int nr = 6;  // columns per register block (Simd::max_mr vectors of rows by nr columns)
+
+inline constexpr Index kc = 256;  // k per pass: a pass's A (up to 64 rows x 256) and B (256 x n) stay in L2
+inline constexpr Index kc_most = kc;  // the most k steps product() takes per pass
 
 // One step of the sums over k for the element type T of A and B: for float, acc + a b by one fused
 // multiply-add per lane; for std::uint32_t, two k at once, each word a pair of bfloat16 values
@@ -90,10 +164,10 @@ template <class T>
 struct Step;
 template <>
 struct Step<float> {
-  using Vector = __m512;
-  static Vector load(const float* a) { return _mm512_loadu_ps(a); }
-  static Vector broadcast(float b) { return _mm512_set1_ps(b); }
-  static __m512 madd(__m512 acc, Vector a, Vector b) { return _mm512_fmadd_ps(a, b, acc); }
+  using Vector = Simd::F;
+  static Vector load(const float* a) { return Simd::load(a); }
+  static Vector broadcast(float b) { return Simd::set1(b); }
+  static Simd::F madd(Simd::F acc, Vector a, Vector b) { return Simd::fmadd(a, b, acc); }
 };
 #if defined(__AVX512BF16__)
 template <>
@@ -105,7 +179,7 @@ struct Step<std::uint32_t> {
 };
 #endif
 
-// C(r0 .. r0 + 16 MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR), overwriting C (leading dimension ldc),
+// C(r0 .. r0 + w MR, 0 .. NR) = A(r0.., :) B(:, 0 .. NR) for w = Simd::width, overwriting C (leading dimension ldc),
 // or C += A B when `accumulate`: the sums of an earlier pass over smaller k continue in registers,
 // so splitting k into passes leaves every entry's chain of fused multiply-adds, and its bits, as it was.
 // Always inlined into row_panel: called out of line (as clang chose once the mask epilogue made it
@@ -113,13 +187,14 @@ struct Step<std::uint32_t> {
 template <class T, int MR, int NR>
 [[gnu::always_inline]] inline void block(const T* a, Index lda, const T* b, Index bk, Index bn, Index k, float* c,
                                          Index ldc, bool accumulate, GemmEpilogue epilogue) {
-  __m512 acc[MR][NR];
+  constexpr int w = Simd::width;  // rows per vector (16 words of bfloat16 pairs too, on AVX-512)
+  Simd::F acc[MR][NR];
   for (int r = 0; r < MR; ++r) {
-    for (int j = 0; j < NR; ++j) acc[r][j] = accumulate ? _mm512_loadu_ps(c + j * ldc + 16 * r) : _mm512_setzero_ps();
+    for (int j = 0; j < NR; ++j) acc[r][j] = accumulate ? Simd::load(c + j * ldc + w * r) : Simd::zero();
   }
   for (Index kk = 0; kk < k; ++kk) {
     typename Step<T>::Vector av[MR];
-    for (int r = 0; r < MR; ++r) av[r] = Step<T>::load(a + kk * lda + 16 * r);
+    for (int r = 0; r < MR; ++r) av[r] = Step<T>::load(a + kk * lda + w * r);
     for (int j = 0; j < NR; ++j) {
       const typename Step<T>::Vector bv = Step<T>::broadcast(b[kk * bk + j * bn]);
       for (int r = 0; r < MR; ++r) acc[r][j] = Step<T>::madd(acc[r][j], av[r], bv);
@@ -127,44 +202,43 @@ template <class T, int MR, int NR>
   }
   if (epilogue.bias != nullptr) {
     for (int r = 0; r < MR; ++r) {
-      const __m512 bias = _mm512_loadu_ps(epilogue.bias + 16 * r);
-      for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_add_ps(acc[r][j], bias);
+      const Simd::F bias = Simd::load(epilogue.bias + w * r);
+      for (int j = 0; j < NR; ++j) acc[r][j] = Simd::add(acc[r][j], bias);
     }
   }
   if (epilogue.relu) {
-    const __m512 zero = _mm512_setzero_ps();
+    const Simd::F zero = Simd::zero();
     for (int r = 0; r < MR; ++r) {
-      for (int j = 0; j < NR; ++j) acc[r][j] = _mm512_max_ps(zero, acc[r][j]);  // 0 > x ? 0 : x
+      for (int j = 0; j < NR; ++j) acc[r][j] = Simd::max(zero, acc[r][j]);  // 0 > x ? 0 : x
     }
   }
   if (epilogue.mask != nullptr) {  // (rows and columns already offset to this block's)
-    const __m512 zero = _mm512_setzero_ps();
     for (int j = 0; j < NR; ++j) {
       const float* y = epilogue.mask + (epilogue.mask_columns != nullptr ? epilogue.mask_columns[j] : Index{j}) * ldc;
-      for (int r = 0; r < MR; ++r) {
-        acc[r][j] = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(_mm512_loadu_ps(y + 16 * r), zero, _CMP_GT_OQ), acc[r][j]);
-      }
+      for (int r = 0; r < MR; ++r) acc[r][j] = Simd::keep_where_positive(Simd::load(y + w * r), acc[r][j]);
     }
   }
   for (int j = 0; j < NR; ++j) {
-    for (int r = 0; r < MR; ++r) _mm512_storeu_ps(c + j * ldc + 16 * r, acc[r][j]);
+    for (int r = 0; r < MR; ++r) Simd::store(c + j * ldc + w * r, acc[r][j]);
   }
 }
 
-// Rows r0 .. r0 + 16 MR of C for every column: full blocks of nr columns, then one narrower block.
+// The epilogue of the columns from j on: the mask read from column j (or mask_columns[j]) on.
+inline GemmEpilogue at_column(const GemmEpilogue& e, Index j, Index ldc) {
+  GemmEpilogue at = e;
+  if (e.mask_columns != nullptr) {
+    at.mask_columns = e.mask_columns + j;
+  } else if (e.mask != nullptr) {
+    at.mask = e.mask + j * ldc;
+  }
+  return at;
+}
+
+// Rows r0 .. r0 + Simd::width MR of C for every column: full blocks of nr columns, then one narrower block.
 template <class T, int MR>
 inline void row_panel(const T* a, Index lda, const T* b, Index bk, Index bn, Index k, float* c, Index ldc,
                       Index n, bool acc, GemmEpilogue e) {
-  // The epilogue of the block at column j reads the mask from column j (or mask_columns[j]) on.
-  auto from = [&e, ldc](Index j) {
-    GemmEpilogue at = e;
-    if (e.mask_columns != nullptr) {
-      at.mask_columns = e.mask_columns + j;
-    } else if (e.mask != nullptr) {
-      at.mask = e.mask + j * ldc;
-    }
-    return at;
-  };
+  const auto from = [&e, ldc](Index j) { return at_column(e, j, ldc); };
   Index j = 0;
   for (; j + nr <= n; j += nr) block<T, MR, nr>(a, lda, b + j * bn, bk, bn, k, c + j * ldc, ldc, acc, from(j));
   const T* bj = b + j * bn;
@@ -180,42 +254,83 @@ inline void row_panel(const T* a, Index lda, const T* b, Index bk, Index bn, Ind
   }
 }
 
-// c[0 .. R) = A(:, i0 .. i0 + R)^T b for one column b: R dot products side by side, so that R
-// rows of A stream from L2 at once. Each entry is its own chain, Eigen 3.4's row-major
-// matrix-vector product's (general_matrix_vector_product<RowMajor> for k a multiple of 16): 16
-// lane sums by fused multiply-adds over k in order from +0, _mm512_reduce_add_ps (Eigen's predux
-// tree), then added to +0 (Eigen's zeroed destination); so its bits depend on neither R nor KV.
-// KV > 0: k = 16 KV, with b's KV vectors already in registers (`bv`); KV = 0: any k, b read as it
-// goes. (At hidden 256 the whole of act now takes less time than Eigen's product of its 256 x 256
-// layer alone: 2.2-2.3 against 2.6-2.8 us in one run of sac_bench.)
-template <int R, int KV>
-inline void dot_rows(const float* a, const float* b, const __m512* bv, Index k_given, float* c) {
-  // With KV > 0 the row stride is a constant, so that the R rows' loads take fixed displacements
-  // from one base register: with k read at run time act's 256 x 256 layer runs 20% slower.
-  const Index k = KV > 0 ? Index{16 * KV} : k_given;
-  __m512 acc[R];
-  const __m512 b0 = KV > 0 ? bv[0] : _mm512_loadu_ps(b), zero = _mm512_setzero_ps();
-  // From +0, as Eigen's accumulators: fma(a, b, +0) is a product of -0 made +0 (a plain product keeps -0).
-  for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k), b0, zero);
-  if constexpr (KV > 0) {
-    for (int v = 1; v < KV; ++v) {
-      for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k + 16 * v), bv[v], acc[r]);
-    }
-  } else {
-    for (Index kk = 16; kk < k; kk += 16) {
-      const __m512 bk = _mm512_loadu_ps(b + kk);
-      for (int r = 0; r < R; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(a + r * k + kk), bk, acc[r]);
+#if defined(SAC_SIMD_AVX2)
+// On AVX2 the float product reads B packed (Eigen packs it too): read in place, its six columns'
+// addresses took a chain of dependent adds per k, and B transposed (the weight gradient's dy)
+// took a new cache line per k; either way the 16 x 6 block ran at 60-80% of the FMA peak.
+// Packing changes where B's entries are read from, not the sums: the bits stay the same.
+inline constexpr Index packed_columns = 16 * nr;  // B's columns per packed chunk: kc x 96 floats, 96 KB
+
+// B(kk, j) for kk < kb and j < nb packed block by block: the block of columns j .. j + w (w = nr,
+// or fewer for the last) holds its kb rows of w entries, row kk at out + j kb + kk w.
+inline void pack_b(const float* b, Index bk, Index bn, Index kb, Index nb, float* out) {
+  for (Index j = 0; j < nb; j += nr) {
+    const Index w = nb - j < nr ? nb - j : nr;
+    float* o = out + j * kb;
+    for (Index kk = 0; kk < kb; ++kk) {
+      for (Index jj = 0; jj < w; ++jj) o[kk * w + jj] = b[kk * bk + (j + jj) * bn];
     }
   }
-  for (int r = 0; r < R; ++r) c[r] = 0.0f + _mm512_reduce_add_ps(acc[r]);  // Eigen's res += sum on a zeroed res
+}
+
+// row_panel on B packed by pack_b: each block's B read at fixed offsets from one pointer.
+template <int MR>
+inline void row_panel_packed(const float* a, Index lda, const float* packed, Index kb, float* c, Index ldc, Index nb,
+                             bool acc, const GemmEpilogue& e) {
+  Index j = 0;
+  for (; j + nr <= nb; j += nr) block<float, MR, nr>(a, lda, packed + j * kb, nr, 1, kb, c + j * ldc, ldc, acc, at_column(e, j, ldc));
+  const float* bj = packed + j * kb;
+  float* cj = c + j * ldc;
+  const GemmEpilogue ej = at_column(e, j, ldc);
+  switch (nb - j) {
+    case 5: block<float, MR, 5>(a, lda, bj, 5, 1, kb, cj, ldc, acc, ej); break;
+    case 4: block<float, MR, 4>(a, lda, bj, 4, 1, kb, cj, ldc, acc, ej); break;
+    case 3: block<float, MR, 3>(a, lda, bj, 3, 1, kb, cj, ldc, acc, ej); break;
+    case 2: block<float, MR, 2>(a, lda, bj, 2, 1, kb, cj, ldc, acc, ej); break;
+    case 1: block<float, MR, 1>(a, lda, bj, 1, 1, kb, cj, ldc, acc, ej); break;
+    default: break;
+  }
+}
+#endif
+
+// c[0 .. R) = A(:, i0 .. i0 + R)^T b for one column b: R dot products side by side, so that R
+// rows of A stream from L2 at once. Each entry is its own chain, Eigen 3.4's row-major
+// matrix-vector product's on the same build (general_matrix_vector_product<RowMajor> for k a
+// multiple of the lanes w = Simd::width): w lane sums by fused multiply-adds over k in order from
+// +0, Simd::reduce_add (Eigen's predux tree), then added to +0 (Eigen's zeroed destination); so its
+// bits depend on neither R nor KV. KV > 0: k = w KV, with b's KV vectors already in registers
+// (`bv`); KV = 0: any k, b read as it goes. (At hidden 256 the whole of act now takes less time
+// than Eigen's product of its 256 x 256 layer alone: 2.2-2.3 against 2.6-2.8 us in one run of
+// sac_bench on AVX-512.)
+template <int R, int KV>
+inline void dot_rows(const float* a, const float* b, const Simd::F* bv, Index k_given, float* c) {
+  constexpr int w = Simd::width;
+  // With KV > 0 the row stride is a constant, so that the R rows' loads take fixed displacements
+  // from one base register: with k read at run time act's 256 x 256 layer runs 20% slower.
+  const Index k = KV > 0 ? Index{w * KV} : k_given;
+  Simd::F acc[R];
+  const Simd::F b0 = KV > 0 ? bv[0] : Simd::load(b), zero = Simd::zero();
+  // From +0, as Eigen's accumulators: fma(a, b, +0) is a product of -0 made +0 (a plain product keeps -0).
+  for (int r = 0; r < R; ++r) acc[r] = Simd::fmadd(Simd::load(a + r * k), b0, zero);
+  if constexpr (KV > 0) {
+    for (int v = 1; v < KV; ++v) {
+      for (int r = 0; r < R; ++r) acc[r] = Simd::fmadd(Simd::load(a + r * k + w * v), bv[v], acc[r]);
+    }
+  } else {
+    for (Index kk = w; kk < k; kk += w) {
+      const Simd::F bk = Simd::load(b + kk);
+      for (int r = 0; r < R; ++r) acc[r] = Simd::fmadd(Simd::load(a + r * k + kk), bk, acc[r]);
+    }
+  }
+  for (int r = 0; r < R; ++r) c[r] = 0.0f + Simd::reduce_add(acc[r]);  // Eigen's res += sum on a zeroed res
 }
 
 // One column of gemm_dot: rows eight at a time, then the last 1 to 7.
 template <int KV>
 inline void dot_column(Index m, const float* a, const float* b, Index k_given, float* c) {
-  const Index k = KV > 0 ? Index{16 * KV} : k_given;  // a constant stride, as in dot_rows
-  __m512 bv[KV > 0 ? KV : 1];
-  for (int v = 0; v < KV; ++v) bv[v] = _mm512_loadu_ps(b + 16 * v);
+  const Index k = KV > 0 ? Index{Simd::width * KV} : k_given;  // a constant stride, as in dot_rows
+  Simd::F bv[KV > 0 ? KV : 1];
+  for (int v = 0; v < KV; ++v) bv[v] = Simd::load(b + Simd::width * v);
   Index i = 0;
   for (; i + 8 <= m; i += 8) dot_rows<8, KV>(a + i * k, b, bv, k, c + i);
   switch (m - i) {
@@ -287,6 +402,7 @@ inline void dot_column_bf16(Index m, const std::uint32_t* a, const std::uint32_t
 }
 #endif
 
+#if defined(SAC_SIMD_AVX512)
 // The 16 x 16 block of 32-bit entries in r transposed in registers: afterwards lane i of
 // r[transposed_row(j)] is the block's entry (i, j), that is lane j of r[i] before.
 inline void transpose16_registers(__m512 (&r)[16]) {
@@ -399,27 +515,53 @@ inline void columns_by_permutes(Index rows, const float* in, float* out) {
   }
 }
 
-// column_sums for 16 V rows of C (leading dimension ldc): the V vectors of sums stay in registers
-// while the columns stream past in storage order, four at a time.
+#elif defined(SAC_SIMD_AVX2)
+// out(j, i) = in(i, j) for one 8 x 8 block (rows of `in` ldi apart, rows of `out` ldo apart),
+// transposed in registers: pairs of rows interleaved, then pairs of pairs, then 128-bit halves.
+inline void transpose8(const float* in, Index ldi, float* out, Index ldo) {
+  __m256 r[8], t[8];
+  for (int i = 0; i < 8; ++i) r[i] = _mm256_loadu_ps(in + i * ldi);
+  for (int i = 0; i < 4; ++i) {  // t[2i] = r0 s0 r1 s1 | r4 s4 r5 s5 for rows r, s = 2i, 2i + 1; t[2i + 1] the rest
+    t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int h = 0; h < 2; ++h) {  // rows 4h .. 4h + 3: r[4h + c] holds column c (and c + 4) of those four rows
+    r[4 * h] = _mm256_shuffle_ps(t[4 * h], t[4 * h + 2], 0x44);
+    r[4 * h + 1] = _mm256_shuffle_ps(t[4 * h], t[4 * h + 2], 0xee);
+    r[4 * h + 2] = _mm256_shuffle_ps(t[4 * h + 1], t[4 * h + 3], 0x44);
+    r[4 * h + 3] = _mm256_shuffle_ps(t[4 * h + 1], t[4 * h + 3], 0xee);
+  }
+  for (int c = 0; c < 4; ++c) {  // columns c and c + 4: the low and the high halves of both groups of rows
+    _mm256_storeu_ps(out + c * ldo, _mm256_permute2f128_ps(r[c], r[4 + c], 0x20));
+    _mm256_storeu_ps(out + (c + 4) * ldo, _mm256_permute2f128_ps(r[c], r[4 + c], 0x31));
+  }
+}
+#endif
+
+// column_sums for V vectors of rows of C (leading dimension ldc): the V vectors of sums stay in
+// registers while the columns stream past in storage order, four at a time.
 template <int V>
 inline void sum_strip(const float* c, Index ldc, Index n, float* out) {
-  __m512 p[V];
-  for (int v = 0; v < V; ++v) p[v] = _mm512_loadu_ps(c + 16 * v);
+  constexpr int w = Simd::width;
+  Simd::F p[V];
+  for (int v = 0; v < V; ++v) p[v] = Simd::load(c + w * v);
   const Index n4 = (n - 1) & ~Index{3};
   Index j = 1;
   for (; j < n4; j += 4) {
     const float* cj = c + j * ldc;
     for (int v = 0; v < V; ++v) {
-      const __m512 a = _mm512_add_ps(_mm512_loadu_ps(cj + 16 * v), _mm512_loadu_ps(cj + ldc + 16 * v));
-      const __m512 b = _mm512_add_ps(_mm512_loadu_ps(cj + 2 * ldc + 16 * v), _mm512_loadu_ps(cj + 3 * ldc + 16 * v));
-      p[v] = _mm512_add_ps(p[v], _mm512_add_ps(a, b));
+      const Simd::F a = Simd::add(Simd::load(cj + w * v), Simd::load(cj + ldc + w * v));
+      const Simd::F b = Simd::add(Simd::load(cj + 2 * ldc + w * v), Simd::load(cj + 3 * ldc + w * v));
+      p[v] = Simd::add(p[v], Simd::add(a, b));
     }
   }
   for (; j < n; ++j) {
-    for (int v = 0; v < V; ++v) p[v] = _mm512_add_ps(p[v], _mm512_loadu_ps(c + j * ldc + 16 * v));
+    for (int v = 0; v < V; ++v) p[v] = Simd::add(p[v], Simd::load(c + j * ldc + w * v));
   }
-  for (int v = 0; v < V; ++v) _mm512_storeu_ps(out + 16 * v, p[v]);
+  for (int v = 0; v < V; ++v) Simd::store(out + w * v, p[v]);
 }
+
+#if defined(SAC_SIMD_AVX512)
 
 // gemm_few_rows for N columns of C (m rows, the lanes in `rows`), each column a chain per pass
 // over k of at most kc: when Quads (N a multiple of 4, every column in one of Eigen's groups of
@@ -507,11 +649,13 @@ inline void under_four_rows(const float* a, const float* b, Index k, float* c, I
   for (; j < quads; j += 4) under_four_quad<M>(a, b + j * k, k, kc, c + j * M);
   for (; j < n; ++j) under_four_single<M>(a, b + j * k, k, kc, c + j * M);
 }
+#endif
 // gemm_broadcast's work for either element type (float, or bfloat16 pairs as std::uint32_t): C
 // = A B with k steps of Step<T>, in passes of at most kc steps, then the epilogue.
 template <class T>
 void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Index k, float* c, Index n,
              const GemmEpilogue& epilogue, Index kc) {
+  expects(kc >= 1 && kc <= kc_most, "tiled::product: kc must be 1 to kc_most");
   if (m == 0 || n == 0) return;  // nothing to write (and A or B may hold no data to offset into)
   if (k == 0) {  // an empty sum: C = epilogue(0), and B (possibly empty, with no data) is not read
     for (Index j = 0; j < n; ++j) {
@@ -525,7 +669,7 @@ void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Ind
     return;
   }
   // Passes over k of at most kc, so that a pass's operands stay in L2 (A in place needs no L1 fit:
-  // its 16-lane columns stream from L2 at a quarter of the rate the multiply-adds consume them).
+  // its columns stream from L2 at a quarter of the rate the multiply-adds consume them).
   for (Index k0 = 0; k0 < k; k0 += kc) {
     const Index kb = k - k0 < kc ? k - k0 : kc;
     const bool accumulate = k0 > 0, last = k0 + kb == k;
@@ -539,13 +683,29 @@ void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Ind
                                  .mask_columns = epilogue.mask_columns}
                   : GemmEpilogue{};
     };
+#if defined(SAC_SIMD_AVX2)
+    if constexpr (std::is_same_v<T, float>) {  // B packed in chunks of columns, each chunk past every row panel
+      alignas(64) float packed[kc_most * packed_columns];
+      for (Index j0 = 0; j0 < n; j0 += packed_columns) {
+        const Index nb = n - j0 < packed_columns ? n - j0 : packed_columns;
+        pack_b(bk0 + j0 * bn, bk, bn, kb, nb, packed);
+        for (Index r = 0; r < m; r += 16) {
+          row_panel_packed<2>(ak + r, lda, packed, kb, c + j0 * m + r, m, nb, accumulate, at_column(rows_from(r), j0, m));
+        }
+      }
+      continue;
+    }
+#endif
+    constexpr Index panel = Index{Simd::width} * Simd::max_mr;  // 64 rows on AVX-512, 16 on AVX2
     Index r = 0;
-    for (; r + 64 <= m; r += 64) row_panel<T, 4>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r));
-    switch ((m - r) / 16) {  // then one panel of 16, 32 or 48 rows
-      case 3: row_panel<T, 3>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
-      case 2: row_panel<T, 2>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
-      case 1: row_panel<T, 1>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
-      default: break;
+    for (; r + panel <= m; r += panel) row_panel<T, Simd::max_mr>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r));
+    if constexpr (Simd::max_mr == 4) {
+      switch ((m - r) / 16) {  // then one panel of 16, 32 or 48 rows
+        case 3: row_panel<T, 3>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
+        case 2: row_panel<T, 2>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
+        case 1: row_panel<T, 1>(ak + r, lda, bk0, bk, bn, kb, c + r, m, n, accumulate, rows_from(r)); break;
+        default: break;
+      }
     }
   }
 }
@@ -563,10 +723,10 @@ void gemm_broadcast(Index m, const float* a, Index lda, const float* b, Index bk
                     Index n, GemmEpilogue epilogue = {}) {
   expects(m % 16 == 0 && lda >= m && k >= 0 && n >= 0,
           "gemm_broadcast: m must be a multiple of 16 and at most lda; k and n must not be negative");
-#if defined(__AVX512F__)
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
   tiled::product(m, a, lda, b, bk, bn, k, c, n, epilogue, tiled::kc);
 #else
-  expects(false, "gemm_broadcast: built without AVX-512 (check small_gemm_available first)");
+  expects(false, "gemm_broadcast: built without AVX-512 or AVX2 (check small_gemm_available first)");
   (void)a, (void)lda, (void)b, (void)bk, (void)bn, (void)c, (void)epilogue;
 #endif
 }
@@ -703,7 +863,7 @@ void interleave_bf16_row_major(Index rows, Index cols, const float* a, std::uint
 void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index n) {
   expects(k >= 16 && k % 16 == 0 && m >= 0 && n >= 0,
           "gemm_dot: k must be a positive multiple of 16; m and n must not be negative");
-#if defined(__AVX512F__)
+#if defined(SAC_SIMD_AVX512)
   for (Index j = 0; j < n; ++j) {
     switch (k) {  // the networks' hidden widths keep B's column in registers
       case 256: tiled::dot_column<16>(m, a, b + j * k, k, c + j * m); break;
@@ -711,8 +871,11 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
       default: tiled::dot_column<0>(m, a, b + j * k, k, c + j * m); break;
     }
   }
+#elif defined(SAC_SIMD_AVX2)
+  // 16 ymm hold eight rows' sums and B's vector: B's column is read from L1 as it goes.
+  for (Index j = 0; j < n; ++j) tiled::dot_column<0>(m, a, b + j * k, k, c + j * m);
 #else
-  expects(false, "gemm_dot: built without AVX-512 (check small_gemm_available first)");
+  expects(false, "gemm_dot: built without AVX-512 or AVX2 (check small_gemm_available first)");
   (void)a, (void)b, (void)c;
 #endif
 }
@@ -729,7 +892,7 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 void gemm_few_rows(Index m, const float* a, const float* b, Index k, float* c, Index n, Index kc) {
   expects((m == 4 || m == 8 || m == 12) && k >= 1 && kc >= 1 && n >= 0,
           "gemm_few_rows: m must be 4, 8 or 12; k and kc positive; n not negative");
-#if defined(__AVX512F__)
+#if defined(SAC_SIMD_AVX512)
   const __mmask16 rows = __mmask16((1u << m) - 1u);
   const Index quads = n / 4 * 4;
   Index j = 0;
@@ -744,7 +907,7 @@ void gemm_few_rows(Index m, const float* a, const float* b, Index k, float* c, I
     default: break;
   }
 #else
-  expects(false, "gemm_few_rows: built without AVX-512 (check small_gemm_available first)");
+  expects(false, "gemm_few_rows: built without AVX-512 (check head_gemm_available first)");
   (void)a, (void)b, (void)c;
 #endif
 }
@@ -758,14 +921,14 @@ void gemm_few_rows(Index m, const float* a, const float* b, Index k, float* c, I
 /// in 16 lanes and reduce them in Eigen's order; the last n % 4 sum in one chain.
 void gemm_under_four_rows(Index m, const float* a, const float* b, Index k, float* c, Index n, Index kc) {
   expects((m == 2 || m == 3) && k >= 1 && kc >= 1 && n >= 0, "gemm_under_four_rows: m must be 2 or 3; k and kc positive; n not negative");
-#if defined(__AVX512F__)
+#if defined(SAC_SIMD_AVX512)
   if (m == 2) {
     tiled::under_four_rows<2>(a, b, k, c, n, kc);
   } else {
     tiled::under_four_rows<3>(a, b, k, c, n, kc);
   }
 #else
-  expects(false, "gemm_under_four_rows: built without AVX-512 (check small_gemm_available first)");
+  expects(false, "gemm_under_four_rows: built without AVX-512 (check head_gemm_available first)");
   (void)a, (void)b, (void)c;
 #endif
 }
@@ -780,7 +943,7 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
     std::copy(in, in + rows * cols, out);
     return;
   }
-#if defined(__AVX512F__)
+#if defined(SAC_SIMD_AVX512)
   if (rows % 16 == 0 && cols % 16 == 0) {  // whole blocks only: this loop of its own runs 64 x 64 twice as fast
     for (Index j = 0; j < cols; j += 16) {
       for (Index i = 0; i < rows; i += 16) tiled::transpose16<true>(in + i * cols + j, cols, out + j * rows + i, rows);
@@ -810,6 +973,20 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
       }
     }
   }
+#elif defined(SAC_SIMD_AVX2)
+  for (Index j = 0; j < cols; j += 8) {  // down each strip of 8 columns: whole 8 x 8 blocks in registers
+    const Index w = cols - j < 8 ? cols - j : 8;
+    for (Index i = 0; i < rows; i += 8) {
+      const Index h = rows - i < 8 ? rows - i : 8;
+      if (w == 8 && h == 8) {
+        tiled::transpose8(in + i * cols + j, cols, out + j * rows + i, rows);
+      } else {  // an edge block, entry by entry: e.g. an input layer's 3, 4, 17 or 23 features
+        for (Index jj = j; jj < j + w; ++jj) {
+          for (Index ii = i; ii < i + h; ++ii) out[jj * rows + ii] = in[ii * cols + jj];
+        }
+      }
+    }
+  }
 #else
   for (Index i = 0; i < rows; ++i) {
     for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
@@ -829,25 +1006,23 @@ void column_sums(Index m, const float* c, Index n, float* out) {
     std::fill(out, out + m, 0.0f);  // an empty sum
     return;
   }
-#if defined(__AVX512F__)
-  for (Index r = 0; r < m;) {  // strips of 256, 128, 64, 32 or 16 rows
-    const Index left = m - r;
-    if (left >= 256) {
-      tiled::sum_strip<16>(c + r, m, n, out + r);
-      r += 256;
-    } else if (left >= 128) {
-      tiled::sum_strip<8>(c + r, m, n, out + r);
-      r += 128;
-    } else if (left >= 64) {
-      tiled::sum_strip<4>(c + r, m, n, out + r);
-      r += 64;
-    } else if (left >= 32) {
-      tiled::sum_strip<2>(c + r, m, n, out + r);
-      r += 32;
-    } else {
-      tiled::sum_strip<1>(c + r, m, n, out + r);
-      r += 16;
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+  // Strips of up to 16 vectors of rows on AVX-512 (256 rows), 8 on AVX2 (64 rows: 16 ymm in all),
+  // halved while the rows left are fewer; the last strip is one 16-row block.
+  constexpr int most = tiled::Simd::width == 16 ? 16 : 8;
+  for (Index r = 0; r < m;) {
+    int v = most;
+    while (Index{v} * tiled::Simd::width > m - r) v /= 2;
+    switch (v) {
+      case 16:
+        if constexpr (most >= 16) tiled::sum_strip<16>(c + r, m, n, out + r);
+        break;
+      case 8: tiled::sum_strip<8>(c + r, m, n, out + r); break;
+      case 4: tiled::sum_strip<4>(c + r, m, n, out + r); break;
+      case 2: tiled::sum_strip<2>(c + r, m, n, out + r); break;
+      default: tiled::sum_strip<1>(c + r, m, n, out + r); break;
     }
+    r += Index{v} * tiled::Simd::width;
   }
 #else
   const Index n4 = (n - 1) & ~Index{3};

@@ -183,11 +183,12 @@ TEST_CASE("load_pair and split ranges keep forward()'s bits on both sides of til
     CHECK(sac::nn::bitwise_equal(bits(paired.output()), bits(large_first ? y_large : y_small)));
     CHECK(sac::nn::bitwise_equal(bits(paired.output_columns(offset, second.cols())), bits(large_first ? y_small : y_large)));
   }
-  // the two paths do differ in their last bits, so the comparisons above can fail: the first 20
-  // columns of the large batch, run as a batch of their own (Eigen), differ somewhere
+  // on AVX-512 the two paths differ in their last bits, so the comparisons above can fail: the
+  // first 20 columns of the large batch, run as a batch of their own (Eigen), differ somewhere. (On
+  // AVX2, Eigen's product of these shapes sums each entry in the tiled kernel's chain over k: the same bits.)
   const Batch<3> head = large.leftCols(20);
   const Batch<2> y_head = single.forward(head);
-  if (sac::nn::small_gemm_available) CHECK_FALSE(sac::nn::bitwise_equal(bits(y_head), std::span<const float>(y_large.data(), 40)));
+  if (sac::nn::simd_lanes == 16) CHECK_FALSE(sac::nn::bitwise_equal(bits(y_head), std::span<const float>(y_large.data(), 40)));
   CHECK((y_head - y_large.leftCols(20)).cwiseAbs().maxCoeff() < 1e-5f);
   // a range may not run past its own batch into the gap or the other batch
   sac::test::ThrowOnContract guard;

@@ -12,7 +12,7 @@
 #include <utility>
 #include <vector>
 #if defined(__AVX512F__)
-#include <immintrin.h>
+#include <immintrin.h>  // _mm512_reduce_add_ps, the reduction gemm_dot's sums are checked against
 #endif
 
 import sac.nn;
@@ -174,7 +174,7 @@ void check_head_product(Index m, Index k, Index n, Kernel kernel, std::size_t& p
 }
 
 TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8 and 12 rows") {
-  if (!sac::nn::small_gemm_available) return;
+  if (!sac::nn::head_gemm_available) return;
   // k from the hidden widths to 1000 and 2000 (where Eigen splits k into passes), n around the
   // groups of four (tails of 1 to 3 columns) and past 12 (blocks of 12, 8 and 4 columns)
   std::size_t plain_differs = 0;
@@ -193,7 +193,7 @@ TEST_CASE("gemm_few_rows gives the bits of Eigen's product W x for heads of 4, 8
 }
 
 TEST_CASE("gemm_under_four_rows gives the bits of Eigen's product W x for heads of 2 and 3 rows") {
-  if (!sac::nn::small_gemm_available) return;
+  if (!sac::nn::head_gemm_available) return;
   // k with every remainder modulo 16 and 4 (Eigen's 16-lane steps, then 4-lane steps, then single
   // k), up to 2000 (passes over k), n around the groups of four (tails of 1 to 3 columns)
   std::size_t plain_differs = 0;
@@ -409,12 +409,23 @@ TEST_CASE("gemm_dot computes A^T B for narrow outputs") {
   }
 }
 
-// gemm_dot runs eight rows side by side (the last 1-7 in a narrower block) and keeps B's column
-// in registers when k is 64 or 256: every entry must still be the documented chain, 16 lane sums
-// by fused multiply-adds over k in order from +0, _mm512_reduce_add_ps and + 0, or act's output
-// would depend on the layer's width and height.
-TEST_CASE("gemm_dot gives each entry the bits of 16 lane fma chains and the fixed reduction, for every row block and k") {
+// gemm_dot runs eight rows side by side (the last 1-7 in a narrower block) and, on AVX-512, keeps
+// B's column in registers when k is 64 or 256: every entry must still be the documented chain,
+// simd_lanes lane sums by fused multiply-adds over k in order from +0, the fixed reduction and + 0,
+// or act's output would depend on the layer's width and height.
+TEST_CASE("gemm_dot gives each entry the bits of its lane fma chains and the fixed reduction, for every row block and k") {
+  if (!sac::nn::small_gemm_available) return;
+  constexpr int lanes = sac::nn::simd_lanes;
+  // Eigen's predux: on AVX-512 as the intrinsic computes it; on AVX2 the 128-bit halves added
+  // (lane i + lane i + 4), then lanes i + 2, then 0 + 1, written out here.
+  const auto reduce = [](const float* l) {
 #if defined(__AVX512F__)
+    return _mm512_reduce_add_ps(_mm512_load_ps(l));
+#else
+    const float h[4] = {l[0] + l[4], l[1] + l[5], l[2] + l[6], l[3] + l[7]};
+    return (h[0] + h[2]) + (h[1] + h[3]);
+#endif
+  };
   sac::Rng rng(12);
   for (auto [m, k, n] : {std::array<Index, 3>{256, 256, 1}, {2, 256, 1}, {12, 64, 3}, {23, 16, 2}, {9, 512, 1}, {64, 64, 5}, {15, 128, 2}}) {
     const std::vector<float> a = random_floats(std::size_t(k * m), rng);
@@ -424,19 +435,18 @@ TEST_CASE("gemm_dot gives each entry the bits of 16 lane fma chains and the fixe
     std::size_t mismatches = 0;
     for (Index j = 0; j < n; ++j) {
       for (Index i = 0; i < m; ++i) {
-        alignas(64) float lanes[16];
-        for (Index l = 0; l < 16; ++l) {
-          lanes[l] = 0.0f;
-          for (Index kk = l; kk < k; kk += 16) lanes[l] = std::fma(a[std::size_t(i * k + kk)], b[std::size_t(j * k + kk)], lanes[l]);
+        alignas(64) float sums[lanes];
+        for (Index l = 0; l < lanes; ++l) {
+          sums[l] = 0.0f;
+          for (Index kk = l; kk < k; kk += lanes) sums[l] = std::fma(a[std::size_t(i * k + kk)], b[std::size_t(j * k + kk)], sums[l]);
         }
-        const float expected = 0.0f + _mm512_reduce_add_ps(_mm512_load_ps(lanes));
+        const float expected = 0.0f + reduce(sums);
         mismatches += std::bit_cast<std::uint32_t>(expected) != std::bit_cast<std::uint32_t>(c[std::size_t(j * m + i)]) ? 1 : 0;
       }
     }
     INFO("m " << m << " k " << k << " n " << n);
     CHECK(mismatches == 0);
   }
-#endif
 }
 
 // gemm_dot serves act's single column (W x, W row-major) and a critic's one-output head over a
