@@ -261,15 +261,62 @@ inline void row_panel(const T* a, Index lda, const T* b, Index bk, Index bn, Ind
 // Packing changes where B's entries are read from, not the sums: the bits stay the same.
 inline constexpr Index packed_columns = 16 * nr;  // B's columns per packed chunk: kc x 96 floats, 96 KB
 
-// B(kk, j) for kk < kb and j < nb packed block by block: the block of columns j .. j + w (w = nr,
-// or fewer for the last) holds its kb rows of w entries, row kk at out + j kb + kk w.
-inline void pack_b(const float* b, Index bk, Index bn, Index kb, Index nb, float* out) {
-  for (Index j = 0; j < nb; j += nr) {
-    const Index w = nb - j < nr ? nb - j : nr;
-    float* o = out + j * kb;
-    for (Index kk = 0; kk < kb; ++kk) {
-      for (Index jj = 0; jj < w; ++jj) o[kk * w + jj] = b[kk * bk + (j + jj) * bn];
+// The 8 x 8 block of floats in r transposed in registers: afterwards lane j of r[i] is lane i of
+// r[j] before. Pairs of rows interleaved, then pairs of pairs, then 128-bit halves exchanged.
+inline void transpose8_registers(__m256 (&r)[8]) {
+  __m256 t[8];
+  for (int i = 0; i < 4; ++i) {  // t[2i] = r0 s0 r1 s1 | r4 s4 r5 s5 for rows r, s = 2i, 2i + 1; t[2i + 1] the rest
+    t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  __m256 u[8];
+  for (int h = 0; h < 2; ++h) {  // rows 4h .. 4h + 3: u[4h + c] holds column c (and c + 4) of those four rows
+    u[4 * h] = _mm256_shuffle_ps(t[4 * h], t[4 * h + 2], 0x44);
+    u[4 * h + 1] = _mm256_shuffle_ps(t[4 * h], t[4 * h + 2], 0xee);
+    u[4 * h + 2] = _mm256_shuffle_ps(t[4 * h + 1], t[4 * h + 3], 0x44);
+    u[4 * h + 3] = _mm256_shuffle_ps(t[4 * h + 1], t[4 * h + 3], 0xee);
+  }
+  for (int c = 0; c < 4; ++c) {  // columns c and c + 4: the low and the high halves of both groups of rows
+    r[c] = _mm256_permute2f128_ps(u[c], u[4 + c], 0x20);
+    r[c + 4] = _mm256_permute2f128_ps(u[c], u[4 + c], 0x31);
+  }
+}
+
+// One block of W columns of B for pack_b: its kb rows of W entries, row kk at o + kk W.
+template <int W>
+inline void pack_block(const float* b, Index bk, Index bn, Index kb, float* o) {
+  Index kk = 0;
+  if (bn == 1) {  // B's rows contiguous (B transposed: the weight gradient's dy): each row's W entries as they lie
+    for (; kk < kb; ++kk) std::copy_n(b + kk * bk, W, o + kk * W);
+  } else if (bk == 1) {  // B's columns contiguous: 8 k of the W columns at a time, transposed in registers
+    for (; kk + 8 <= kb; kk += 8) {
+      __m256 r[8];
+      for (int c = 0; c < 8; ++c) r[c] = c < W ? _mm256_loadu_ps(b + kk + c * bn) : _mm256_setzero_ps();
+      transpose8_registers(r);
+      // 8 floats per row of W: lanes W .. 7 run into the next row's place, which its own store
+      // rewrites, or past the block (the next block's place, or pack_slack past the buffer's end)
+      for (int t = 0; t < 8; ++t) _mm256_storeu_ps(o + (kk + t) * W, r[t]);
     }
+  }
+  for (; kk < kb; ++kk) {
+    for (int jj = 0; jj < W; ++jj) o[kk * W + jj] = b[kk * bk + jj * bn];
+  }
+}
+inline constexpr Index pack_slack = 8;  // floats a packed buffer needs past kb nb: pack_block's last store
+
+// B(kk, j) for kk < kb and j < nb packed block by block: the block of columns j .. j + w (w = nr,
+// or fewer for the last) holds its kb rows of w entries, row kk at out + j kb + kk w. out holds
+// kb nb + pack_slack floats.
+inline void pack_b(const float* b, Index bk, Index bn, Index kb, Index nb, float* out) {
+  Index j = 0;
+  for (; j + nr <= nb; j += nr) pack_block<nr>(b + j * bn, bk, bn, kb, out + j * kb);
+  switch (nb - j) {
+    case 5: pack_block<5>(b + j * bn, bk, bn, kb, out + j * kb); break;
+    case 4: pack_block<4>(b + j * bn, bk, bn, kb, out + j * kb); break;
+    case 3: pack_block<3>(b + j * bn, bk, bn, kb, out + j * kb); break;
+    case 2: pack_block<2>(b + j * bn, bk, bn, kb, out + j * kb); break;
+    case 1: pack_block<1>(b + j * bn, bk, bn, kb, out + j * kb); break;
+    default: break;
   }
 }
 
@@ -516,25 +563,12 @@ inline void columns_by_permutes(Index rows, const float* in, float* out) {
 }
 
 #elif defined(SAC_SIMD_AVX2)
-// out(j, i) = in(i, j) for one 8 x 8 block (rows of `in` ldi apart, rows of `out` ldo apart),
-// transposed in registers: pairs of rows interleaved, then pairs of pairs, then 128-bit halves.
+// out(j, i) = in(i, j) for one 8 x 8 block (rows of `in` ldi apart, rows of `out` ldo apart).
 inline void transpose8(const float* in, Index ldi, float* out, Index ldo) {
-  __m256 r[8], t[8];
+  __m256 r[8];
   for (int i = 0; i < 8; ++i) r[i] = _mm256_loadu_ps(in + i * ldi);
-  for (int i = 0; i < 4; ++i) {  // t[2i] = r0 s0 r1 s1 | r4 s4 r5 s5 for rows r, s = 2i, 2i + 1; t[2i + 1] the rest
-    t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
-    t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
-  }
-  for (int h = 0; h < 2; ++h) {  // rows 4h .. 4h + 3: r[4h + c] holds column c (and c + 4) of those four rows
-    r[4 * h] = _mm256_shuffle_ps(t[4 * h], t[4 * h + 2], 0x44);
-    r[4 * h + 1] = _mm256_shuffle_ps(t[4 * h], t[4 * h + 2], 0xee);
-    r[4 * h + 2] = _mm256_shuffle_ps(t[4 * h + 1], t[4 * h + 3], 0x44);
-    r[4 * h + 3] = _mm256_shuffle_ps(t[4 * h + 1], t[4 * h + 3], 0xee);
-  }
-  for (int c = 0; c < 4; ++c) {  // columns c and c + 4: the low and the high halves of both groups of rows
-    _mm256_storeu_ps(out + c * ldo, _mm256_permute2f128_ps(r[c], r[4 + c], 0x20));
-    _mm256_storeu_ps(out + (c + 4) * ldo, _mm256_permute2f128_ps(r[c], r[4 + c], 0x31));
-  }
+  transpose8_registers(r);
+  for (int j = 0; j < 8; ++j) _mm256_storeu_ps(out + j * ldo, r[j]);
 }
 #endif
 
@@ -685,7 +719,7 @@ void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Ind
     };
 #if defined(SAC_SIMD_AVX2)
     if constexpr (std::is_same_v<T, float>) {  // B packed in chunks of columns, each chunk past every row panel
-      alignas(64) float packed[kc_most * packed_columns];
+      alignas(64) float packed[kc_most * packed_columns + pack_slack];
       for (Index j0 = 0; j0 < n; j0 += packed_columns) {
         const Index nb = n - j0 < packed_columns ? n - j0 : packed_columns;
         pack_b(bk0 + j0 * bn, bk, bn, kb, nb, packed);
@@ -974,6 +1008,12 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
     }
   }
 #elif defined(SAC_SIMD_AVX2)
+  if (rows < 8 || cols < 8) {  // no whole block (an input layer's 3 or 4 rows of dW): entry by entry, in storage order
+    for (Index i = 0; i < rows; ++i) {
+      for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
+    }
+    return;
+  }
   for (Index j = 0; j < cols; j += 8) {  // down each strip of 8 columns: whole 8 x 8 blocks in registers
     const Index w = cols - j < 8 ? cols - j : 8;
     for (Index i = 0; i < rows; i += 8) {
