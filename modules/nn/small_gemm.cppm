@@ -257,7 +257,7 @@ inline void row_panel(const T* a, Index lda, const T* b, Index bk, Index bn, Ind
 #if defined(SAC_SIMD_AVX2)
 // On AVX2 the float product reads B packed (Eigen packs it too): read in place, its six columns'
 // addresses took a chain of dependent adds per k, and B transposed (the weight gradient's dy)
-// took a new cache line per k; either way the 16 x 6 block ran at 60-80% of the FMA peak.
+// took a new cache line per k: the 16 x 6 block ran at 53-80% of the FMA peak, 81-85% packed.
 // Packing changes where B's entries are read from, not the sums: the bits stay the same.
 inline constexpr Index packed_columns = 16 * nr;  // B's columns per packed chunk: kc x 96 floats, 96 KB
 

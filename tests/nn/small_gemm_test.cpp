@@ -435,7 +435,7 @@ TEST_CASE("gemm_dot gives each entry the bits of its lane fma chains and the fix
     std::size_t mismatches = 0;
     for (Index j = 0; j < n; ++j) {
       for (Index i = 0; i < m; ++i) {
-        alignas(64) float sums[lanes];
+        alignas(64) float sums[lanes < 8 ? 8 : lanes] = {};  // (a build without AVX2 returned above)
         for (Index l = 0; l < lanes; ++l) {
           sums[l] = 0.0f;
           for (Index kk = l; kk < k; kk += lanes) sums[l] = std::fma(a[std::size_t(i * k + kk)], b[std::size_t(j * k + kk)], sums[l]);
