@@ -155,7 +155,6 @@ struct Simd {
 inline constexpr int nr = 6;  // columns per register block (Simd::max_mr vectors of rows by nr columns)
 
 inline constexpr Index kc = 256;  // k per pass: a pass's A (up to 64 rows x 256) and B (256 x n) stay in L2
-inline constexpr Index kc_most = kc;  // the most k steps product() takes per pass
 
 // One step of the sums over k for the element type T of A and B: for float, acc + a b by one fused
 // multiply-add per lane; for std::uint32_t, two k at once, each word a pair of bfloat16 values
@@ -304,39 +303,38 @@ inline void pack_block(const float* b, Index bk, Index bn, Index kb, float* o) {
 }
 inline constexpr Index pack_slack = 8;  // floats a packed buffer needs past kb nb: pack_block's last store
 
-// B(kk, j) for kk < kb and j < nb packed block by block: the block of columns j .. j + w (w = nr,
-// or fewer for the last) holds its kb rows of w entries, row kk at out + j kb + kk w. out holds
-// kb nb + pack_slack floats.
-inline void pack_b(const float* b, Index bk, Index bn, Index kb, Index nb, float* out) {
+// f(j, std::integral_constant<int, W>{}) for each block of n columns from j on, W wide: blocks
+// of nr, then one of the last n % nr (the blocks pack_b lays out and row_panel_packed reads).
+template <class F>
+[[gnu::always_inline]] inline void over_blocks(Index n, F&& f) {
   Index j = 0;
-  for (; j + nr <= nb; j += nr) pack_block<nr>(b + j * bn, bk, bn, kb, out + j * kb);
-  switch (nb - j) {
-    case 5: pack_block<5>(b + j * bn, bk, bn, kb, out + j * kb); break;
-    case 4: pack_block<4>(b + j * bn, bk, bn, kb, out + j * kb); break;
-    case 3: pack_block<3>(b + j * bn, bk, bn, kb, out + j * kb); break;
-    case 2: pack_block<2>(b + j * bn, bk, bn, kb, out + j * kb); break;
-    case 1: pack_block<1>(b + j * bn, bk, bn, kb, out + j * kb); break;
+  for (; j + nr <= n; j += nr) f(j, std::integral_constant<int, nr>{});
+  switch (n - j) {
+    case 5: f(j, std::integral_constant<int, 5>{}); break;
+    case 4: f(j, std::integral_constant<int, 4>{}); break;
+    case 3: f(j, std::integral_constant<int, 3>{}); break;
+    case 2: f(j, std::integral_constant<int, 2>{}); break;
+    case 1: f(j, std::integral_constant<int, 1>{}); break;
     default: break;
   }
 }
 
-// row_panel on B packed by pack_b: each block's B read at fixed offsets from one pointer.
+// B(kk, j) for kk < kb and j < nb packed block by block: the block of columns j .. j + w (w = nr,
+// or fewer for the last) holds its kb rows of w entries, row kk at out + j kb + kk w. out holds
+// kb nb + pack_slack floats.
+inline void pack_b(const float* b, Index bk, Index bn, Index kb, Index nb, float* out) {
+  over_blocks(nb, [&](Index j, auto w) { pack_block<decltype(w)::value>(b + j * bn, bk, bn, kb, out + j * kb); });
+}
+
+// row_panel on B packed by pack_b: each block's B read at fixed offsets from one pointer (its
+// row stride, the block's width, a constant).
 template <int MR>
 inline void row_panel_packed(const float* a, Index lda, const float* packed, Index kb, float* c, Index ldc, Index nb,
                              bool acc, const GemmEpilogue& e) {
-  Index j = 0;
-  for (; j + nr <= nb; j += nr) block<float, MR, nr>(a, lda, packed + j * kb, nr, 1, kb, c + j * ldc, ldc, acc, at_column(e, j, ldc));
-  const float* bj = packed + j * kb;
-  float* cj = c + j * ldc;
-  const GemmEpilogue ej = at_column(e, j, ldc);
-  switch (nb - j) {
-    case 5: block<float, MR, 5>(a, lda, bj, 5, 1, kb, cj, ldc, acc, ej); break;
-    case 4: block<float, MR, 4>(a, lda, bj, 4, 1, kb, cj, ldc, acc, ej); break;
-    case 3: block<float, MR, 3>(a, lda, bj, 3, 1, kb, cj, ldc, acc, ej); break;
-    case 2: block<float, MR, 2>(a, lda, bj, 2, 1, kb, cj, ldc, acc, ej); break;
-    case 1: block<float, MR, 1>(a, lda, bj, 1, 1, kb, cj, ldc, acc, ej); break;
-    default: break;
-  }
+  over_blocks(nb, [&](Index j, auto w) {
+    constexpr int W = decltype(w)::value;
+    block<float, MR, W>(a, lda, packed + j * kb, W, 1, kb, c + j * ldc, ldc, acc, at_column(e, j, ldc));
+  });
 }
 #endif
 
@@ -689,7 +687,7 @@ inline void under_four_rows(const float* a, const float* b, Index k, float* c, I
 template <class T>
 void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Index k, float* c, Index n,
              const GemmEpilogue& epilogue, Index kc) {
-  expects(kc >= 1 && kc <= kc_most, "tiled::product: kc must be 1 to kc_most");
+  expects(kc >= 1 && kc <= tiled::kc, "tiled::product: kc must be 1 to tiled::kc (the packed buffer's depth)");
   if (m == 0 || n == 0) return;  // nothing to write (and A or B may hold no data to offset into)
   if (k == 0) {  // an empty sum: C = epilogue(0), and B (possibly empty, with no data) is not read
     for (Index j = 0; j < n; ++j) {
@@ -719,7 +717,7 @@ void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Ind
     };
 #if defined(SAC_SIMD_AVX2)
     if constexpr (std::is_same_v<T, float>) {  // B packed in chunks of columns, each chunk past every row panel
-      alignas(64) float packed[kc_most * packed_columns + pack_slack];
+      alignas(64) float packed[tiled::kc * packed_columns + pack_slack];
       for (Index j0 = 0; j0 < n; j0 += packed_columns) {
         const Index nb = n - j0 < packed_columns ? n - j0 : packed_columns;
         pack_b(bk0 + j0 * bn, bk, bn, kb, nb, packed);
@@ -1007,31 +1005,28 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
       }
     }
   }
+  return;
 #elif defined(SAC_SIMD_AVX2)
-  if (rows < 8 || cols < 8) {  // no whole block (an input layer's 3 or 4 rows of dW): entry by entry, in storage order
-    for (Index i = 0; i < rows; ++i) {
-      for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
-    }
-    return;
-  }
-  for (Index j = 0; j < cols; j += 8) {  // down each strip of 8 columns: whole 8 x 8 blocks in registers
-    const Index w = cols - j < 8 ? cols - j : 8;
-    for (Index i = 0; i < rows; i += 8) {
-      const Index h = rows - i < 8 ? rows - i : 8;
-      if (w == 8 && h == 8) {
-        tiled::transpose8(in + i * cols + j, cols, out + j * rows + i, rows);
-      } else {  // an edge block, entry by entry: e.g. an input layer's 3, 4, 17 or 23 features
-        for (Index jj = j; jj < j + w; ++jj) {
-          for (Index ii = i; ii < i + h; ++ii) out[jj * rows + ii] = in[ii * cols + jj];
+  if (rows >= 8 && cols >= 8) {  // else no whole block (an input layer's 3 or 4 rows of dW): entry by entry below
+    for (Index j = 0; j < cols; j += 8) {  // down each strip of 8 columns: whole 8 x 8 blocks in registers
+      const Index w = cols - j < 8 ? cols - j : 8;
+      for (Index i = 0; i < rows; i += 8) {
+        const Index h = rows - i < 8 ? rows - i : 8;
+        if (w == 8 && h == 8) {
+          tiled::transpose8(in + i * cols + j, cols, out + j * rows + i, rows);
+        } else {  // an edge block, entry by entry: e.g. an input layer's 3, 4, 17 or 23 features
+          for (Index jj = j; jj < j + w; ++jj) {
+            for (Index ii = i; ii < i + h; ++ii) out[jj * rows + ii] = in[ii * cols + jj];
+          }
         }
       }
     }
+    return;
   }
-#else
+#endif
   for (Index i = 0; i < rows; ++i) {
     for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
   }
-#endif
 }
 
 /// out(i) = sum over j of C(i, j) for C m x n (column-major, leading dimension m, m a multiple of
