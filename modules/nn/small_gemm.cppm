@@ -11,8 +11,9 @@
 // the number of columns and however a caller splits them. Outputs with fewer than 16 rows (the
 // critic's dQ/da) and single columns (act's one state) use gemm_dot instead: one dot product per entry.
 // The same kernels run on AVX2 with FMA (8-float vectors, 16 registers: blocks of 16 rows by 6
-// columns, B packed first). gemm_broadcast and column_sums give the same bits there, as no entry's
-// chain depends on the vector width; gemm_dot sums in the build's lanes, as Eigen's product does.
+// columns, B packed first unless it fits in L1). gemm_broadcast and column_sums give the same
+// bits there, as no entry's chain depends on the vector width; gemm_dot sums in the build's
+// lanes, as Eigen's product does.
 // gemm_bf16 runs the same tiling on words of two bfloat16 values (vdpbf16ps, AVX512-BF16: two
 // multiply-adds per float lane, so twice the rate) for Products::bfloat16, and gemm_dot_bf16 the
 // dot products of a single column on them.
@@ -259,6 +260,11 @@ inline void row_panel(const T* a, Index lda, const T* b, Index bk, Index bn, Ind
 // took a new cache line per k: the 16 x 6 block ran at 53-80% of the FMA peak, 81-85% packed.
 // Packing changes where B's entries are read from, not the sums: the bits stay the same.
 inline constexpr Index packed_columns = 16 * nr;  // B's columns per packed chunk: kc x 96 floats, 96 KB
+// A pass's B of at most this many floats (32 KB, Zen 3's L1: hidden 64's products at batch 100)
+// is read in place: from L1 its reads cost the block little, and packing it took 6% of the
+// hidden-64 update (`sac_bench` Update/pendulum/h64/b100 in place against packed, 16 alternated
+// runs: fastest 8-10% faster, median 1-7%).
+inline constexpr Index packed_above = 8192;
 
 // The 8 x 8 block of floats in r transposed in registers: afterwards lane j of r[i] is lane i of
 // r[j] before. Pairs of rows interleaved, then pairs of pairs, then 128-bit halves exchanged.
@@ -716,16 +722,18 @@ void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Ind
                   : GemmEpilogue{};
     };
 #if defined(SAC_SIMD_AVX2)
-    if constexpr (std::is_same_v<T, float>) {  // B packed in chunks of columns, each chunk past every row panel
-      alignas(64) float packed[tiled::kc * packed_columns + pack_slack];
-      for (Index j0 = 0; j0 < n; j0 += packed_columns) {
-        const Index nb = n - j0 < packed_columns ? n - j0 : packed_columns;
-        pack_b(bk0 + j0 * bn, bk, bn, kb, nb, packed);
-        for (Index r = 0; r < m; r += 16) {
-          row_panel_packed<2>(ak + r, lda, packed, kb, c + j0 * m + r, m, nb, accumulate, at_column(rows_from(r), j0, m));
+    if constexpr (std::is_same_v<T, float>) {
+      if (kb * n > packed_above) {  // B packed in chunks of columns, each chunk past every row panel
+        alignas(64) float packed[tiled::kc * packed_columns + pack_slack];
+        for (Index j0 = 0; j0 < n; j0 += packed_columns) {
+          const Index nb = n - j0 < packed_columns ? n - j0 : packed_columns;
+          pack_b(bk0 + j0 * bn, bk, bn, kb, nb, packed);
+          for (Index r = 0; r < m; r += 16) {
+            row_panel_packed<2>(ak + r, lda, packed, kb, c + j0 * m + r, m, nb, accumulate, at_column(rows_from(r), j0, m));
+          }
         }
+        continue;
       }
-      continue;
     }
 #endif
     constexpr Index panel = Index{Simd::width} * Simd::max_mr;  // 64 rows on AVX-512, 16 on AVX2

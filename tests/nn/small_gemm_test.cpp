@@ -61,7 +61,9 @@ TEST_CASE("gemm_broadcast computes A B for every panel and block shape") {
   std::uint64_t seed = 1;
   for (Index m : {16, 32, 48, 64, 80, 128, 176}) {  // 64-row panels and every 16/32/48 rest
     for (Index k : {0, 1, 3, 64, 100, 300}) {  // 300: two passes over k
-      for (Index n : {0, 1, 2, 3, 4, 5, 6, 7, 13, 100}) {  // full blocks of 6 and every narrower rest
+      // full blocks of 6 and every narrower rest; on AVX2, B is packed where a pass's B holds over
+      // 8192 floats, so 97 to 102 columns at k 100 or 300 take every rest through the packed path too
+      for (Index n : {0, 1, 2, 3, 4, 5, 6, 7, 13, 97, 98, 99, 100, 101, 102}) {
         check_product(m, k, n, false, seed++);
         check_product(m, k, n, true, seed++);
       }
