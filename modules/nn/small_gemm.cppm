@@ -976,7 +976,9 @@ void gemm_under_four_rows(Index m, const float* a, const float* b, Index k, floa
 /// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
 /// other storage order): when rows is a multiple of 16 and cols 2 to 8 (the input layers of 3 and 4
 /// features), by permutes of 16 rows in registers; otherwise by 16 x 16 blocks in registers, the
-/// blocks at the right and bottom edges through masked loads and stores.
+/// blocks at the right and bottom edges through masked loads and stores. (On AVX2: by four 8 x 8
+/// blocks in registers for each 16 x 16, when both sizes are multiples of 16; otherwise by 8 x 8
+/// blocks, edges entry by entry.)
 void to_column_major(Index rows, Index cols, const float* in, float* out) {
   if (rows == 0 || cols == 0) return;
   if (rows == 1 || cols == 1) {  // a vector is stored the same in both orders
@@ -1015,6 +1017,16 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
   }
   return;
 #elif defined(SAC_SIMD_AVX2)
+  if (rows % 16 == 0 && cols % 16 == 0) {  // 16 x 16 blocks, four of 8 x 8 in registers: each line read and written whole
+    for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns
+      for (Index i = 0; i < rows; i += 16) {
+        for (Index ii = i; ii < i + 16; ii += 8) {
+          for (Index jj = j; jj < j + 16; jj += 8) tiled::transpose8(in + ii * cols + jj, cols, out + jj * rows + ii, rows);
+        }
+      }
+    }
+    return;
+  }
   if (rows >= 8 && cols >= 8) {  // else no whole block (an input layer's 3 or 4 rows of dW): entry by entry below
     for (Index j = 0; j < cols; j += 8) {  // down each strip of 8 columns: whole 8 x 8 blocks in registers
       const Index w = cols - j < 8 ? cols - j : 8;

@@ -93,11 +93,12 @@ TEST_CASE("gemm_broadcast gives each column the same bits however the columns ar
 }
 
 TEST_CASE("to_column_major transposes the storage order exactly") {
-  // every path: whole 16 x 16 blocks, permutes for 2 to 8 columns, edge blocks at the right
+  // every path: whole 16 x 16 blocks (four 8 x 8 on AVX2; 24 x 16 takes AVX2's 8 x 8 loop),
+  // permutes for 2 to 8 columns, edge blocks at the right
   // (17, 23 columns), at the bottom (dW of an input layer: 3, 4, 23 rows) and at both, vectors
-  for (auto [rows, cols] : {std::pair<Index, Index>{64, 64}, {16, 32}, {64, 3}, {256, 3}, {256, 4}, {16, 2}, {32, 5},
-                            {48, 6}, {16, 7}, {32, 8}, {256, 17}, {32, 9}, {32, 23}, {3, 256}, {4, 256}, {23, 256},
-                            {17, 40}, {5, 7}, {2, 64}, {16, 1}, {1, 20}, {1, 1}}) {
+  for (auto [rows, cols] : {std::pair<Index, Index>{64, 64}, {16, 32}, {32, 48}, {48, 16}, {24, 16}, {64, 3}, {256, 3},
+                            {256, 4}, {16, 2}, {32, 5}, {48, 6}, {16, 7}, {32, 8}, {256, 17}, {32, 9}, {32, 23}, {3, 256},
+                            {4, 256}, {23, 256}, {17, 40}, {5, 7}, {2, 64}, {16, 1}, {1, 20}, {1, 1}}) {
     std::vector<float> in(std::size_t(rows * cols)), out(std::size_t(rows * cols));
     for (std::size_t i = 0; i < in.size(); ++i) in[i] = float(i);
     sac::nn::to_column_major(rows, cols, in.data(), out.data());
