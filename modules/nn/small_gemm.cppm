@@ -1017,7 +1017,11 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
   }
   return;
 #elif defined(SAC_SIMD_AVX2)
-  if (rows % 16 == 0 && cols % 16 == 0) {  // 16 x 16 blocks, four of 8 x 8 in registers: each line read and written whole
+  // 16 x 16 blocks, four of 8 x 8 in registers: each line read and written whole. (The 8 x 8 loop
+  // below, down strips of 16 columns instead of 8, visits the same blocks in the same order, but its
+  // per-block bounds cost it the gain: nn_bench ToColumnMajor, 10 alternations, fastest 13.2
+  // against 11.4 us at 256 x 256, 0.47 against 0.28 at 64 x 64.)
+  if (rows % 16 == 0 && cols % 16 == 0) {
     for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns
       for (Index i = 0; i < rows; i += 16) {
         for (Index ii = i; ii < i + 16; ii += 8) {
