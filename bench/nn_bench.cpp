@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <utility>
@@ -193,6 +194,32 @@ void BM_MatVec(benchmark::State& state) {
     benchmark::DoNotOptimize(y.data());
   }
   state.counters["FLOPS"] = benchmark::Counter(2.0 * double(m) * double(k), benchmark::Counter::kIsIterationInvariantRate);
+}
+// act's hidden-by-hidden layer for one column whose inputs are zero with the given share (in %,
+// as after a ReLU: about 43% on the states a trained Pendulum policy visits): dot products on W as
+// it is (0, gemm_dot), the same bits reading only the columns of nonzero inputs from the
+// lane-major copy (1, gemm_lanes), and that copy itself (2, to_lane_columns, made once per
+// change of the parameters).
+void BM_LaneMatVec(benchmark::State& state) {
+  const auto m = state.range(0), k = state.range(1), zero_percent = state.range(2), kind = state.range(3);
+  if (!sac::nn::lane_gemv_available) return state.SkipWithError("built without AVX-512");
+  sac::Rng rng(5);
+  const std::size_t size = std::size_t(m * k);
+  std::vector<float> w(size), lanes(std::size_t(sac::nn::lane_columns_size(m, k))), x(static_cast<std::size_t>(k)), y(static_cast<std::size_t>(m));
+  for (float& v : w) v = rng.normal_float();
+  for (float& v : x) v = rng.uniform_double() * 100.0 < double(zero_percent) ? 0.0f : std::abs(rng.normal_float());
+  (void)sac::nn::to_lane_columns(m, k, w.data(), lanes.data());
+  for (auto _ : state) {
+    if (kind == 0) {
+      sac::nn::gemm_dot(m, w.data(), x.data(), k, y.data(), 1);
+    } else if (kind == 1) {
+      sac::nn::gemm_lanes(m, lanes.data(), w.data(), x.data(), k, y.data());
+    } else {
+      benchmark::DoNotOptimize(sac::nn::to_lane_columns(m, k, w.data(), lanes.data()));
+    }
+    benchmark::DoNotOptimize(y.data());
+    benchmark::DoNotOptimize(lanes.data());
+  }
 }
 void BM_EigenGemm(benchmark::State& state) {
   const auto m = state.range(0), k = state.range(1), n = state.range(2);
@@ -414,6 +441,7 @@ BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
 BENCHMARK(BM_Bf16Gemm)->Args({256, 256, 256})->Args({256, 256, 100})->Args({64, 64, 100})->Args({512, 512, 256});
 BENCHMARK(BM_MatVec)->ArgsProduct({{32, 64, 128, 256, 512}, {256}, {0, 1, 2}})->ArgsProduct({{64}, {64}, {0, 1, 2}});
 BENCHMARK(BM_EigenGemm)->Apply(layer_shapes);
+BENCHMARK(BM_LaneMatVec)->ArgsProduct({{256}, {256}, {0, 30, 43, 50, 70}, {0, 1}})->Args({256, 256, 0, 2})->ArgsProduct({{64}, {64}, {0, 43, 50}, {0, 1}})->ArgsProduct({{128}, {128}, {0, 43, 50}, {0, 1}})->ArgsProduct({{512}, {512}, {0, 50}, {0, 1}});
 BENCHMARK(BM_ToColumnMajor)->Args({256, 256})->Args({64, 64})->Args({256, 3})->Args({256, 4})->Args({256, 17})->Args({4, 256})->Args({23, 256})->Args({512, 512});
 BENCHMARK(BM_PackPairs)->ArgsProduct({{256}, {256}, {0, 1, 2}})->ArgsProduct({{64}, {64}, {0, 1, 2}});
 BENCHMARK(BM_BiasGradient)->Args({256, 256, 0})->Args({256, 256, 1})->Args({64, 100, 0})->Args({64, 100, 1});

@@ -7,6 +7,8 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <span>
+#include <utility>
 
 #include "gemm_roofline.hpp"
 
@@ -183,6 +185,16 @@ void BM_Act(benchmark::State& state) {
   auto agent = sac::rl::Agent<S, A>::create(options, 1).value();
   sac::rl::Observation<S> s;
   for (int i = 0; i < S; ++i) s(i) = i < 3 ? std::array<float, 3>{0.1f, -0.9f, 0.3f}[std::size_t(i)] : 0.1f * float(i % 7) - 0.3f;
+  {  // the share of zeros in the 256 x 256 layer's input, relu(W0 s + b0): what its lane-major copy skips
+    const std::span<const float> p = std::as_const(agent.policy().network()).parameters();
+    int zeros = 0;
+    for (int i = 0; i < 256; ++i) {
+      float h = p[std::size_t(256 * S + i)];
+      for (int j = 0; j < S; ++j) h += p[std::size_t(i * S + j)] * s(j);
+      zeros += h <= 0.0f ? 1 : 0;
+    }
+    state.counters["input_zeros"] = double(zeros) / 256.0;
+  }
   for (auto _ : state) {
     if constexpr (Repack) benchmark::DoNotOptimize(agent.policy().network().parameters().data());  // handed out for writing
     benchmark::DoNotOptimize(agent.act(s, Mode));

@@ -70,6 +70,12 @@ struct LinearKernel {
   /// AVX-512 or AVX2). act's single state takes less time this way, whole, than Eigen's product of its
   /// 256 x 256 layer alone, with that product's bits (Eigen's row-major matrix-vector product).
   static constexpr bool forward_takes_dots = tiled_gemm_serves<Scalar, In>();
+  /// Whether forward_lanes() is there: float, In and Out multiples of 16 (In at most 1024), a W
+  /// too large for L1 (In Out >= 128 x 128: at 64 x 64 the dot products on W as it is take 83 ns,
+  /// gemm_lanes 101-114 at any share of zeros; at 128 x 128 and 43% zeros 596 against 364,
+  /// nn_bench LaneMatVec) and a build with AVX-512 (lane_gemv_available).
+  static constexpr bool forward_takes_lanes = lane_gemv_available && std::is_same_v<Scalar, float> && In % 16 == 0 &&
+                                              Out % 16 == 0 && In <= 1024 && In * Out >= 128 * 128;
   /// Whether forward() computes a one-output layer (a critic's Q head) as one dot product per
   /// column at every batch: gemm_dot with x's columns as its rows and W's one row as its column.
   /// These are the bits of Eigen's matrix-vector product, which Eigen takes for W x from two
@@ -123,6 +129,16 @@ struct LinearKernel {
       }
     }
     y.noalias() = weight(p) * x;
+    add_bias<Activation>(bias(p), y);
+  }
+  /// forward() of one column by dot products (`dots`), bit for bit, reading W through its lane-major
+  /// copy `w_lanes` (to_lane_columns of W, finite) where the input is zero after a ReLU: gemm_lanes
+  /// reads only the columns of W that nonzero inputs multiply; then the bias and f, as forward().
+  template <class Activation = Identity>
+  static void forward_lanes(const Scalar* p, const Scalar* w_lanes, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
+    static_assert(forward_takes_lanes, "forward_lanes needs float, In and Out multiples of 16 (In <= 1024) and AVX-512");
+    expects(x.cols() == 1, "LinearKernel::forward_lanes: one column");
+    gemm_lanes(Out, w_lanes, p, x.data(), In, y.data());
     add_bias<Activation>(bias(p), y);
   }
   /// y <- f(y + b) column by column: one pass over y while each column sits in L1 (Eigen's

@@ -88,18 +88,26 @@ class Sequential {
   }();
   static constexpr std::size_t parameter_count = offsets[L];  ///< all weights and biases
   /// Where layer l's column-major copy of W starts in the staging workspace (layers whose forward
-  /// takes one; the others take no room); column_offsets[L] is its size.
+  /// takes one; the others take no room), room enough for its lane-major copy where the layer
+  /// takes one (LinearKernel::forward_takes_lanes: 1 KB more); column_offsets[L] is its size.
   static constexpr std::array<std::size_t, L + 1> column_offsets = [] {
     constexpr std::array<bool, L> takes{LinearKernel<Layers::in, Layers::out, Scalar>::stages_columns...};
+    constexpr std::array<bool, L> lanes{LinearKernel<Layers::in, Layers::out, Scalar>::forward_takes_lanes...};
     std::array<std::size_t, L + 1> o{};
-    for (std::size_t l = 0; l < L; ++l) o[l + 1] = o[l] + (takes[l] ? std::size_t(ins[l]) * outs[l] : 0);
+    for (std::size_t l = 0; l < L; ++l) {
+      const std::size_t room = lanes[l] ? std::size_t(lane_columns_size(outs[l], ins[l])) : std::size_t(ins[l]) * outs[l];
+      o[l + 1] = o[l] + (takes[l] ? room : 0);
+    }
     return o;
   }();
   /// Batches of at least this many columns go through the tiled kernel, for which load() first
   /// copies every such layer's W column-major (about 5 us at 256 x 256); smaller ones go through
   /// Eigen on W as it is, and a batch of one column (act's single state) by dot products on W as
   /// it is (LinearKernel::forward_takes_dots), except the narrow input layers in both cases
-  /// (LinearKernel::columns_at_any_batch). With Products::bfloat16 the layers that take it use
+  /// (LinearKernel::columns_at_any_batch). From the second one-column load with the same
+  /// parameters on, a ReLU network's hidden layers read W through a lane-major copy instead, made
+  /// then (to_lane_columns, about as long as the tiled copy), that skips the columns its zero
+  /// inputs multiply (gemm_lanes): the same bits. With Products::bfloat16 the layers that take it use
   /// gemm_bf16 for the tiled batches and gemm_dot_bf16 for one column, and Eigen in float32 for
   /// the batches in between. Which one serves depends only on the batch loaded,
   /// never on how its columns are split, so forward_columns() keeps forward()'s bits.
@@ -158,12 +166,17 @@ class Sequential {
 
   /// The largest batch the workspaces hold.
   [[nodiscard]] Index max_batch() const noexcept { return max_batch_; }
+  /// Whether one-column forwards now read the hidden layers' W through the lane-major copy that
+  /// skips zero inputs (from the second one-column load with the same parameters on, where the
+  /// layers take it and W is finite; float32 products).
+  [[nodiscard]] bool reads_lane_copy() const noexcept { return lanes_ == LaneCopy::fresh && products_ == Products::float32; }
+
   /// All parameters, flat: layer 0's W (row by row) and b, then layer 1's, ... Writable until the
-  /// next forward: this call (as weight() and bias()) marks the bfloat16 copy of W that a
-  /// one-column forward keeps across forwards out of date, so write through a span taken after
-  /// the last forward.
+  /// next forward: this call (as weight() and bias()) marks the copies of W that one-column
+  /// forwards keep across forwards (the lane-major float copy, the bfloat16 pairs) out of date,
+  /// so write through a span taken after the last forward.
   [[nodiscard]] std::span<Scalar> parameters() noexcept {
-    dot_pairs_fresh_ = false;
+    mark_written();
     return params_.span();
   }
   /// All parameters, flat.
@@ -173,13 +186,13 @@ class Sequential {
   /// Layer l's weight matrix.
   template <std::size_t l>
   [[nodiscard]] auto weight() {
-    dot_pairs_fresh_ = false;
+    mark_written();
     return Kernel<l>::weight(params_.data() + offsets[l]);
   }
   /// Layer l's bias.
   template <std::size_t l>
   [[nodiscard]] auto bias() {
-    dot_pairs_fresh_ = false;
+    mark_written();
     return Kernel<l>::bias(params_.data() + offsets[l]);
   }
 
@@ -346,6 +359,13 @@ class Sequential {
         return;
       }
     }
+    if constexpr (uses_lanes<l>()) {
+      if (one && lanes_ == LaneCopy::fresh) {
+        Kernel<l>::template forward_lanes<F>(params_.data() + offsets[l], w_columns_.data() + column_offsets[l],
+                                             batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y);
+        return;
+      }
+    }
     const Scalar* w_columns = uses_columns<l>(tiled) ? w_columns_.data() + column_offsets[l] : nullptr;
     Kernel<l>::template forward<F>(params_.data() + offsets[l], w_columns, batch_map<ins[l]>(layer_input<l>() + ins[l] * begin, count), y,
                                    one);
@@ -357,8 +377,54 @@ class Sequential {
   void stage_weights() {
     staged_bf16_ = products_ == Products::bfloat16;
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
-    stage_layers(batch_ >= tiled_batch || second_batch() >= tiled_batch, dots, std::make_index_sequence<L>{});
+    const bool tiled = batch_ >= tiled_batch || second_batch() >= tiled_batch;
+    stage_layers(tiled, dots, std::make_index_sequence<L>{});
     dot_pairs_fresh_ = dot_pairs_fresh_ || dots;
+    if constexpr (any_lanes) {
+      if (tiled) lanes_ = LaneCopy::stale;  // the tiled copy took the same room
+      if (!staged_bf16_ && batch_ == 1 && loaded_ == 1) {
+        if (lanes_ == LaneCopy::stale) {
+          lanes_ = LaneCopy::asked_once;  // the first one-column forward since a write reads W as it is
+        } else if (lanes_ == LaneCopy::asked_once) {
+          lanes_ = stage_lanes(std::make_index_sequence<L>{}) ? LaneCopy::fresh : LaneCopy::not_finite;
+        }
+      }
+    }
+  }
+  // Whether layer l's one-column forward can read W through its lane-major copy (forward_lanes):
+  // a hidden layer whose input is a ReLU's output, so about half zeros, with room for the copy in
+  // w_columns_ (which the tiled copy of the same layer shares: both are W's, in other orders).
+  template <std::size_t l>
+  static constexpr bool uses_lanes() {
+    return l >= 1 && std::is_same_v<Activation, Relu> && Kernel<l>::forward_takes_lanes && Kernel<l>::stages_columns;
+  }
+  // Whether some layer uses_lanes (the same test, on the layers' kernels by position).
+  static constexpr bool any_lanes = [] {
+    constexpr std::array<bool, L> takes{(LinearKernel<Layers::in, Layers::out, Scalar>::forward_takes_lanes &&
+                                         LinearKernel<Layers::in, Layers::out, Scalar>::stages_columns)...};
+    bool any = false;
+    for (std::size_t l = 1; l < L; ++l) any = any || takes[l];
+    return any && std::is_same_v<Activation, Relu>;
+  }();
+  // Copies W lane-major into w_columns_ for every layer that uses_lanes; false if some W is not finite.
+  template <std::size_t... I>
+  bool stage_lanes(std::index_sequence<I...>) {
+    bool finite = true;
+    ((finite = stage_lane<I>() && finite), ...);
+    return finite;
+  }
+  template <std::size_t l>
+  bool stage_lane() {
+    if constexpr (uses_lanes<l>()) {
+      return to_lane_columns(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
+    } else {
+      return true;
+    }
+  }
+  // What the parameters' writers do: every copy of W kept across forwards is out of date.
+  void mark_written() noexcept {
+    dot_pairs_fresh_ = false;
+    lanes_ = LaneCopy::stale;
   }
   // Whether layer l's forward reads the column-major copy, for a batch that is `tiled` or not: the
   // one rule both staging and the forward follow.
@@ -503,6 +569,13 @@ class Sequential {
   Products products_ = Products::float32;
   bool dot_pairs_fresh_ = false;  // whether dot_pairs_ holds the parameters' W (cleared by handing them out for writing)
   bool staged_bf16_ = false;  // whether the last load staged the forward's bfloat16 pairs
+  // What w_columns_ holds for the layers that uses_lanes, for one-column forwards: not their
+  // lane-major copy (stale); not yet, after one one-column load since the last write or tiled load
+  // (asked_once: a single act after each update, as in training, never pays for the copy); the
+  // copy of the parameters as they are (fresh, from the second such load on); or nothing usable,
+  // as some W is not finite (not_finite).
+  enum class LaneCopy : unsigned char { stale, asked_once, fresh, not_finite };
+  LaneCopy lanes_ = LaneCopy::stale;
   Index max_batch_;
   Index batch_ = 0;   // columns of the batch that output() and backward() refer to
   Index loaded_ = 0;  // columns loaded (batch_, or load_pair()'s two batches and the gap between)

@@ -24,7 +24,9 @@ module;
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <type_traits>
+#include <utility>
 // The float vectors the tiled kernels run on: 16 lanes with AVX-512F, else 8 with AVX2 and FMA
 // (Zen 3, Haswell to Alder Lake); with neither, every product uses Eigen.
 #if defined(__AVX512F__)
@@ -80,6 +82,14 @@ inline constexpr int simd_lanes = 1;
 inline constexpr bool head_gemm_available = true;
 #else
 inline constexpr bool head_gemm_available = false;
+#endif
+
+/// True where gemm_lanes and to_lane_columns are built (AVX-512F): one column's product that
+/// reads only the columns of A its nonzero inputs multiply, in gemm_dot's bits.
+#if defined(SAC_SIMD_AVX512)
+inline constexpr bool lane_gemv_available = true;
+#else
+inline constexpr bool lane_gemv_available = false;
 #endif
 
 /// Whether gemm_broadcast serves a product with M output rows: float, a tiled build and M a
@@ -507,6 +517,56 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h
   }
 }
 
+// gemm_lanes for rows [0, 16 MV) of C (c, the rows' 16 MV entries) and of A's lane-major
+// columns (a: column 16 t + l at a + l ls + t m, ls = lane_stride): for each lane l, the 16 MV rows' sums over
+// inputs kk = 16 t + l in increasing t, each a chain of fused multiply-adds from +0 over the t in
+// lanes[l] only (the nonzero inputs), kept in registers and stored in `sums` (row l at sums + 256
+// l); then the 16 lane sums of every row added by _mm512_reduce_add_ps's tree (lanes l and l + 8,
+// then l + 4, l + 2, l + 1), one vector of rows at a time, and + 0.
+template <int MV>
+inline void lane_rows(Index m, const float* a, const float* x, Index ls, const std::uint64_t* lanes, float* c, float* sums) {
+  for (int l = 0; l < 16; ++l) {
+    __m512 acc[MV];
+    for (int r = 0; r < MV; ++r) acc[r] = _mm512_setzero_ps();
+    for (std::uint64_t left = lanes[l]; left != 0; left &= left - 1) {
+      const Index t = std::countr_zero(left);
+      const float* column = a + l * ls + t * m;  // W(:, 16 t + l)
+      const __m512 xk = _mm512_set1_ps(x[16 * t + l]);
+      for (int r = 0; r < MV; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(column + 16 * r), xk, acc[r]);
+    }
+    for (int r = 0; r < MV; ++r) _mm512_store_ps(sums + 256 * l + 16 * r, acc[r]);
+  }
+  for (int r = 0; r < MV; ++r) {
+    __m512 s[16];
+    for (int l = 0; l < 16; ++l) s[l] = _mm512_load_ps(sums + 256 * l + 16 * r);
+    for (int width = 8; width >= 1; width /= 2) {
+      for (int l = 0; l < width; ++l) s[l] = _mm512_add_ps(s[l], s[l + width]);
+    }
+    _mm512_storeu_ps(c + 16 * r, _mm512_add_ps(_mm512_setzero_ps(), s[0]));  // Eigen's res += sum on a zeroed res
+  }
+}
+
+template <int... MV>
+inline void lane_rows_of(int mv, Index m, const float* a, const float* x, Index ls, const std::uint64_t* lanes, float* c,
+                         float* sums, std::integer_sequence<int, MV...>) {
+  ((mv == MV + 1 ? lane_rows<MV + 1>(m, a, x, ls, lanes, c, sums) : void()), ...);
+}
+
+// to_lane_columns for one 16 x 16 block (rows ldi apart), as transpose16<true>; returns the lanes
+// of the rows with an entry that is infinite or NaN.
+inline __mmask16 lane_block16(const float* in, Index ldi, float* out, Index ldo) {
+  __m512 r[16];
+  __mmask16 bad = 0;
+  const __m512 largest = _mm512_set1_ps(std::numeric_limits<float>::max());
+  for (int i = 0; i < 16; ++i) {
+    r[i] = _mm512_loadu_ps(in + i * ldi);
+    bad |= _mm512_cmp_ps_mask(_mm512_abs_ps(r[i]), largest, _CMP_NLE_UQ);  // |w| > max or NaN
+  }
+  transpose16_registers(r);
+  for (int i = 0; i < 16; ++i) _mm512_storeu_ps(out + transposed_row(i) * ldo, r[i]);
+  return bad;
+}
+
 #if defined(__AVX512BF16__)
 // interleave_bf16_row_major for one block of 16 rows and 32 columns of a row-major matrix (rows
 // lda apart): each row's 32 floats rounded into 16 words of pairs, then the 16 x 16 words
@@ -917,6 +977,79 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 #else
   expects(false, "gemm_dot: built without AVX-512 or AVX2 (check small_gemm_available first)");
   (void)a, (void)b, (void)c;
+#endif
+}
+
+/// Floats from one lane's columns to the next in to_lane_columns's copy of a rows x cols W: its
+/// cols / 16 columns, then 16 floats of padding, so that the 16 stores of a block do not all fall
+/// in one set of L1 (at 256 x 256 the copy took 19-25 us without it, 8.7 us with it, as long as
+/// to_column_major's).
+[[nodiscard]] constexpr Index lane_stride(Index rows, Index cols) noexcept { return cols / 16 * rows + 16; }
+/// Floats of to_lane_columns's copy of a rows x cols W: 16 lane_stride(rows, cols).
+[[nodiscard]] constexpr Index lane_columns_size(Index rows, Index cols) noexcept { return 16 * lane_stride(rows, cols); }
+
+/// Writes the rows x cols row-major matrix at `in` (a layer's W, rows = Out, cols = In, both
+/// multiples of 16) into `out` (lane_columns_size(rows, cols) floats) column by column in
+/// lane-major order, gemm_lanes's A: column kk = 16 t + l (its `rows` entries contiguous) at
+/// out + l lane_stride(rows, cols) + t rows, so that the columns one lane of gemm_dot sums over lie
+/// side by side. By 16 x 16 blocks in registers, as to_column_major. Returns whether every entry
+/// is finite (gemm_lanes skips zero inputs, so it keeps gemm_dot's bits only for a finite W: an
+/// infinite weight times 0 is NaN there).
+bool to_lane_columns(Index rows, Index cols, const float* in, float* out) {
+  expects(rows % 16 == 0 && cols % 16 == 0 && rows >= 16 && cols >= 16, "to_lane_columns: both sizes must be positive multiples of 16");
+#if defined(SAC_SIMD_AVX512)
+  const Index tk = cols / 16, ls = lane_stride(rows, cols);
+  __mmask16 bad = 0;
+  for (Index t = 0; t < tk; ++t) {
+    for (Index i = 0; i < rows; i += 16) bad |= tiled::lane_block16(in + i * cols + 16 * t, cols, out + t * rows + i, ls);
+  }
+  return bad == 0;
+#else
+  expects(false, "to_lane_columns: built without AVX-512 (check lane_gemv_available first)");
+  (void)in, (void)out;
+  return false;
+#endif
+}
+
+/// c = A x for one column x of k inputs, overwriting c (m entries), with gemm_dot's bits (Eigen's
+/// matrix-vector product on W as it is) for a finite A: A is m x k (m and k multiples of 16, k at
+/// most 1024), given twice, as to_lane_columns's copy (`a_lanes`) and row-major as it is
+/// (`a_rows`, gemm_dot's A). gemm_dot's lane l sums A(i, kk) x(kk) over kk = 16 t + l in
+/// increasing t by fused multiply-adds from +0; a term whose x(kk) is +-0 adds a product of +-0
+/// to a sum that is never -0, which leaves it as it is. So this sums, for each lane, only the
+/// columns whose input is not zero (a NaN input counts), reading those columns of a_lanes alone:
+/// about half of W after a ReLU. When more than 7/8 of the inputs are nonzero, gemm_dot on
+/// `a_rows` reads faster and serves instead.
+void gemm_lanes(Index m, const float* a_lanes, const float* a_rows, const float* x, Index k, float* c) {
+  expects(m % 16 == 0 && k % 16 == 0 && m >= 16 && k >= 16 && k <= 1024,
+          "gemm_lanes: m and k must be positive multiples of 16, k at most 1024");
+#if defined(SAC_SIMD_AVX512)
+  const Index tk = k / 16, ls = lane_stride(m, k);
+  alignas(64) std::uint32_t nonzero[64] = {};  // nonzero[t] bit l: x(16 t + l) != 0 (or NaN)
+  for (Index t = 0; t < tk; ++t) nonzero[t] = _mm512_cmp_ps_mask(_mm512_loadu_ps(x + 16 * t), _mm512_setzero_ps(), _CMP_NEQ_UQ);
+  std::uint64_t lanes[16];  // lanes[l] bit t: the same, transposed: the inputs lane l sums over
+  int count = 0;
+  for (int l = 0; l < 16; ++l) {
+    const __m512i bit = _mm512_set1_epi32(1 << l);
+    std::uint64_t mask = 0;
+    for (Index g = 0; 16 * g < tk; ++g) {
+      mask |= std::uint64_t(_mm512_test_epi32_mask(_mm512_load_si512(nonzero + 16 * g), bit)) << (16 * g);
+    }
+    lanes[l] = mask;
+    count += std::popcount(mask);
+  }
+  if (8 * count > 7 * k) {
+    gemm_dot(m, a_rows, x, k, c, 1);
+    return;
+  }
+  alignas(64) float sums[16 * 256];  // per lane, the sums of up to 256 rows
+  for (Index i = 0; i < m; i += 256) {
+    const int mv = int(std::min<Index>(m - i, 256) / 16);
+    tiled::lane_rows_of(mv, m, a_lanes + i, x, ls, lanes, c + i, sums, std::make_integer_sequence<int, 16>{});
+  }
+#else
+  expects(false, "gemm_lanes: built without AVX-512 (check lane_gemv_available first)");
+  (void)a_lanes, (void)a_rows, (void)x, (void)c;
 #endif
 }
 

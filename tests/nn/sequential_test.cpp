@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <optional>
 #include <span>
 #include <utility>
@@ -218,6 +219,86 @@ TEST_CASE("a forward after the parameters change uses the new weights, on both k
     CHECK(sac::nn::bitwise_equal(std::span<const float>(after.data(), std::size_t(after.size())),
                                  std::span<const float>(fresh.data(), std::size_t(fresh.size()))));
   }
+}
+
+namespace {
+// A one-column forward of `net` against that of a copy of `pristine` (which never ran a forward,
+// so its copy reads W as it is): the same bits, NaNs included.
+template <class Net>
+bool same_as_first_forward(Net& net, const Net& pristine, const Batch<Net::in>& x) {
+  Net reference = pristine;
+  const Batch<Net::out> got = net.forward(x), expected = reference.forward(x);
+  return std::memcmp(got.data(), expected.data(), sizeof(float) * Net::out) == 0;
+}
+
+// One-column forwards read the hidden layers through a lane-major copy of W from the second one
+// with the same parameters on, and must keep the bits of the first (dot products on W as it is):
+// before and after the copy, after the parameters change, after a tiled batch took the copy's
+// room, and with an infinite weight (no copy then).
+template <int In, int Out, class H>
+void check_lane_copy(std::uint64_t seed) {
+  using Net = sac::nn::Mlp<In, Out, H>;
+  sac::Rng rng(seed);
+  Net net(rng, 64);
+  Net pristine = net;
+  std::vector<Batch<In>> xs;
+  for (int i = 0; i < 3; ++i) {
+    Batch<In> x(In, 1);
+    for (Eigen::Index r = 0; r < In; ++r) x(r, 0) = rng.normal_float();
+    xs.push_back(x);
+  }
+  const bool lanes = sac::nn::lane_gemv_available;  // every shape below has a hidden W of 128 x 128 or more
+  CHECK(same_as_first_forward(net, pristine, xs[0]));
+  CHECK_FALSE(net.reads_lane_copy());  // one act per update (training) never pays for the copy
+  CHECK(same_as_first_forward(net, pristine, xs[1]));
+  CHECK(net.reads_lane_copy() == lanes);
+  const Batch<Out> first = net.forward(xs[0]);
+  CHECK(same_as_first_forward(net, pristine, xs[2]));
+  CHECK(same_as_first_forward(net, pristine, xs[0]));
+
+  // new parameters: the copy is out of date until the second forward after the write
+  for (std::size_t i = Net::offsets[1]; i < Net::offsets[2]; i += 7) {
+    net.parameters()[i] += 0.25f;
+    pristine.parameters()[i] += 0.25f;
+  }
+  CHECK_FALSE(net.reads_lane_copy());
+  CHECK(same_as_first_forward(net, pristine, xs[0]));
+  const Batch<Out> changed = net.forward(xs[0]);
+  CHECK(net.reads_lane_copy() == lanes);
+  CHECK(std::memcmp(changed.data(), first.data(), sizeof(float) * Out) != 0);  // the new weights are used
+  CHECK(same_as_first_forward(net, pristine, xs[1]));
+
+  // a tiled batch stores the column-major copy in the same room
+  Batch<In> many(In, 64);
+  for (Eigen::Index i = 0; i < many.size(); ++i) many.data()[i] = rng.normal_float();
+  (void)net.forward(many);
+  CHECK_FALSE(net.reads_lane_copy());
+  CHECK(same_as_first_forward(net, pristine, xs[2]));
+  CHECK(same_as_first_forward(net, pristine, xs[0]));
+  CHECK(same_as_first_forward(net, pristine, xs[1]));
+
+  // an infinite weight: infinity times a zero input is NaN in the dot products, so no copy
+  net.template weight<1>()(0, 0) = std::numeric_limits<float>::infinity();
+  pristine.template weight<1>()(0, 0) = std::numeric_limits<float>::infinity();
+  for (const Batch<In>& x : xs) CHECK(same_as_first_forward(net, pristine, x));
+  CHECK_FALSE(net.reads_lane_copy());
+}
+}  // namespace
+
+TEST_CASE("one-column forwards keep their bits when they read the lane-major copy, which follows the parameters") {
+  {  // hidden 64: W fits in L1, where the dot products on W as it is read faster; no copy
+    using Small = sac::nn::Mlp<3, 2, Hidden<64, 64>>;
+    sac::Rng rng(60);
+    Small net(rng, 1);
+    const Batch<3> x = Batch<3>::Ones(3, 1);
+    (void)net.forward(x);
+    (void)net.forward(x);
+    CHECK_FALSE(net.reads_lane_copy());
+  }
+  check_lane_copy<3, 2, Hidden<256, 256>>(61);
+  check_lane_copy<17, 12, Hidden<128, 128>>(62);
+  check_lane_copy<4, 1, Hidden<256, 256>>(63);     // a critic's shape
+  check_lane_copy<3, 16, Hidden<128, 512, 256>>(64);  // three hidden layers, an output of 16
 }
 
 namespace {

@@ -483,6 +483,69 @@ TEST_CASE("gemm_dot gives the bits of Eigen's matrix-vector product, signed zero
   }
 }
 
+// to_lane_columns puts column kk = 16 t + l of a rows x cols W at out + l lane_stride + t rows,
+// and says whether W is finite.
+TEST_CASE("to_lane_columns stores W's columns lane by lane and tells whether W is finite") {
+  if (!sac::nn::lane_gemv_available) return;
+  sac::Rng rng(41);
+  for (auto [rows, cols] : {std::array<Index, 2>{16, 16}, {48, 32}, {256, 256}, {64, 512}}) {
+    const Index ls = sac::nn::lane_stride(rows, cols);
+    CHECK(ls == cols / 16 * rows + 16);
+    CHECK(sac::nn::lane_columns_size(rows, cols) == 16 * ls);
+    std::vector<float> w = random_floats(std::size_t(rows * cols), rng), out(std::size_t(16 * ls) + 1, 7.0f);
+    CHECK(sac::nn::to_lane_columns(rows, cols, w.data(), out.data()));
+    bool same = true;
+    for (Index kk = 0; kk < cols; ++kk) {
+      for (Index i = 0; i < rows; ++i) same = same && out[std::size_t((kk % 16) * ls + kk / 16 * rows + i)] == w[std::size_t(i * cols + kk)];
+    }
+    INFO("rows " << rows << " cols " << cols);
+    CHECK(same);
+    CHECK(out[std::size_t(16 * ls)] == 7.0f);  // nothing written past the copy
+    for (const float bad : {std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
+                            std::numeric_limits<float>::quiet_NaN()}) {
+      std::vector<float> v = w;
+      v[v.size() / 3] = bad;
+      CHECK_FALSE(sac::nn::to_lane_columns(rows, cols, v.data(), out.data()));
+    }
+    std::vector<float> big = w;
+    big[0] = std::numeric_limits<float>::max();  // the largest finite entry still counts as finite
+    big[1] = std::numeric_limits<float>::denorm_min();
+    CHECK(sac::nn::to_lane_columns(rows, cols, big.data(), out.data()));
+  }
+}
+
+// gemm_lanes skips the columns that zero inputs multiply and must still give gemm_dot's bits
+// (Eigen's matrix-vector product): at every share of zeros, both signs of zero among the inputs,
+// NaN and infinite inputs, W all negative with every input zero (where the products are -0 and
+// gemm_dot's entries +0), and more than 7/8 nonzero (gemm_dot itself serves).
+TEST_CASE("gemm_lanes gives gemm_dot's bits whatever share of the inputs is zero") {
+  if (!sac::nn::lane_gemv_available) return;
+  sac::Rng rng(43);
+  for (auto [m, k] : {std::array<Index, 2>{16, 16}, {64, 64}, {256, 256}, {48, 80}, {512, 512}, {272, 1024}, {80, 256}}) {
+    std::vector<float> w = random_floats(std::size_t(m * k), rng), lanes(std::size_t(sac::nn::lane_columns_size(m, k)));
+    for (const double zero_share : {0.0, 0.1, 0.3, 0.5, 0.9, 1.0}) {
+      for (int special = 0; special < 4; ++special) {
+        std::vector<float> x(static_cast<std::size_t>(k));
+        for (float& v : x) v = rng.uniform_double() < zero_share ? (rng.uniform_double() < 0.5 ? 0.0f : -0.0f) : rng.normal_float();
+        std::vector<float> a = w;
+        if (special == 1) x[std::size_t(k / 2)] = std::numeric_limits<float>::quiet_NaN();
+        if (special == 2) x[std::size_t(k - 1)] = std::numeric_limits<float>::infinity();
+        if (special == 3) {
+          for (float& v : a) v = -1.0f - std::abs(v);
+        }
+        REQUIRE(sac::nn::to_lane_columns(m, k, a.data(), lanes.data()));
+        std::vector<float> dots(static_cast<std::size_t>(m)), skipped(static_cast<std::size_t>(m) + 1, 7.0f);  // one guard entry past the end
+        sac::nn::gemm_dot(m, a.data(), x.data(), k, dots.data(), 1);
+        sac::nn::gemm_lanes(m, lanes.data(), a.data(), x.data(), k, skipped.data());
+        INFO("m " << m << " k " << k << " zeros " << zero_share << " special " << special);
+        CHECK(sac::nn::bitwise_equal(std::span<const float>(skipped.data(), std::size_t(m)), std::span<const float>(dots)));
+        CHECK(skipped[std::size_t(m)] == 7.0f);
+        if (special == 3 && zero_share == 1.0) CHECK(!std::signbit(skipped[0]));  // +0, as gemm_dot's
+      }
+    }
+  }
+}
+
 namespace {
 // The float a bfloat16 stands for.
 float from_bf16(std::uint16_t h) { return std::bit_cast<float>(std::uint32_t(h) << 16); }
