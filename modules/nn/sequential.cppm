@@ -379,6 +379,7 @@ class Sequential {
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
     const bool tiled = batch_ >= tiled_batch || second_batch() >= tiled_batch;
     stage_layers(tiled, dots, std::make_index_sequence<L>{});
+    narrow_columns_fresh_ = true;
     dot_pairs_fresh_ = dot_pairs_fresh_ || dots;
     if constexpr (any_lanes) {
       if (tiled) lanes_ = LaneCopy::stale;  // the tiled copy took the same room
@@ -423,6 +424,7 @@ class Sequential {
   }
   // What the parameters' writers do: every copy of W kept across forwards is out of date.
   void mark_written() noexcept {
+    narrow_columns_fresh_ = false;
     dot_pairs_fresh_ = false;
     lanes_ = LaneCopy::stale;
   }
@@ -449,6 +451,12 @@ class Sequential {
           if (dots) Kernel<l>::pack_dot_pairs(params_.data() + offsets[l], dot_pairs_.data() + pair_offsets[l] / 2);
           return;
         }
+      }
+      // A narrow input layer's copy is made at every load (columns_at_any_batch), but only once
+      // per change of the parameters: its region holds nothing else (at 256 x 17 the copy takes
+      // 0.3-0.5 us, a fifth of act at HalfCheetah's sizes).
+      if constexpr (Kernel<l>::columns_at_any_batch) {
+        if (narrow_columns_fresh_) return;
       }
       if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
     }
@@ -569,6 +577,7 @@ class Sequential {
   Products products_ = Products::float32;
   bool dot_pairs_fresh_ = false;  // whether dot_pairs_ holds the parameters' W (cleared by handing them out for writing)
   bool staged_bf16_ = false;  // whether the last load staged the forward's bfloat16 pairs
+  bool narrow_columns_fresh_ = false;  // whether the narrow input layers' column-major copies hold the parameters' W
   // What w_columns_ holds for the layers that uses_lanes, for one-column forwards: not their
   // lane-major copy (stale); not yet, after one one-column load since the last write or tiled load
   // (asked_once: a single act after each update, as in training, never pays for the copy); the

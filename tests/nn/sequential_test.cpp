@@ -256,8 +256,9 @@ void check_lane_copy(std::uint64_t seed) {
   CHECK(same_as_first_forward(net, pristine, xs[2]));
   CHECK(same_as_first_forward(net, pristine, xs[0]));
 
-  // new parameters: the copy is out of date until the second forward after the write
-  for (std::size_t i = Net::offsets[1]; i < Net::offsets[2]; i += 7) {
+  // new parameters (the narrow input layer's, whose column-major copy is kept while they stay,
+  // and the first hidden-by-hidden layer's): the lane copy is out of date until the second forward after the write
+  for (std::size_t i = 0; i < Net::offsets[2]; i += 7) {
     net.parameters()[i] += 0.25f;
     pristine.parameters()[i] += 0.25f;
   }
