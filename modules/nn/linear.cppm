@@ -131,9 +131,9 @@ struct LinearKernel {
     y.noalias() = weight(p) * x;
     add_bias<Activation>(bias(p), y);
   }
-  /// forward() of one column by dot products (`dots`), bit for bit, reading W through its lane-major
-  /// copy `w_lanes` (to_lane_columns of W, finite) where the input is zero after a ReLU: gemm_lanes
-  /// reads only the columns of W that nonzero inputs multiply; then the bias and f, as forward().
+  /// forward() of one column by dot products (`dots`), bit for bit, with W read through its
+  /// lane-major copy `w_lanes` (to_lane_columns of a finite W): gemm_lanes reads only the columns
+  /// of W that nonzero inputs multiply (about half of them after a ReLU); then the bias and f, as forward().
   template <class Activation = Identity>
   static void forward_lanes(const Scalar* p, const Scalar* w_lanes, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
     static_assert(forward_takes_lanes, "forward_lanes needs float, In and Out multiples of 16 (In <= 1024) and AVX-512");

@@ -546,6 +546,7 @@ inline void lane_rows(Index m, const float* a, const float* x, Index ls, const s
   }
 }
 
+// lane_rows<mv> for the run-time mv in 1 .. 16 (the vectors of rows in a chunk of up to 256).
 template <int... MV>
 inline void lane_rows_of(int mv, Index m, const float* a, const float* x, Index ls, const std::uint64_t* lanes, float* c,
                          float* sums, std::integer_sequence<int, MV...>) {
@@ -982,8 +983,8 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 
 /// Floats from one lane's columns to the next in to_lane_columns's copy of a rows x cols W: its
 /// cols / 16 columns, then 16 floats of padding, so that the 16 stores of a block do not all fall
-/// in one set of L1 (at 256 x 256 the copy took 19-25 us without it, 8.7 us with it, as long as
-/// to_column_major's).
+/// in one set of L1 (at 256 x 256 the copy took 19-21 us without it, 7.3 us with it, against
+/// 5.1 us for to_column_major: nn_bench LaneMatVec/256/256/0/2 and ToColumnMajor/256/256).
 [[nodiscard]] constexpr Index lane_stride(Index rows, Index cols) noexcept { return cols / 16 * rows + 16; }
 /// Floats of to_lane_columns's copy of a rows x cols W: 16 lane_stride(rows, cols).
 [[nodiscard]] constexpr Index lane_columns_size(Index rows, Index cols) noexcept { return 16 * lane_stride(rows, cols); }
