@@ -381,7 +381,7 @@ class Sequential {
     stage_layers(tiled, dots, std::make_index_sequence<L>{});
     narrow_columns_fresh_ = true;
     dot_pairs_fresh_ = dot_pairs_fresh_ || dots;
-    if constexpr (any_lanes) {
+    if constexpr (any_lanes()) {
       if (tiled) lanes_ = LaneCopy::stale;  // the tiled copy took the same room
       if (!staged_bf16_ && batch_ == 1 && loaded_ == 1) {
         if (lanes_ == LaneCopy::stale) {
@@ -399,14 +399,10 @@ class Sequential {
   static constexpr bool uses_lanes() {
     return l >= 1 && std::is_same_v<Activation, Relu> && Kernel<l>::forward_takes_lanes && Kernel<l>::stages_columns;
   }
-  // Whether some layer uses_lanes (the same test, on the layers' kernels by position).
-  static constexpr bool any_lanes = [] {
-    constexpr std::array<bool, L> takes{(LinearKernel<Layers::in, Layers::out, Scalar>::forward_takes_lanes &&
-                                         LinearKernel<Layers::in, Layers::out, Scalar>::stages_columns)...};
-    bool any = false;
-    for (std::size_t l = 1; l < L; ++l) any = any || takes[l];
-    return any && std::is_same_v<Activation, Relu>;
-  }();
+  // Whether some layer uses_lanes.
+  static constexpr bool any_lanes() {
+    return []<std::size_t... I>(std::index_sequence<I...>) { return (uses_lanes<I>() || ...); }(std::make_index_sequence<L>{});
+  }
   // Copies W lane-major into w_columns_ for every layer that uses_lanes; false if some W is not finite.
   template <std::size_t... I>
   bool stage_lanes(std::index_sequence<I...>) {
