@@ -983,7 +983,7 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 
 /// Floats from one lane's columns to the next in to_lane_columns's copy of a rows x cols W: its
 /// cols / 16 columns, then 16 floats of padding, so that the 16 stores of a block do not all fall
-/// in one set of L1 (at 256 x 256 the copy took 19-21 us without it, 7.3 us with it, against
+/// in one set of L1 (at 256 x 256 the copy took 15-21 us without it, 7.3 us with it, against
 /// 5.1 us for to_column_major: nn_bench LaneMatVec/256/256/0/2 and ToColumnMajor/256/256).
 [[nodiscard]] constexpr Index lane_stride(Index rows, Index cols) noexcept { return cols / 16 * rows + 16; }
 /// Floats of to_lane_columns's copy of a rows x cols W: 16 lane_stride(rows, cols).
