@@ -377,7 +377,8 @@ void BM_BackwardInputRelu(benchmark::State& state) {
 // An H x H ReLU layer's three products at batch n, as Sequential runs them in an update, with
 // every copy and conversion each one makes: the float32 path (0: load()'s column-major copy of W,
 // the tiled forward, backward_parameters, backward_input_relu) against bfloat16's (1:
-// pack_forward_pairs straight from W, forward_bf16, backward_parameters_bf16, backward_input_relu_bf16).
+// pack_forward_pairs straight from W, forward_bf16, backward_parameters_bf16, pack_backward_pairs and
+// backward_input_relu_bf16).
 template <int H>
 void BM_LayerProducts(benchmark::State& state) {
   using Kernel = sac::nn::LinearKernel<H, H, float>;
@@ -404,7 +405,8 @@ void BM_LayerProducts(benchmark::State& state) {
         Kernel::pack_forward_pairs(p.data(), w_pairs.data());
         Kernel::template forward_bf16<sac::nn::Relu>(p.data(), w_pairs.data(), xm, x_pairs.data(), ym);
         Kernel::backward_parameters_bf16(g.data(), xm, dym, dw_x.data(), dw_dy.data());
-        Kernel::backward_input_relu_bf16(p.data(), dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
+        Kernel::pack_backward_pairs(p.data(), wt_pairs.data());
+        Kernel::backward_input_relu_bf16(dym, dxm, x.data(), nullptr, wt_pairs.data(), dy_pairs.data());
       }
     }
     if constexpr (Kernel::fuses_relu_backward) {

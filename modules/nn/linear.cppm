@@ -257,12 +257,17 @@ struct LinearKernel {
     gemm_bf16(In, x_pairs, In, dy_pairs, Out, 1, kp, g, Out);
     column_sums(Out, dy.data(), n, g + weight_count);
   }
-  /// backward_input_relu() in bfloat16: dx = f'(y) * W^T dy, with W^T's pairs (rows 2q and 2q + 1
-  /// of W interleaved, In words each) written into w_pairs and dy's columns into dy_pairs.
-  static void backward_input_relu_bf16(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
-                                       const Index* columns, std::uint32_t* w_pairs, std::uint32_t* dy_pairs) {
+  /// backward_input_relu_bf16's copy of W^T, from W as it is (interleave_bf16_columns): rows 2q
+  /// and 2q + 1 of W interleaved, In words each (row-major W is column-major W^T, In x Out).
+  static void pack_backward_pairs(const Scalar* p, std::uint32_t* w_pairs) {
+    static_assert(takes_bf16, "pack_backward_pairs: the layer takes no bfloat16 products");
+    interleave_bf16_columns(In, Out, p, w_pairs);
+  }
+  /// backward_input_relu() in bfloat16: dx = f'(y) * W^T dy, with W^T's pairs from
+  /// pack_backward_pairs and dy's columns rounded into dy_pairs.
+  static void backward_input_relu_bf16(ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y, const Index* columns,
+                                       const std::uint32_t* w_pairs, std::uint32_t* dy_pairs) {
     static_assert(takes_bf16, "backward_input_relu_bf16: the layer takes no bfloat16 products");
-    interleave_bf16_columns(In, Out, p, w_pairs);  // row-major W is column-major W^T (In x Out)
     to_bf16_pairs(dy.data(), Out * dy.cols(), dy_pairs);
     gemm_bf16(In, w_pairs, In, dy_pairs, 1, Out / 2, Out / 2, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
   }

@@ -100,8 +100,9 @@ class Sequential {
     }
     return o;
   }();
-  /// Batches of at least this many columns go through the tiled kernel, for which load() first
-  /// copies every such layer's W column-major (about 5 us at 256 x 256); smaller ones go through
+  /// Batches of at least this many columns go through the tiled kernel, for which load() copies
+  /// every such layer's W column-major (about 5 us at 256 x 256) unless the copy of the parameters
+  /// as they are is still there; smaller ones go through
   /// Eigen on W as it is, and a batch of one column (act's single state) by dot products on W as
   /// it is (LinearKernel::forward_takes_dots), except the narrow input layers in both cases
   /// (LinearKernel::columns_at_any_batch). From the second one-column load with the same
@@ -172,9 +173,9 @@ class Sequential {
   [[nodiscard]] bool reads_lane_copy() const noexcept { return lanes_ == LaneCopy::fresh && products_ == Products::float32; }
 
   /// All parameters, flat: layer 0's W (row by row) and b, then layer 1's, ... Writable until the
-  /// next forward: this call (as weight() and bias()) marks the copies of W that one-column
-  /// forwards keep across forwards (the lane-major float copy, the bfloat16 pairs) out of date,
-  /// so write through a span taken after the last forward.
+  /// next forward or backward: this call (as weight() and bias()) marks the copies of W that
+  /// forwards and backwards keep across calls (column-major, lane-major, bfloat16 pairs) out of
+  /// date, so write through a span taken after the last of them.
   [[nodiscard]] std::span<Scalar> parameters() noexcept {
     mark_written();
     return params_.span();
@@ -279,6 +280,7 @@ class Sequential {
     if (runner.threads() == 1) return backward(dy);
     start_backward(dy);
     backward_pipelined(runner, std::make_index_sequence<L>{});
+    backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;
   }
   /// Given dL/dy, stores dL/dparameters and returns dL/dx (a workspace view).
   template <class DY>
@@ -312,6 +314,7 @@ class Sequential {
     }
     batch_map<out>(grad_buffer<L - 1>(), n) = dy;
     input_layers(n, columns.data(), std::make_index_sequence<L>{});
+    backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;
     grad_x_columns_ = n;
     return batch_map<in>(std::as_const(grad_x_).data(), n);
   }
@@ -371,9 +374,11 @@ class Sequential {
                                    one);
   }
   // Copies W column-major for every layer whose forward will take it: all such layers when a loaded
-  // batch has tiled_batch columns or more, else the narrow input layers only. With bfloat16
-  // products a batch of one column also takes W's row-major pairs, kept until the parameters are
-  // next handed out for writing (act's state, once per update in training: about 2 us at 256 x 256).
+  // batch has tiled_batch columns or more, else the narrow input layers only; with bfloat16
+  // products a tiled batch takes W's pairs instead, and a batch of one column W's row-major pairs.
+  // Every copy is kept until the parameters are next handed out for writing (or, for the tiled
+  // float copy, until the lane-major copy takes its room), and made only when it is not there: in
+  // training the critics' copies made for the actor step serve the next update's critic step.
   void stage_weights() {
     staged_bf16_ = products_ == Products::bfloat16;
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
@@ -381,13 +386,15 @@ class Sequential {
     stage_layers(tiled, dots, std::make_index_sequence<L>{});
     narrow_columns_fresh_ = true;
     dot_pairs_fresh_ = dot_pairs_fresh_ || dots;
+    if (tiled) (staged_bf16_ ? forward_pairs_fresh_ : tiled_columns_fresh_) = true;
     if constexpr (any_lanes()) {
-      if (tiled) lanes_ = LaneCopy::stale;  // the tiled copy took the same room
+      if (tiled && !staged_bf16_) lanes_ = LaneCopy::stale;  // the tiled copy holds the same room
       if (!staged_bf16_ && batch_ == 1 && loaded_ == 1) {
         if (lanes_ == LaneCopy::stale) {
           lanes_ = LaneCopy::asked_once;  // the first one-column forward since a write reads W as it is
         } else if (lanes_ == LaneCopy::asked_once) {
           lanes_ = stage_lanes(std::make_index_sequence<L>{}) ? LaneCopy::fresh : LaneCopy::not_finite;
+          tiled_columns_fresh_ = false;  // the lane copy took the tiled copy's room
         }
       }
     }
@@ -421,6 +428,9 @@ class Sequential {
   // What the parameters' writers do: every copy of W kept across forwards is out of date.
   void mark_written() noexcept {
     narrow_columns_fresh_ = false;
+    tiled_columns_fresh_ = false;
+    forward_pairs_fresh_ = false;
+    backward_pairs_fresh_ = false;
     dot_pairs_fresh_ = false;
     lanes_ = LaneCopy::stale;
   }
@@ -436,24 +446,23 @@ class Sequential {
   void stage_layers(bool tiled, bool dots, std::index_sequence<I...>) {
     (stage_layer<I>(tiled, dots), ...);
   }
-  // Layer l's copies for the loaded batches: the column-major float copy, or with bfloat16 products
-  // the forward's pairs (`tiled`) and the one-column forward's row-major pairs (`dots`).
+  // Layer l's copies for the loaded batches, those not already there: the column-major float copy,
+  // or with bfloat16 products the forward's pairs (`tiled`) and the one-column forward's row-major
+  // pairs (`dots`; stage_weights asks only when they are out of date).
   template <std::size_t l>
   void stage_layer(bool tiled, bool dots) {
     if constexpr (Kernel<l>::stages_columns) {  // (to_column_major is float-only: not named for other layers)
       if constexpr (Kernel<l>::takes_bf16) {
         if (staged_bf16_) {  // the forward of a tiled batch takes the pairs, never the float copy
-          if (tiled) Kernel<l>::pack_forward_pairs(params_.data() + offsets[l], w_pairs_.data() + pair_offsets[l]);
+          if (tiled && !forward_pairs_fresh_) Kernel<l>::pack_forward_pairs(params_.data() + offsets[l], w_pairs_.data() + pair_offsets[l]);
           if (dots) Kernel<l>::pack_dot_pairs(params_.data() + offsets[l], dot_pairs_.data() + pair_offsets[l] / 2);
           return;
         }
       }
-      // A narrow input layer's copy is made at every load (columns_at_any_batch), but only once
-      // per change of the parameters: its region holds nothing else (at 256 x 17 the copy takes
-      // 0.3-0.5 us, a fifth of act at HalfCheetah's sizes).
-      if constexpr (Kernel<l>::columns_at_any_batch) {
-        if (narrow_columns_fresh_) return;
-      }
+      // A narrow input layer's copy serves every load (columns_at_any_batch) and its region holds
+      // nothing else (at 256 x 17 it takes 0.3-0.5 us, a fifth of act at HalfCheetah's sizes); the
+      // other layers' copies serve tiled batches only, in a room they may share with the lane copy.
+      if (Kernel<l>::columns_at_any_batch ? narrow_columns_fresh_ : tiled_columns_fresh_) return;
       if (uses_columns<l>(tiled)) to_column_major(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l]);
     }
   }
@@ -474,6 +483,7 @@ class Sequential {
   void backward_impl(const MatrixBase<DY>& dy) {
     start_backward(dy);
     backward_layers<Params, Input>(std::make_index_sequence<L>{});
+    backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;  // (made by the steps above if not there)
     if constexpr (Input) grad_x_columns_ = batch_;
   }
   // backward_input_columns' layers, top down: the input steps on n gathered columns.
@@ -529,8 +539,9 @@ class Sequential {
         // f'(x_l) applied as the product is stored (the same bits as the second pass below)
         if constexpr (Kernel<l>::takes_bf16) {
           if (products_ == Products::bfloat16) {
-            Kernel<l>::backward_input_relu_bf16(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr,
-                                                w_pairs_.data() + pair_offsets[l] + Kernel<l>::pair_words, dy_pairs_.data());
+            std::uint32_t* const w_pairs = w_pairs_.data() + pair_offsets[l] + Kernel<l>::pair_words;
+            if (!backward_pairs_fresh_) Kernel<l>::pack_backward_pairs(params_.data() + offsets[l], w_pairs);
+            Kernel<l>::backward_input_relu_bf16(g, g_in, x.data(), Gathered ? columns : nullptr, w_pairs, dy_pairs_.data());
             return;
           }
         }
@@ -559,9 +570,9 @@ class Sequential {
   AlignedBuffer<Scalar> grad_a_;
   AlignedBuffer<Scalar> grad_b_;
   AlignedBuffer<Scalar> grad_x_;
-  AlignedBuffer<Scalar> w_columns_;  // column-major W of the layers whose forward takes it, as of the last load
+  AlignedBuffer<Scalar> w_columns_;  // column-major (or lane-major) W of the layers whose forward takes it
   // Products::bfloat16's workspaces (empty until set_products asks for it): W's pairs per layer
-  // (the forward's as of the last load, then the backward's), the forward's input columns, the
+  // (the forward's, then the backward's W^T's), the forward's input columns, the
   // weight gradient's interleaved x and dy columns, the input gradient's dy columns, and W's
   // row-major pairs for a forward of one column.
   AlignedBuffer<std::uint32_t> w_pairs_;
@@ -574,6 +585,9 @@ class Sequential {
   bool dot_pairs_fresh_ = false;  // whether dot_pairs_ holds the parameters' W (cleared by handing them out for writing)
   bool staged_bf16_ = false;  // whether the last load staged the forward's bfloat16 pairs
   bool narrow_columns_fresh_ = false;  // whether the narrow input layers' column-major copies hold the parameters' W
+  bool tiled_columns_fresh_ = false;   // whether w_columns_ holds the other layers' column-major W (a tiled batch's)
+  bool forward_pairs_fresh_ = false;   // whether w_pairs_ holds the forward's pairs of the parameters' W
+  bool backward_pairs_fresh_ = false;  // whether w_pairs_ holds the backward's pairs of the parameters' W^T
   // What w_columns_ holds for the layers that uses_lanes, for one-column forwards: not their
   // lane-major copy (stale); not yet, after one one-column load since the last write or tiled load
   // (asked_once: a single act after each update, as in training, never pays for the copy); the

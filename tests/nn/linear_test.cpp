@@ -143,7 +143,8 @@ void check_bf16_kernel([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t se
     CHECK(std::memcmp(g16.data() + K::weight_count, g32.data() + K::weight_count, sizeof(float) * Out) == 0);  // db
 
     Batch<In, float> dx16(In, n), dx32(In, n);
-    K::backward_input_relu_bf16(p.data(), dym, BatchMap<In, float>(dx16.data(), In, n), x.data(), nullptr, w_pairs.data(), dy_pairs.data());
+    K::pack_backward_pairs(p.data(), w_pairs.data());
+    K::backward_input_relu_bf16(dym, BatchMap<In, float>(dx16.data(), In, n), x.data(), nullptr, w_pairs.data(), dy_pairs.data());
     K::backward_input_relu(p.data(), dym, BatchMap<In, float>(dx32.data(), In, n), x.data());
     CHECK(rel(dx16, dx32) < 0.01);
     CHECK(rel(dx16, dx32) > 0.0);

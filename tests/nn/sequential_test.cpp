@@ -303,6 +303,88 @@ TEST_CASE("one-column forwards keep their bits when they read the lane-major cop
 }
 
 namespace {
+// Tiled forwards and backwards keep the copies of W they make (column-major for float32, the
+// forward's pairs of W and the backward's of W^T for bfloat16) until the parameters are next
+// handed out for writing, or (float32) the lane-major copy takes their room. After each change,
+// and with nothing changed, a network that has run must give the bits of a network with its
+// parameters that never ran: outputs, weight gradients and input gradients.
+template <int In, int Out, class H>
+void check_kept_copies(sac::nn::Products products, std::uint64_t seed) {
+  using Net = sac::nn::Mlp<In, Out, H>;
+  constexpr Eigen::Index batch = 64;
+  sac::Rng rng(seed);
+  Net net(rng, batch);
+  const Net pristine = net;  // never runs: its copies are made by each fresh network's first load
+  net.set_products(products);
+  Batch<In> x(In, batch);
+  Batch<Out> dy(Out, batch);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal_float();
+  for (Eigen::Index i = 0; i < dy.size(); ++i) dy.data()[i] = rng.normal_float();
+  const Batch<In> one = x.leftCols(1);
+  sac::PairRunner two(2);
+  // a tiled forward and a backward (pipelined on two threads if asked): y, dL/dparameters, dL/dx
+  auto run = [&](Net& n, bool pipelined) {
+    const Batch<Out> y = n.forward(x);
+    std::vector<float> r(y.data(), y.data() + y.size());
+    if (pipelined) {
+      n.backward(dy, two);
+      (void)n.backward_input(dy);
+    } else {
+      (void)n.backward_with_input(dy);
+    }
+    r.insert(r.end(), n.gradients().begin(), n.gradients().end());
+    r.insert(r.end(), n.input_gradient().data(), n.input_gradient().data() + n.input_gradient().size());
+    return r;
+  };
+  auto fresh = [&](bool pipelined) {
+    Net reference = pristine;
+    reference.set_products(products);
+    std::ranges::copy(std::as_const(net).parameters(), reference.parameters().begin());
+    return run(reference, pipelined);
+  };
+  const std::vector<float> first = run(net, false);
+  CHECK(first == fresh(false));
+  CHECK(run(net, false) == first);  // the kept copies
+  CHECK(run(net, true) == first);
+
+  // a write through a span taken after the last forward and backward: W_1 and b_1
+  const std::span<float> p = net.parameters();
+  for (std::size_t k = Net::offsets[1]; k < Net::offsets[2]; ++k) p[k] *= -0.75f;
+  const std::vector<float> changed = run(net, false);
+  CHECK(changed != first);
+  CHECK(changed == fresh(false));
+  CHECK(run(net, true) == changed);
+
+  // through weight(): the output layer's W, then the first hidden-by-hidden layer's
+  net.template weight<Net::layer_count - 1>() *= 1.5f;
+  CHECK(run(net, true) == fresh(true));
+  net.template weight<1>()(0, 0) += 1.0f;
+  const std::vector<float> nudged = run(net, false);
+  CHECK(nudged != changed);
+  CHECK(nudged == fresh(false));
+
+  // two one-column forwards: the second makes the lane-major copy (float32, AVX-512) in the room
+  // of the tiled copy, which the next tiled forward must make again
+  (void)net.forward(one);
+  (void)net.forward(one);
+  CHECK(run(net, false) == nudged);
+  (void)net.forward(one);
+  CHECK(run(net, true) == nudged);
+}
+}  // namespace
+
+TEST_CASE("tiled forwards and backwards keep their copies of W until the parameters are handed out for writing") {
+  using sac::nn::Products;
+  check_kept_copies<3, 2, Hidden<256, 256>>(Products::float32, 71);    // Pendulum's policy (the lane copy's room)
+  check_kept_copies<4, 1, Hidden<256, 256>>(Products::float32, 72);    // a critic
+  check_kept_copies<17, 12, Hidden<128, 128>>(Products::float32, 73);  // a head of 12 (gemm_few_rows' copy)
+  if (sac::nn::bf16_gemm_available) {
+    check_kept_copies<4, 1, Hidden<256, 256>>(Products::bfloat16, 74);
+    check_kept_copies<23, 12, Hidden<64, 128, 64>>(Products::bfloat16, 75);  // two bfloat16 layers
+  }
+}
+
+namespace {
 // backward_input_columns on `columns` against backward_input on the whole batch: column j of the
 // first must be column columns[j] of the second, bit for bit where the tiled kernels serve.
 template <int In, class H>
