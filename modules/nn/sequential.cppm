@@ -378,7 +378,8 @@ class Sequential {
   // products a tiled batch takes W's pairs instead, and a batch of one column W's row-major pairs.
   // Every copy is kept until the parameters are next handed out for writing (or, for the tiled
   // float copy, until the lane-major copy takes its room), and made only when it is not there: in
-  // training the critics' copies made for the actor step serve the next update's critic step.
+  // an update the critics' copies made for the actor step serve the next update's critic step,
+  // and on one thread the policy's copies for step 1's s' serve step 3's s.
   void stage_weights() {
     staged_bf16_ = products_ == Products::bfloat16;
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
