@@ -13,8 +13,8 @@
 import sac.rl;
 
 #if defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define SAC_TEST_UNDER_ASAN 1  // ASan ends the process on a failed operator new instead of throwing
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define SAC_TEST_SANITIZER_ALLOCATOR 1  // ASan and TSan end the process on a failed operator new instead of throwing
 #endif
 #endif
 
@@ -90,7 +90,7 @@ TEST_CASE("a replay buffer that cannot be allocated is an out_of_memory Error, a
   CHECK(made.error().code == sac::ErrorCode::out_of_memory);
   CHECK(made.error().message() ==
         "out_of_memory: a replay buffer of " + std::to_string(t.buffer_capacity) + " transitions could not be allocated");
-#ifndef SAC_TEST_UNDER_ASAN
+#ifndef SAC_TEST_SANITIZER_ALLOCATOR
   // 2^45 transitions: 2^48 bytes of states alone, more than the address space, so operator new throws.
   t.buffer_capacity = std::size_t{1} << 45;
   const auto trained = sac::rl::train(agent, env, eval_env, t);
