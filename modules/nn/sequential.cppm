@@ -426,7 +426,7 @@ class Sequential {
       return true;
     }
   }
-  // What the parameters' writers do: every copy of W kept across forwards is out of date.
+  // What the parameters' writers do: every copy of W kept across forwards and backwards is out of date.
   void mark_written() noexcept {
     narrow_columns_fresh_ = false;
     tiled_columns_fresh_ = false;
