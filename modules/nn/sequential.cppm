@@ -7,6 +7,7 @@ module;
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <optional>
 #include <span>
 #include <string_view>
@@ -175,7 +176,9 @@ class Sequential {
   /// All parameters, flat: layer 0's W (row by row) and b, then layer 1's, ... Writable until the
   /// next forward or backward: this call (as weight() and bias()) marks the copies of W that
   /// forwards and backwards keep across calls (column-major, lane-major, bfloat16 pairs) out of
-  /// date, so write through a span taken after the last of them.
+  /// date, so write through a span taken after the last of them. A forward or backward that finds
+  /// W's first or b's last entry of some layer changed since the last load while copies are kept
+  /// is a contract violation (a write through an older span, as an optimiser's step would make).
   [[nodiscard]] std::span<Scalar> parameters() noexcept {
     mark_written();
     return params_.span();
@@ -312,6 +315,7 @@ class Sequential {
     for (const Index c : columns) {
       expects(c >= 0 && c < batch_, "Sequential::backward_input_columns: a column lies outside the last forward's batch");
     }
+    check_unchanged();
     batch_map<out>(grad_buffer<L - 1>(), n) = dy;
     input_layers(n, columns.data(), std::make_index_sequence<L>{});
     backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;
@@ -381,6 +385,7 @@ class Sequential {
   // an update the critics' copies made for the actor step serve the next update's critic step,
   // and on one thread the policy's copies for step 1's s' serve step 3's s.
   void stage_weights() {
+    check_unchanged();
     staged_bf16_ = products_ == Products::bfloat16;
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
     const bool tiled = batch_ >= tiled_batch || second_batch() >= tiled_batch;
@@ -399,6 +404,7 @@ class Sequential {
         }
       }
     }
+    sample_parameters();
   }
   // Whether layer l's one-column forward can read W through its lane-major copy (forward_lanes):
   // a hidden layer whose input is a ReLU's output, so about half zeros, with room for the copy in
@@ -425,6 +431,34 @@ class Sequential {
     } else {
       return true;
     }
+  }
+  // Whether a copy of W made from the parameters may be kept now (some layer makes copies at all).
+  [[nodiscard]] bool keeps_copies() const noexcept {
+    constexpr bool makes_copies = []<std::size_t... I>(std::index_sequence<I...>) {
+      return (Kernel<I>::stages_columns || ...);  // every copy of W is made under stages_columns
+    }(std::make_index_sequence<L>{});
+    return makes_copies && (narrow_columns_fresh_ || tiled_columns_fresh_ || forward_pairs_fresh_ || backward_pairs_fresh_ ||
+                            dot_pairs_fresh_ || lanes_ == LaneCopy::fresh);
+  }
+  // Two entries of each layer, W's first and b's last, into `out`.
+  void sample_into(std::array<Scalar, 2 * L>& out) const noexcept {
+    for (std::size_t l = 0; l < L; ++l) {
+      out[2 * l] = params_.data()[offsets[l]];
+      out[2 * l + 1] = params_.data()[offsets[l + 1] - 1];
+    }
+  }
+  // Records the sampled entries at a load, for check_unchanged().
+  void sample_parameters() noexcept { sample_into(sampled_); }
+  // A write through a span (or a weight() or bias() view) taken before the last load leaves the
+  // kept copies of W stale. The sampled entries catch the usual case, an optimiser's whole step
+  // (it moves every entry), at the cost of 2 L loads.
+  void check_unchanged() const {
+    if (!keeps_copies()) return;
+    std::array<Scalar, 2 * L> now;
+    sample_into(now);
+    expects(std::memcmp(now.data(), sampled_.data(), sizeof(now)) == 0,
+            "Sequential: the parameters changed through a span or view taken before the last forward, so the copies of W "
+            "kept since are stale: take parameters(), weight() or bias() again after each forward and backward");
   }
   // What the parameters' writers do: every copy of W kept across forwards and backwards is out of date.
   void mark_written() noexcept {
@@ -478,6 +512,7 @@ class Sequential {
     static_assert(DY::RowsAtCompileTime == out,
                   "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
     expects(dy.cols() == batch_, "Sequential::backward: dy must match the batch of the last forward");
+    check_unchanged();
     batch_map<out>(grad_buffer<L - 1>(), batch_) = dy;
   }
   template <bool Params, bool Input, class DY>
@@ -589,6 +624,7 @@ class Sequential {
   bool tiled_columns_fresh_ = false;   // whether w_columns_ holds the other layers' column-major W (a tiled batch's)
   bool forward_pairs_fresh_ = false;   // whether w_pairs_ holds the forward's pairs of the parameters' W
   bool backward_pairs_fresh_ = false;  // whether w_pairs_ holds the backward's pairs of the parameters' W^T
+  std::array<Scalar, 2 * L> sampled_{};  // sample_parameters() at the last load
   // What w_columns_ holds for the layers that uses_lanes, for one-column forwards: not their
   // lane-major copy (stale); not yet, after one one-column load since the last write or tiled load
   // (asked_once: a single act after each update, as in training, never pays for the copy); the

@@ -384,6 +384,49 @@ TEST_CASE("tiled forwards and backwards keep their copies of W until the paramet
   }
 }
 
+TEST_CASE("a write through a span taken before the last forward is a contract violation while copies of W are kept") {
+  using Net = sac::nn::Mlp<3, 2, Hidden<256, 256>>;
+  sac::test::ThrowOnContract guard;
+  sac::Rng rng(76);
+  const Batch<3> x = Batch<3>::Ones(3, 64), one = Batch<3>::Ones(3, 1);
+  const Batch<2> dy = Batch<2>::Ones(2, 64);
+  {  // an optimiser that keeps its span across forwards: the next tiled forward refuses
+    Net net(rng, 64);
+    const std::span<float> held = net.parameters();
+    (void)net.forward(x);
+    for (float& p : held) p *= 0.5f;
+    CHECK_THROWS_AS((void)net.forward(x), sac::test::ContractBroken);
+    (void)net.parameters();  // handed out again: the copies are remade
+    CHECK_NOTHROW((void)net.forward(x));
+  }
+  {  // the same between a forward and its backward
+    Net net(rng, 64);
+    const std::span<float> held = net.parameters();
+    (void)net.forward(x);
+    held[Net::offsets[1]] += 1.0f;  // W_1(0, 0): one of the entries checked
+    CHECK_THROWS_AS(net.backward(dy), sac::test::ContractBroken);
+  }
+  {  // and for one column (the narrow input layer's copy, then the lane copy)
+    Net net(rng, 64);
+    sac::nn::WeightMap<256, 2, float> w = net.weight<2>();  // the output layer's W through a view
+    (void)net.forward(one);
+    (void)net.forward(one);
+    w(0, 0) = 3.0f;
+    CHECK_THROWS_AS((void)net.forward(one), sac::test::ContractBroken);
+  }
+  {  // a span taken after the last forward is fine, and so is a double network, which keeps no copy
+    Net net(rng, 64);
+    (void)net.forward(x);
+    for (float& p : net.parameters()) p *= 0.5f;
+    CHECK_NOTHROW((void)net.forward(x));
+    sac::nn::Mlp<3, 2, Hidden<256, 256>, double> exact(rng, 64);
+    const std::span<double> held = exact.parameters();
+    (void)exact.forward(x.cast<double>());
+    for (double& p : held) p *= 0.5;
+    CHECK_NOTHROW((void)exact.forward(x.cast<double>()));
+  }
+}
+
 namespace {
 // backward_input_columns on `columns` against backward_input on the whole batch: column j of the
 // first must be column columns[j] of the second, bit for bit where the tiled kernels serve.
