@@ -177,8 +177,8 @@ class Sequential {
   /// next forward or backward: this call (as weight() and bias()) marks the copies of W that
   /// forwards and backwards keep across calls (column-major, lane-major, bfloat16 pairs) out of
   /// date, so write through a span taken after the last of them. A forward or backward that finds
-  /// W's first or b's last entry of some layer changed since the last load while copies are kept
-  /// is a contract violation (a write through an older span, as an optimiser's step would make).
+  /// the first or the last parameter changed while copies are kept is a contract violation (a
+  /// write through an older span, as an optimiser's step would make).
   [[nodiscard]] std::span<Scalar> parameters() noexcept {
     mark_written();
     return params_.span();
@@ -385,7 +385,7 @@ class Sequential {
   // an update the critics' copies made for the actor step serve the next update's critic step,
   // and on one thread the policy's copies for step 1's s' serve step 3's s.
   void stage_weights() {
-    check_unchanged();
+    const bool checked = check_unchanged();
     staged_bf16_ = products_ == Products::bfloat16;
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
     const bool tiled = batch_ >= tiled_batch || second_batch() >= tiled_batch;
@@ -404,7 +404,7 @@ class Sequential {
         }
       }
     }
-    sample_parameters();
+    if (!checked) sample_parameters();  // (a passed check found them as they were)
   }
   // Whether layer l's one-column forward can read W through its lane-major copy (forward_lanes):
   // a hidden layer whose input is a ReLU's output, so about half zeros, with room for the copy in
@@ -440,25 +440,25 @@ class Sequential {
     return makes_copies && (narrow_columns_fresh_ || tiled_columns_fresh_ || forward_pairs_fresh_ || backward_pairs_fresh_ ||
                             dot_pairs_fresh_ || lanes_ == LaneCopy::fresh);
   }
-  // Two entries of each layer, W's first and b's last, into `out`.
-  void sample_into(std::array<Scalar, 2 * L>& out) const noexcept {
-    for (std::size_t l = 0; l < L; ++l) {
-      out[2 * l] = params_.data()[offsets[l]];
-      out[2 * l + 1] = params_.data()[offsets[l + 1] - 1];
-    }
+  // The first and the last parameter (layer 0's W(0, 0), the output layer's last bias), into `out`.
+  void sample_into(std::array<Scalar, 2>& out) const noexcept {
+    out[0] = params_.data()[0];
+    out[1] = params_.data()[parameter_count - 1];
   }
   // Records the sampled entries at a load, for check_unchanged().
   void sample_parameters() noexcept { sample_into(sampled_); }
   // A write through a span (or a weight() or bias() view) taken before the last load leaves the
-  // kept copies of W stale. The sampled entries catch the usual case, an optimiser's whole step
-  // (it moves every entry), at the cost of 2 L loads.
-  void check_unchanged() const {
-    if (!keeps_copies()) return;
-    std::array<Scalar, 2 * L> now;
+  // kept copies of W stale. The two sampled entries catch the usual case, an optimiser's whole
+  // step (it moves every entry), for two loads from lines that the forward reads anyway. Returns
+  // whether it checked (copies are kept).
+  bool check_unchanged() const {
+    if (!keeps_copies()) return false;
+    std::array<Scalar, 2> now;
     sample_into(now);
     expects(std::memcmp(now.data(), sampled_.data(), sizeof(now)) == 0,
             "Sequential: the parameters changed through a span or view taken before the last forward, so the copies of W "
             "kept since are stale: take parameters(), weight() or bias() again after each forward and backward");
+    return true;
   }
   // What the parameters' writers do: every copy of W kept across forwards and backwards is out of date.
   void mark_written() noexcept {
@@ -624,7 +624,7 @@ class Sequential {
   bool tiled_columns_fresh_ = false;   // whether w_columns_ holds the other layers' column-major W (a tiled batch's)
   bool forward_pairs_fresh_ = false;   // whether w_pairs_ holds the forward's pairs of the parameters' W
   bool backward_pairs_fresh_ = false;  // whether w_pairs_ holds the backward's pairs of the parameters' W^T
-  std::array<Scalar, 2 * L> sampled_{};  // sample_parameters() at the last load
+  std::array<Scalar, 2> sampled_{};  // sample_parameters() at the last load that made copies
   // What w_columns_ holds for the layers that uses_lanes, for one-column forwards: not their
   // lane-major copy (stale); not yet, after one one-column load since the last write or tiled load
   // (asked_once: a single act after each update, as in training, never pays for the copy); the

@@ -403,15 +403,15 @@ TEST_CASE("a write through a span taken before the last forward is a contract vi
     Net net(rng, 64);
     const std::span<float> held = net.parameters();
     (void)net.forward(x);
-    held[Net::offsets[1]] += 1.0f;  // W_1(0, 0): one of the entries checked
+    held[0] += 1.0f;  // W_0(0, 0): one of the two entries checked
     CHECK_THROWS_AS(net.backward(dy), sac::test::ContractBroken);
   }
   {  // and for one column (the narrow input layer's copy, then the lane copy)
     Net net(rng, 64);
-    sac::nn::WeightMap<256, 2, float> w = net.weight<2>();  // the output layer's W through a view
+    sac::nn::BiasMap<2, float> b = net.bias<2>();  // the output layer's bias through a view
     (void)net.forward(one);
     (void)net.forward(one);
-    w(0, 0) = 3.0f;
+    b(1) = 3.0f;  // the last parameter: the other entry checked
     CHECK_THROWS_AS((void)net.forward(one), sac::test::ContractBroken);
   }
   {  // a span taken after the last forward is fine, and so is a double network, which keeps no copy
