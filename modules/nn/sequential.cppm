@@ -283,7 +283,7 @@ class Sequential {
     if (runner.threads() == 1) return backward(dy);
     start_backward(dy);
     backward_pipelined(runner, std::make_index_sequence<L>{});
-    backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;
+    backward_pairs_made();
   }
   /// Given dL/dy, stores dL/dparameters and returns dL/dx (a workspace view).
   template <class DY>
@@ -318,7 +318,7 @@ class Sequential {
     check_unchanged();
     batch_map<out>(grad_buffer<L - 1>(), n) = dy;
     input_layers(n, columns.data(), std::make_index_sequence<L>{});
-    backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;
+    backward_pairs_made();
     grad_x_columns_ = n;
     return batch_map<in>(std::as_const(grad_x_).data(), n);
   }
@@ -460,6 +460,9 @@ class Sequential {
             "kept since are stale: take parameters(), weight() or bias() again after each forward and backward");
     return true;
   }
+  // After a backward (on the calling thread, once its steps are done): with bfloat16 products its
+  // input steps packed W^T's pairs where they were not there, so they are now.
+  void backward_pairs_made() noexcept { backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16; }
   // What the parameters' writers do: every copy of W kept across forwards and backwards is out of date.
   void mark_written() noexcept {
     narrow_columns_fresh_ = false;
@@ -519,7 +522,7 @@ class Sequential {
   void backward_impl(const MatrixBase<DY>& dy) {
     start_backward(dy);
     backward_layers<Params, Input>(std::make_index_sequence<L>{});
-    backward_pairs_fresh_ = backward_pairs_fresh_ || products_ == Products::bfloat16;  // (made by the steps above if not there)
+    backward_pairs_made();
     if constexpr (Input) grad_x_columns_ = batch_;
   }
   // backward_input_columns' layers, top down: the input steps on n gathered columns.
