@@ -202,7 +202,7 @@ void BM_MatVec(benchmark::State& state) {
 // change of the parameters).
 void BM_LaneMatVec(benchmark::State& state) {
   const auto m = state.range(0), k = state.range(1), zero_percent = state.range(2), kind = state.range(3);
-  if (!sac::nn::lane_gemv_available) return state.SkipWithError("built without AVX-512");
+  if (!sac::nn::lane_gemv_available) return state.SkipWithError("built without AVX-512 or AVX2");
   sac::Rng rng(5);
   const std::size_t size = std::size_t(m * k);
   std::vector<float> w(size), lanes(std::size_t(sac::nn::lane_columns_size(m, k))), x(static_cast<std::size_t>(k)), y(static_cast<std::size_t>(m));

@@ -73,7 +73,8 @@ struct LinearKernel {
   /// Whether forward_lanes() is there: float, In and Out multiples of 16 (In at most 1024), a W
   /// too large for L1 (In Out >= 128 x 128: at 64 x 64 the dot products on W as it is take 83 ns,
   /// gemm_lanes 101-114 at any share of zeros; at 128 x 128 and 43% zeros 596 against 364,
-  /// nn_bench LaneMatVec) and a build with AVX-512 (lane_gemv_available).
+  /// nn_bench LaneMatVec; built for AVX2, 97 against 99-114 and 641 against 273) and a build with
+  /// AVX-512 or AVX2 (lane_gemv_available).
   static constexpr bool forward_takes_lanes = lane_gemv_available && std::is_same_v<Scalar, float> && In % 16 == 0 &&
                                               Out % 16 == 0 && In <= 1024 && In * Out >= 128 * 128;
   /// Whether forward() computes a one-output layer (a critic's Q head) as one dot product per
@@ -136,7 +137,7 @@ struct LinearKernel {
   /// of W that nonzero inputs multiply (about half of them after a ReLU); then the bias and f, as forward().
   template <class Activation = Identity>
   static void forward_lanes(const Scalar* p, const Scalar* w_lanes, ConstBatchMap<In, Scalar> x, BatchMap<Out, Scalar> y) {
-    static_assert(forward_takes_lanes, "forward_lanes needs float, In and Out multiples of 16 (In <= 1024) and AVX-512");
+    static_assert(forward_takes_lanes, "forward_lanes needs float, In and Out multiples of 16 (In <= 1024) and AVX-512 or AVX2");
     expects(x.cols() == 1, "LinearKernel::forward_lanes: one column");
     gemm_lanes(Out, w_lanes, p, x.data(), In, y.data());
     add_bias<Activation>(bias(p), y);

@@ -84,9 +84,9 @@ inline constexpr bool head_gemm_available = true;
 inline constexpr bool head_gemm_available = false;
 #endif
 
-/// True where gemm_lanes and to_lane_columns are built (AVX-512F): one column's product that
-/// reads only the columns of A its nonzero inputs multiply, in gemm_dot's bits.
-#if defined(SAC_SIMD_AVX512)
+/// True where gemm_lanes and to_lane_columns are built (AVX-512F, or AVX2 with FMA): one column's
+/// product that reads only the columns of A its nonzero inputs multiply, in gemm_dot's bits.
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
 inline constexpr bool lane_gemv_available = true;
 #else
 inline constexpr bool lane_gemv_available = false;
@@ -517,42 +517,6 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h
   }
 }
 
-// gemm_lanes for rows [0, 16 MV) of C (c, the rows' 16 MV entries) and of A's lane-major
-// columns (a: column 16 t + l at a + l ls + t m, ls = lane_stride): for each lane l, the 16 MV rows' sums over
-// inputs kk = 16 t + l in increasing t, each a chain of fused multiply-adds from +0 over the t in
-// lanes[l] only (the nonzero inputs), kept in registers and stored in `sums` (row l at sums + 256
-// l); then the 16 lane sums of every row added by _mm512_reduce_add_ps's tree (lanes l and l + 8,
-// then l + 4, l + 2, l + 1), one vector of rows at a time, and + 0.
-template <int MV>
-inline void lane_rows(Index m, const float* a, const float* x, Index ls, const std::uint64_t* lanes, float* c, float* sums) {
-  for (int l = 0; l < 16; ++l) {
-    __m512 acc[MV];
-    for (int r = 0; r < MV; ++r) acc[r] = _mm512_setzero_ps();
-    for (std::uint64_t left = lanes[l]; left != 0; left &= left - 1) {
-      const Index t = std::countr_zero(left);
-      const float* column = a + l * ls + t * m;  // W(:, 16 t + l)
-      const __m512 xk = _mm512_set1_ps(x[16 * t + l]);
-      for (int r = 0; r < MV; ++r) acc[r] = _mm512_fmadd_ps(_mm512_loadu_ps(column + 16 * r), xk, acc[r]);
-    }
-    for (int r = 0; r < MV; ++r) _mm512_store_ps(sums + 256 * l + 16 * r, acc[r]);
-  }
-  for (int r = 0; r < MV; ++r) {
-    __m512 s[16];
-    for (int l = 0; l < 16; ++l) s[l] = _mm512_load_ps(sums + 256 * l + 16 * r);
-    for (int width = 8; width >= 1; width /= 2) {
-      for (int l = 0; l < width; ++l) s[l] = _mm512_add_ps(s[l], s[l + width]);
-    }
-    _mm512_storeu_ps(c + 16 * r, _mm512_add_ps(_mm512_setzero_ps(), s[0]));  // Eigen's res += sum on a zeroed res
-  }
-}
-
-// lane_rows<mv> for the run-time mv in 1 .. 16 (the vectors of rows in a chunk of up to 256).
-template <int... MV>
-inline void lane_rows_of(int mv, Index m, const float* a, const float* x, Index ls, const std::uint64_t* lanes, float* c,
-                         float* sums, std::integer_sequence<int, MV...>) {
-  ((mv == MV + 1 ? lane_rows<MV + 1>(m, a, x, ls, lanes, c, sums) : void()), ...);
-}
-
 // to_lane_columns for one 16 x 16 block (rows ldi apart), as transpose16<true>; returns the lanes
 // of the rows with an entry that is infinite or NaN.
 inline __mmask16 lane_block16(const float* in, Index ldi, float* out, Index ldo) {
@@ -634,6 +598,72 @@ inline void transpose8(const float* in, Index ldi, float* out, Index ldo) {
   for (int i = 0; i < 8; ++i) r[i] = _mm256_loadu_ps(in + i * ldi);
   transpose8_registers(r);
   for (int j = 0; j < 8; ++j) _mm256_storeu_ps(out + j * ldo, r[j]);
+}
+
+// to_lane_columns for one 8 x 8 block (rows ldi apart), as transpose8; returns the lanes of the
+// rows with an entry that is infinite or NaN.
+inline int lane_block8(const float* in, Index ldi, float* out, Index ldo) {
+  __m256 r[8];
+  __m256 bad = _mm256_setzero_ps();
+  const __m256 largest = _mm256_set1_ps(std::numeric_limits<float>::max());
+  const __m256 magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+  for (int i = 0; i < 8; ++i) {
+    r[i] = _mm256_loadu_ps(in + i * ldi);
+    bad = _mm256_or_ps(bad, _mm256_cmp_ps(_mm256_and_ps(r[i], magnitude), largest, _CMP_NLE_UQ));  // |w| > max or NaN
+  }
+  transpose8_registers(r);
+  for (int j = 0; j < 8; ++j) _mm256_storeu_ps(out + j * ldo, r[j]);
+  return _mm256_movemask_ps(bad);
+}
+#endif
+
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+// gemm_lanes's sizes, in the build's lanes w = Simd::width: the inputs lane l sums over, bit t of
+// word t / 64 of its mask for input w t + l (k up to 1024 on either build), and the rows it
+// takes at once, lane_mv vectors of them (lane_mv accumulators and one broadcast in the 32 zmm
+// or 16 ymm registers).
+inline constexpr int lane_words = 1024 / 64 / Simd::width;  // 1 on AVX-512, 2 on AVX2
+inline constexpr int lane_mv = Simd::width == 16 ? 16 : 12;
+inline constexpr int lane_chunk = lane_mv * Simd::width;  // rows: 256 on AVX-512, 96 on AVX2
+using LaneMasks = std::array<std::array<std::uint64_t, lane_words>, Simd::width>;
+
+// gemm_lanes for rows [0, w MV) of C (c, the rows' w MV entries) and of A's lane-major columns
+// (a: column w t + l at a + l ls + t m, ls = lane_stride): for each lane l, the w MV rows' sums
+// over inputs kk = w t + l in increasing t, each a chain of fused multiply-adds from +0 over the
+// t in lanes[l] only (the nonzero inputs), kept in registers and stored in `sums` (row l at
+// sums + lane_chunk l); then the w lane sums of every row added by Simd::reduce_add's tree
+// (lanes l and l + w / 2, then l + w / 4, down to l + 1), one vector of rows at a time, and + 0.
+template <int MV>
+inline void lane_rows(Index m, const float* a, const float* x, Index ls, const LaneMasks& lanes, float* c, float* sums) {
+  constexpr int w = Simd::width;
+  for (int l = 0; l < w; ++l) {
+    Simd::F acc[MV];
+    for (int r = 0; r < MV; ++r) acc[r] = Simd::zero();
+    for (int g = 0; g < lane_words; ++g) {
+      for (std::uint64_t left = lanes[l][g]; left != 0; left &= left - 1) {
+        const Index t = 64 * g + std::countr_zero(left);
+        const float* column = a + l * ls + t * m;  // W(:, w t + l)
+        const Simd::F xk = Simd::set1(x[w * t + l]);
+        for (int r = 0; r < MV; ++r) acc[r] = Simd::fmadd(Simd::load(column + w * r), xk, acc[r]);
+      }
+    }
+    for (int r = 0; r < MV; ++r) Simd::store(sums + lane_chunk * l + w * r, acc[r]);
+  }
+  for (int r = 0; r < MV; ++r) {
+    Simd::F s[w];
+    for (int l = 0; l < w; ++l) s[l] = Simd::load(sums + lane_chunk * l + w * r);
+    for (int width = w / 2; width >= 1; width /= 2) {
+      for (int l = 0; l < width; ++l) s[l] = Simd::add(s[l], s[l + width]);
+    }
+    Simd::store(c + w * r, Simd::add(Simd::zero(), s[0]));  // Eigen's res += sum on a zeroed res
+  }
+}
+
+// lane_rows<mv> for the run-time mv in 1 .. lane_mv (the vectors of rows in a chunk of up to lane_chunk).
+template <int... MV>
+inline void lane_rows_of(int mv, Index m, const float* a, const float* x, Index ls, const LaneMasks& lanes, float* c,
+                         float* sums, std::integer_sequence<int, MV...>) {
+  ((mv == MV + 1 ? lane_rows<MV + 1>(m, a, x, ls, lanes, c, sums) : void()), ...);
 }
 #endif
 
@@ -982,20 +1012,20 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 }
 
 /// Floats from one lane's columns to the next in to_lane_columns's copy of a rows x cols W: its
-/// cols / 16 columns, then 16 floats of padding, so that the 16 stores of a block do not all fall
-/// in one set of L1 (at 256 x 256 the copy took 15-21 us without it, 7.3 us with it, against
-/// 5.1 us for to_column_major: nn_bench LaneMatVec/256/256/0/2 and ToColumnMajor/256/256).
-[[nodiscard]] constexpr Index lane_stride(Index rows, Index cols) noexcept { return cols / 16 * rows + 16; }
-/// Floats of to_lane_columns's copy of a rows x cols W: 16 lane_stride(rows, cols).
-[[nodiscard]] constexpr Index lane_columns_size(Index rows, Index cols) noexcept { return 16 * lane_stride(rows, cols); }
+/// cols / simd_lanes columns, then 16 floats of padding, so that the stores of a block do not all
+/// fall in one set of L1 (at 256 x 256 on AVX-512 the copy took 15-21 us without it, 7.3 us with
+/// it, against 5.1 us for to_column_major: nn_bench LaneMatVec/256/256/0/2 and ToColumnMajor/256/256).
+[[nodiscard]] constexpr Index lane_stride(Index rows, Index cols) noexcept { return cols / simd_lanes * rows + 16; }
+/// Floats of to_lane_columns's copy of a rows x cols W: simd_lanes lane_stride(rows, cols).
+[[nodiscard]] constexpr Index lane_columns_size(Index rows, Index cols) noexcept { return simd_lanes * lane_stride(rows, cols); }
 
 /// Writes the rows x cols row-major matrix at `in` (a layer's W, rows = Out, cols = In, both
 /// multiples of 16) into `out` (lane_columns_size(rows, cols) floats) column by column in
-/// lane-major order, gemm_lanes's A: column kk = 16 t + l (its `rows` entries contiguous) at
-/// out + l lane_stride(rows, cols) + t rows, so that the columns one lane of gemm_dot sums over lie
-/// side by side. By 16 x 16 blocks in registers, as to_column_major. Returns whether every entry
-/// is finite (gemm_lanes skips zero inputs, so it keeps gemm_dot's bits only for a finite W: an
-/// infinite weight times 0 is NaN there).
+/// lane-major order, gemm_lanes's A: column kk = w t + l (w = simd_lanes; its `rows` entries
+/// contiguous) at out + l lane_stride(rows, cols) + t rows, so that the columns one lane of
+/// gemm_dot sums over lie side by side. By w x w blocks in registers, as to_column_major. Returns
+/// whether every entry is finite (gemm_lanes skips zero inputs, so it keeps gemm_dot's bits only
+/// for a finite W: an infinite weight times 0 is NaN there).
 bool to_lane_columns(Index rows, Index cols, const float* in, float* out) {
   expects(rows % 16 == 0 && cols % 16 == 0 && rows >= 16 && cols >= 16, "to_lane_columns: both sizes must be positive multiples of 16");
 #if defined(SAC_SIMD_AVX512)
@@ -1005,8 +1035,15 @@ bool to_lane_columns(Index rows, Index cols, const float* in, float* out) {
     for (Index i = 0; i < rows; i += 16) bad |= tiled::lane_block16(in + i * cols + 16 * t, cols, out + t * rows + i, ls);
   }
   return bad == 0;
+#elif defined(SAC_SIMD_AVX2)
+  const Index tk = cols / 8, ls = lane_stride(rows, cols);
+  int bad = 0;
+  for (Index t = 0; t < tk; ++t) {
+    for (Index i = 0; i < rows; i += 8) bad |= tiled::lane_block8(in + i * cols + 8 * t, cols, out + t * rows + i, ls);
+  }
+  return bad == 0;
 #else
-  expects(false, "to_lane_columns: built without AVX-512 (check lane_gemv_available first)");
+  expects(false, "to_lane_columns: built without AVX-512 or AVX2 (check lane_gemv_available first)");
   (void)in, (void)out;
   return false;
 #endif
@@ -1015,41 +1052,59 @@ bool to_lane_columns(Index rows, Index cols, const float* in, float* out) {
 /// c = A x for one column x of k inputs, overwriting c (m entries), with gemm_dot's bits (Eigen's
 /// matrix-vector product on W as it is) for a finite A: A is m x k (m and k multiples of 16, k at
 /// most 1024), given twice, as to_lane_columns's copy (`a_lanes`) and row-major as it is
-/// (`a_rows`, gemm_dot's A). gemm_dot's lane l sums A(i, kk) x(kk) over kk = 16 t + l in
-/// increasing t by fused multiply-adds from +0; a term whose x(kk) is +-0 adds a product of +-0
-/// to a sum that is never -0, which leaves it as it is. So this sums, for each lane, only the
-/// columns whose input is not zero (a NaN input counts), reading those columns of a_lanes alone:
-/// about half of W after a ReLU. When more than 7/8 of the inputs are nonzero, gemm_dot on
-/// `a_rows` reads faster and serves instead.
+/// (`a_rows`, gemm_dot's A). gemm_dot's lane l of w = simd_lanes sums A(i, kk) x(kk) over
+/// kk = w t + l in increasing t by fused multiply-adds from +0; a term whose x(kk) is +-0 adds a
+/// product of +-0 to a sum that is never -0, which leaves it as it is. So this sums, for each
+/// lane, only the columns whose input is not zero (a NaN input counts), reading those columns of
+/// a_lanes alone: about half of W after a ReLU. When more than 7/8 of the inputs are nonzero,
+/// gemm_dot on `a_rows` reads faster and serves instead.
 void gemm_lanes(Index m, const float* a_lanes, const float* a_rows, const float* x, Index k, float* c) {
   expects(m % 16 == 0 && k % 16 == 0 && m >= 16 && k >= 16 && k <= 1024,
           "gemm_lanes: m and k must be positive multiples of 16, k at most 1024");
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+  const Index ls = lane_stride(m, k);
+  tiled::LaneMasks lanes{};  // lanes[l] bit t: x(w t + l) != 0 (or NaN), the inputs lane l sums over
+  int count = 0;
 #if defined(SAC_SIMD_AVX512)
-  const Index tk = k / 16, ls = lane_stride(m, k);
+  const Index tk = k / 16;
   alignas(64) std::uint32_t nonzero[64] = {};  // nonzero[t] bit l: x(16 t + l) != 0 (or NaN)
   for (Index t = 0; t < tk; ++t) nonzero[t] = _mm512_cmp_ps_mask(_mm512_loadu_ps(x + 16 * t), _mm512_setzero_ps(), _CMP_NEQ_UQ);
-  std::uint64_t lanes[16];  // lanes[l] bit t: the same, transposed: the inputs lane l sums over
-  int count = 0;
-  for (int l = 0; l < 16; ++l) {
+  for (int l = 0; l < 16; ++l) {  // transposed: 16 t at a time by a test of bit l
     const __m512i bit = _mm512_set1_epi32(1 << l);
     std::uint64_t mask = 0;
     for (Index g = 0; 16 * g < tk; ++g) {
       mask |= std::uint64_t(_mm512_test_epi32_mask(_mm512_load_si512(nonzero + 16 * g), bit)) << (16 * g);
     }
-    lanes[l] = mask;
+    lanes[l][0] = mask;
     count += std::popcount(mask);
   }
+#else
+  const Index tk = k / 8;
+  alignas(32) std::uint8_t nonzero[128] = {};  // nonzero[t] bit l: x(8 t + l) != 0 (or NaN)
+  for (Index t = 0; t < tk; ++t) {
+    nonzero[t] = std::uint8_t(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(x + 8 * t), _mm256_setzero_ps(), _CMP_NEQ_UQ)));
+  }
+  for (int l = 0; l < 8; ++l) {  // transposed: 32 t at a time, bit l of each byte shifted to its top and gathered
+    const __m128i shift = _mm_cvtsi32_si128(7 - l);
+    for (Index g = 0; 32 * g < tk; ++g) {
+      const __m256i bytes = _mm256_sll_epi16(_mm256_load_si256(reinterpret_cast<const __m256i*>(nonzero + 32 * g)), shift);
+      const std::uint64_t bits = std::uint32_t(_mm256_movemask_epi8(bytes));
+      lanes[l][g / 2] |= bits << (32 * (g % 2));
+      count += std::popcount(bits);
+    }
+  }
+#endif
   if (8 * count > 7 * k) {
     gemm_dot(m, a_rows, x, k, c, 1);
     return;
   }
-  alignas(64) float sums[16 * 256];  // per lane, the sums of up to 256 rows
-  for (Index i = 0; i < m; i += 256) {
-    const int mv = int(std::min<Index>(m - i, 256) / 16);
-    tiled::lane_rows_of(mv, m, a_lanes + i, x, ls, lanes, c + i, sums, std::make_integer_sequence<int, 16>{});
+  alignas(64) float sums[tiled::lane_chunk * simd_lanes];  // per lane, the sums of up to lane_chunk rows
+  for (Index i = 0; i < m; i += tiled::lane_chunk) {
+    const int mv = int(std::min<Index>(m - i, tiled::lane_chunk) / simd_lanes);
+    tiled::lane_rows_of(mv, m, a_lanes + i, x, ls, lanes, c + i, sums, std::make_integer_sequence<int, tiled::lane_mv>{});
   }
 #else
-  expects(false, "gemm_lanes: built without AVX-512 (check lane_gemv_available first)");
+  expects(false, "gemm_lanes: built without AVX-512 or AVX2 (check lane_gemv_available first)");
   (void)a_lanes, (void)a_rows, (void)x, (void)c;
 #endif
 }

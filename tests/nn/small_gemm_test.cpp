@@ -483,24 +483,25 @@ TEST_CASE("gemm_dot gives the bits of Eigen's matrix-vector product, signed zero
   }
 }
 
-// to_lane_columns puts column kk = 16 t + l of a rows x cols W at out + l lane_stride + t rows,
-// and says whether W is finite.
+// to_lane_columns puts column kk = w t + l of a rows x cols W (w = simd_lanes, 16 on AVX-512 and
+// 8 on AVX2) at out + l lane_stride + t rows, and says whether W is finite.
 TEST_CASE("to_lane_columns stores W's columns lane by lane and tells whether W is finite") {
   if (!sac::nn::lane_gemv_available) return;
   sac::Rng rng(41);
   for (auto [rows, cols] : {std::array<Index, 2>{16, 16}, {48, 32}, {256, 256}, {64, 512}}) {
     const Index ls = sac::nn::lane_stride(rows, cols);
-    CHECK(ls == cols / 16 * rows + 16);
-    CHECK(sac::nn::lane_columns_size(rows, cols) == 16 * ls);
-    std::vector<float> w = random_floats(std::size_t(rows * cols), rng), out(std::size_t(16 * ls) + 1, 7.0f);
+    constexpr Index w_lanes = sac::nn::simd_lanes;
+    CHECK(ls == cols / w_lanes * rows + 16);
+    CHECK(sac::nn::lane_columns_size(rows, cols) == w_lanes * ls);
+    std::vector<float> w = random_floats(std::size_t(rows * cols), rng), out(std::size_t(w_lanes * ls) + 1, 7.0f);
     CHECK(sac::nn::to_lane_columns(rows, cols, w.data(), out.data()));
     bool same = true;
     for (Index kk = 0; kk < cols; ++kk) {
-      for (Index i = 0; i < rows; ++i) same = same && out[std::size_t((kk % 16) * ls + kk / 16 * rows + i)] == w[std::size_t(i * cols + kk)];
+      for (Index i = 0; i < rows; ++i) same = same && out[std::size_t((kk % w_lanes) * ls + kk / w_lanes * rows + i)] == w[std::size_t(i * cols + kk)];
     }
     INFO("rows " << rows << " cols " << cols);
     CHECK(same);
-    CHECK(out[std::size_t(16 * ls)] == 7.0f);  // nothing written past the copy
+    CHECK(out[std::size_t(w_lanes * ls)] == 7.0f);  // nothing written past the copy
     for (const float bad : {std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
                             std::numeric_limits<float>::quiet_NaN()}) {
       std::vector<float> v = w;
