@@ -390,12 +390,22 @@ TEST_CASE("a write through a span taken before the last forward is a contract vi
   sac::Rng rng(76);
   const Batch<3> x = Batch<3>::Ones(3, 64), one = Batch<3>::Ones(3, 1);
   const Batch<2> dy = Batch<2>::Ones(2, 64);
+  // Copies of W are made where the build has the tiled kernels (AVX-512 or AVX2); without them
+  // every product reads W as it is, there is nothing to go stale, and nothing is checked.
+  const bool kept = sac::nn::small_gemm_available;
+  const auto refused = [&](auto&& run) {
+    if (kept) {
+      CHECK_THROWS_AS(run(), sac::test::ContractBroken);
+    } else {
+      CHECK_NOTHROW(run());
+    }
+  };
   {  // an optimiser that keeps its span across forwards: the next tiled forward refuses
     Net net(rng, 64);
     const std::span<float> held = net.parameters();
     (void)net.forward(x);
     for (float& p : held) p *= 0.5f;
-    CHECK_THROWS_AS((void)net.forward(x), sac::test::ContractBroken);
+    refused([&] { (void)net.forward(x); });
     (void)net.parameters();  // handed out again: the copies are remade
     CHECK_NOTHROW((void)net.forward(x));
   }
@@ -404,7 +414,7 @@ TEST_CASE("a write through a span taken before the last forward is a contract vi
     const std::span<float> held = net.parameters();
     (void)net.forward(x);
     held[0] += 1.0f;  // W_0(0, 0): one of the two entries checked
-    CHECK_THROWS_AS(net.backward(dy), sac::test::ContractBroken);
+    refused([&] { net.backward(dy); });
   }
   {  // and for one column (the narrow input layer's copy, then the lane copy)
     Net net(rng, 64);
@@ -412,7 +422,7 @@ TEST_CASE("a write through a span taken before the last forward is a contract vi
     (void)net.forward(one);
     (void)net.forward(one);
     b(1) = 3.0f;  // the last parameter: the other entry checked
-    CHECK_THROWS_AS((void)net.forward(one), sac::test::ContractBroken);
+    refused([&] { (void)net.forward(one); });
   }
   {  // a span taken after the last forward is fine, and so is a double network, which keeps no copy
     Net net(rng, 64);
