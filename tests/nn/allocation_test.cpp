@@ -13,8 +13,8 @@ TEST_CASE("the counter sees allocations (so a zero below means something)") {
     sac::test::AllocationScope eigen_scope;
     Eigen::MatrixXf m(300, 300);  // Eigen allocates through malloc
     m.setZero();
-    // The block escapes through a volatile store: without it clang removes the malloc and free of a
-    // plain malloc'ed block (a build without AVX, where Eigen needs no alignment of its own).
+    // The block escapes through a volatile store: without it clang removed the pair of malloc and
+    // free in a build without AVX, where malloc's 16-byte alignment is Eigen's and it calls malloc as it is.
     float* volatile escaped = m.data();
     (void)escaped;
     CHECK(eigen_scope.count() >= 1);
