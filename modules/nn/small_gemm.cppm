@@ -600,8 +600,8 @@ inline void transpose8(const float* in, Index ldi, float* out, Index ldo) {
   for (int j = 0; j < 8; ++j) _mm256_storeu_ps(out + j * ldo, r[j]);
 }
 
-// to_lane_columns for one 8 x 8 block (rows ldi apart), as transpose8; returns the lanes of the
-// rows with an entry that is infinite or NaN.
+// to_lane_columns for one 8 x 8 block (rows ldi apart), as transpose8; returns a bit for each
+// column of the block with an entry that is infinite or NaN (0 when all are finite).
 inline int lane_block8(const float* in, Index ldi, float* out, Index ldo) {
   __m256 r[8];
   __m256 bad = _mm256_setzero_ps();
@@ -1063,7 +1063,7 @@ void gemm_lanes(Index m, const float* a_lanes, const float* a_rows, const float*
           "gemm_lanes: m and k must be positive multiples of 16, k at most 1024");
 #if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
   const Index ls = lane_stride(m, k);
-  tiled::LaneMasks lanes{};  // lanes[l] bit t: x(w t + l) != 0 (or NaN), the inputs lane l sums over
+  tiled::LaneMasks lanes{};  // lanes[l][t / 64] bit t % 64: x(w t + l) != 0 (or NaN), the inputs lane l sums over
   int count = 0;
 #if defined(SAC_SIMD_AVX512)
   const Index tk = k / 16;
