@@ -517,9 +517,9 @@ inline void transpose16(const float* in, Index ldi, float* out, Index ldo, int h
   }
 }
 
-// to_lane_columns for one 16 x 16 block (rows ldi apart), as transpose16<true>; returns the lanes
-// of the rows with an entry that is infinite or NaN.
-inline __mmask16 lane_block16(const float* in, Index ldi, float* out, Index ldo) {
+// to_lane_columns for one 16 x 16 block (rows ldi apart), as transpose16<true>; returns a bit for
+// each column of the block with an entry that is infinite or NaN (0 when all are finite).
+inline unsigned lane_block(const float* in, Index ldi, float* out, Index ldo) {
   __m512 r[16];
   __mmask16 bad = 0;
   const __m512 largest = _mm512_set1_ps(std::numeric_limits<float>::max());
@@ -602,7 +602,7 @@ inline void transpose8(const float* in, Index ldi, float* out, Index ldo) {
 
 // to_lane_columns for one 8 x 8 block (rows ldi apart), as transpose8; returns a bit for each
 // column of the block with an entry that is infinite or NaN (0 when all are finite).
-inline int lane_block8(const float* in, Index ldi, float* out, Index ldo) {
+inline unsigned lane_block(const float* in, Index ldi, float* out, Index ldo) {
   __m256 r[8];
   __m256 bad = _mm256_setzero_ps();
   const __m256 largest = _mm256_set1_ps(std::numeric_limits<float>::max());
@@ -613,7 +613,7 @@ inline int lane_block8(const float* in, Index ldi, float* out, Index ldo) {
   }
   transpose8_registers(r);
   for (int j = 0; j < 8; ++j) _mm256_storeu_ps(out + j * ldo, r[j]);
-  return _mm256_movemask_ps(bad);
+  return unsigned(_mm256_movemask_ps(bad));
 }
 #endif
 
@@ -1028,18 +1028,12 @@ void gemm_dot(Index m, const float* a, const float* b, Index k, float* c, Index 
 /// for a finite W: an infinite weight times 0 is NaN there).
 bool to_lane_columns(Index rows, Index cols, const float* in, float* out) {
   expects(rows % 16 == 0 && cols % 16 == 0 && rows >= 16 && cols >= 16, "to_lane_columns: both sizes must be positive multiples of 16");
-#if defined(SAC_SIMD_AVX512)
-  const Index tk = cols / 16, ls = lane_stride(rows, cols);
-  __mmask16 bad = 0;
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+  constexpr Index w = simd_lanes;  // the block's rows and columns
+  const Index tk = cols / w, ls = lane_stride(rows, cols);
+  unsigned bad = 0;
   for (Index t = 0; t < tk; ++t) {
-    for (Index i = 0; i < rows; i += 16) bad |= tiled::lane_block16(in + i * cols + 16 * t, cols, out + t * rows + i, ls);
-  }
-  return bad == 0;
-#elif defined(SAC_SIMD_AVX2)
-  const Index tk = cols / 8, ls = lane_stride(rows, cols);
-  int bad = 0;
-  for (Index t = 0; t < tk; ++t) {
-    for (Index i = 0; i < rows; i += 8) bad |= tiled::lane_block8(in + i * cols + 8 * t, cols, out + t * rows + i, ls);
+    for (Index i = 0; i < rows; i += w) bad |= tiled::lane_block(in + i * cols + w * t, cols, out + t * rows + i, ls);
   }
   return bad == 0;
 #else
