@@ -7,6 +7,8 @@
 
 import sac.nn;
 
+namespace activation_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 template <class Activation>
 void check_activation(std::uint64_t seed) {
@@ -44,3 +46,5 @@ TEST_CASE("ReLU's gradient at 0 is 0, as PyTorch's") {
   sac::nn::Relu::backward(g, y);
   CHECK(g(0, 0) == 0.0);
 }
+
+}  // namespace activation_test

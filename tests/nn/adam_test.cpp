@@ -7,6 +7,8 @@
 
 import sac.nn;
 
+namespace adam_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 // One parameter p = 1, lr = 0.1, betas (0.9, 0.999), eps 1e-8, gradients 0.5, -0.25, 1.0.
 // Step 1: m = 0.1 * 0.5 = 0.05; v = 0.001 * 0.25 = 2.5e-4; bias corrections 1 - 0.9 = 0.1 and
 //   1 - 0.999 = 0.001; denom = sqrt(2.5e-4) / sqrt(0.001) + 1e-8 = 0.5 + 1e-8;
@@ -79,3 +81,5 @@ TEST_CASE("Adam::set_learning_rate: the next steps use the new rate, and it must
   CHECK_THROWS_AS(scheduled.set_learning_rate(0.0), sac::test::ContractBroken);
   CHECK_THROWS_AS(scheduled.set_learning_rate(std::nan("")), sac::test::ContractBroken);
 }
+
+}  // namespace adam_test

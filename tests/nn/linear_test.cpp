@@ -10,6 +10,8 @@
 
 import sac.nn;
 
+namespace linear_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Batch;
 
@@ -178,3 +180,5 @@ TEST_CASE("LinearKernel's bfloat16 products are float32's to bfloat16's rounding
   check_bf16_kernel<32, 64>(7, 3);    // an odd batch: the weight gradient's last pair is half empty
   check_bf16_kernel<256, 64>(33, 4);
 }
+
+}  // namespace linear_test

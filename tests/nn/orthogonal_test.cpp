@@ -8,6 +8,8 @@
 
 import sac.nn;
 
+namespace orthogonal_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
@@ -66,3 +68,5 @@ TEST_CASE("orthogonal_initialize: every layer orthogonal with its gain, biases z
   sac::nn::orthogonal_initialize(b, other, std::sqrt(2.0), 0.01);
   CHECK_FALSE(sac::nn::bitwise_equal(a.parameters(), b.parameters()));
 }
+
+}  // namespace orthogonal_test

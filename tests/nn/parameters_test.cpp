@@ -9,6 +9,8 @@
 
 import sac.nn;
 
+namespace parameters_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 TEST_CASE("Polyak: tau = 1 copies, small tau moves exactly tau of the way") {
   std::vector<float> online{1.0f, -2.0f, 4.0f};
   std::vector<float> target{0.0f, 0.0f, 0.0f};
@@ -40,3 +42,5 @@ TEST_CASE("bitwise_equal compares bits: 0 differs from -0, a NaN equals itself")
   CHECK(sac::nn::bitwise_equal(std::vector<float>{nan}, std::vector<float>{nan}));
   CHECK_FALSE(sac::nn::bitwise_equal(std::vector<float>{1.0f}, std::vector<float>{1.0f, 2.0f}));
 }
+
+}  // namespace parameters_test

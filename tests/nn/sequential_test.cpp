@@ -15,6 +15,8 @@
 
 import sac.nn;
 
+namespace sequential_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Batch;
 using sac::nn::Hidden;
@@ -644,3 +646,5 @@ TEST_CASE("bfloat16 products stay close to float32's and keep their own bits how
   check_bf16<4, Hidden<64, 64>>(100, 43);
   check_bf16<4, Hidden<64, 128, 64>>(64, 44); // three hidden layers: two take bfloat16
 }
+
+}  // namespace sequential_test

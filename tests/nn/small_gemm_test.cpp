@@ -17,6 +17,8 @@
 
 import sac.nn;
 
+namespace small_gemm_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Index;
 
@@ -781,3 +783,5 @@ TEST_CASE("gemm_bf16 gives each column the same bits however the columns are spl
   }
   CHECK(zeros > m * n / 4);  // the ReLU and the mask had work to do
 }
+
+}  // namespace small_gemm_test

@@ -12,6 +12,8 @@
 
 import sac.rl;
 
+namespace agent_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Hidden;
 using sac::rl::SacOptions;
@@ -415,3 +417,5 @@ TEST_CASE("bfloat16 products: refused without AVX512-BF16; else one or two threa
     CHECK(a.target_critic().q1_network().products() == sac::nn::Products::bfloat16);
   }
 }
+
+}  // namespace agent_test

@@ -16,6 +16,8 @@
 
 import sac.envs;
 
+namespace checkpoint_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 namespace fs = std::filesystem;
 using sac::nn::Hidden;
@@ -316,3 +318,5 @@ TEST_CASE("resume is exact: N steps, save, load into fresh objects, M more == N 
   }
   fs::remove_all(dir);
 }
+
+}  // namespace checkpoint_test

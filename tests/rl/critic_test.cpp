@@ -10,6 +10,8 @@
 
 import sac.rl;
 
+namespace critic_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Batch;
 using sac::nn::Hidden;
@@ -191,3 +193,5 @@ TEST_CASE("dL/dmin(Q1, Q2)/da matches central differences; a tie splits it in ha
   CHECK((one - reference).norm() == 0.0);
   CHECK(one.norm() > 0.0);
 }
+
+}  // namespace critic_test

@@ -9,6 +9,8 @@
 
 import sac.rl;
 
+namespace environment_static_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::rl::Action;
 using sac::rl::Observation;
@@ -73,3 +75,5 @@ static_assert(!sac::rl::EnvironmentOfSize<Bandit, 2, 2>);
 }  // namespace
 
 TEST_CASE("the Environment concept's static assertions hold (checked at compile time)") { CHECK(true); }
+
+}  // namespace environment_static_test

@@ -8,6 +8,8 @@
 
 import sac.rl;
 
+namespace normalizer_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 TEST_CASE("RunningMeanStd: the prior (mean 0, var 1, count 1e-4) merged with the samples' two-pass moments") {
   sac::rl::RunningMeanStd<2> rms;
   sac::Rng rng(3);
@@ -63,3 +65,5 @@ TEST_CASE("RewardScaler: G = gamma (1 - terminated) G + r, r / sqrt(var(G) + 1e-
   }
   CHECK(scaler.scale(1e6, false) == 2.0);  // the clip
 }
+
+}  // namespace normalizer_test

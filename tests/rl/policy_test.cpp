@@ -10,6 +10,8 @@
 
 import sac.rl;
 
+namespace policy_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Batch;
 using sac::nn::Hidden;
@@ -167,3 +169,5 @@ TEST_CASE("sample_pair gives the draws and bits of sample(next_states) then samp
   CHECK_THROWS_AS(policy.sample_pair(Batch<3>::Zero(3, 4), Batch<3>::Zero(3, 5), rng), sac::test::ContractBroken);
   CHECK_THROWS_AS(policy.sample(Batch<3>::Zero(3, 5), rng), sac::test::ContractBroken);  // max_batch still holds
 }
+
+}  // namespace policy_test

@@ -18,6 +18,8 @@
 
 import sac.rl;
 
+namespace ppo_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Hidden;
 using sac::rl::PpoOptions;
@@ -344,3 +346,5 @@ TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, s
   t.total_steps = 0;
   CHECK_FALSE(sac::rl::train_ppo(agent, env, eval_env, t).has_value());
 }
+
+}  // namespace ppo_test

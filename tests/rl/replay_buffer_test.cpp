@@ -11,6 +11,8 @@
 
 import sac.rl;
 
+namespace replay_buffer_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using Buffer = sac::rl::ReplayBuffer<3, 1>;
 void add_numbered(Buffer& b, int k) {
@@ -98,3 +100,5 @@ TEST_CASE("sampling an empty buffer is a contract violation") {
   sac::Rng rng(0);
   CHECK_THROWS_AS(b.sample(rng, batch), sac::test::ContractBroken);
 }
+
+}  // namespace replay_buffer_test

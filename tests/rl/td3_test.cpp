@@ -15,6 +15,8 @@
 
 import sac.rl;
 
+namespace td3_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 using sac::nn::Hidden;
 using sac::rl::Td3Options;
@@ -340,3 +342,5 @@ TEST_CASE("TD3 act: mu(s) = tanh(f(s)) when deterministic; N(0, 0.1^2) around it
   CHECK(std::abs(sum / n) < 0.01);                          // mean 0 (standard error 0.0016)
   CHECK(std::sqrt(sum_sq / n) == doctest::Approx(0.1).epsilon(0.05));  // std 0.1
 }
+
+}  // namespace td3_test

@@ -12,6 +12,8 @@
 
 import sac.rl;
 
+namespace train_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 #if defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
 #define SAC_TEST_SANITIZER_ALLOCATOR 1  // ASan and TSan end the process on a failed operator new instead of throwing
@@ -116,3 +118,5 @@ TEST_CASE("evaluate() over no episodes is an error, not a NaN mean") {
   CHECK(std::isfinite(three->mean_return));
   CHECK(three->success_rate == 1.0);  // every bandit episode ends terminated after one step
 }
+
+}  // namespace train_test

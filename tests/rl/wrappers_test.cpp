@@ -8,6 +8,8 @@
 
 import sac.rl;
 
+namespace wrappers_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
+
 namespace {
 // Echoes the action it was given as its observation; reward 0, or NaN when the action is 0.5.
 struct Echo {
@@ -65,3 +67,5 @@ TEST_CASE("FiniteGuard turns NaN/Inf into an error naming the step and the field
   REQUIRE_FALSE(bad_reward.has_value());
   CHECK(bad_reward.error().detail == "step 2: reward is NaN");
 }
+
+}  // namespace wrappers_test
