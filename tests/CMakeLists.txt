@@ -70,7 +70,8 @@ add_test(NAME consumer
     -DWORK_DIR=${CMAKE_BINARY_DIR}/consumer-check -DCXX=${CMAKE_CXX_COMPILER}
     -DCXX_FLAGS=${CMAKE_CXX_FLAGS} -DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/check.cmake)
-set_tests_properties(consumer PROPERTIES LABELS consumer RESOURCE_LOCK build_tree)
+# (It only reads the build tree, so it needs no lock and runs beside the compile-fail checks.)
+set_tests_properties(consumer PROPERTIES LABELS consumer)
 
 sac_test_group(rl_tests_a rl/agent_test.cpp rl/policy_test.cpp rl/critic_test.cpp)
 sac_test_group(rl_tests_b rl/td3_test.cpp rl/train_test.cpp rl/ppo_test.cpp)
