@@ -1,5 +1,5 @@
 # Test executables (one per layer, doctest's main shared), compile-fail checks, the install
-# consumer check and, under ASan, the symbolizer probe. Labels: unit, allocation, compile_fail,
+# consumer check, under TSan the two-thread tests alone and under ASan the symbolizer probe. Labels: unit, allocation, compile_fail,
 # consumer, determinism, learning.
 add_library(sac_doctest_main OBJECT doctest_main.cpp)
 target_link_libraries(sac_doctest_main PUBLIC doctest::doctest)
