@@ -8,7 +8,6 @@ module;
 
 #include <algorithm>
 #include <bit>
-#include <iterator>
 #include <cerrno>
 #include <cstddef>
 #include <cstdint>
@@ -176,9 +175,26 @@ class TensorFile {
   /// Reads and checks `path`: header size, JSON, dtypes, shapes against byte ranges, ranges inside
   /// the data and not overlapping, and the data checksum. Any failure is an Error.
   [[nodiscard]] static Expected<TensorFile> read(const std::filesystem::path& path) {
+    // Only a regular file: a directory made the read throw out of the stream, and a device or a
+    // pipe (/dev/zero) could be read without end.
+    std::error_code ec;
+    const std::filesystem::file_status status = std::filesystem::status(path, ec);
+    if (!std::filesystem::exists(status)) {
+      return fail(ErrorCode::io, "cannot open " + path.string() + ": " + (ec ? ec.message() : std::string("no such file")));
+    }
+    if (!std::filesystem::is_regular_file(status)) {
+      return fail(ErrorCode::io, "cannot open " + path.string() + ": " +
+                                     (std::filesystem::is_directory(status) ? "a directory" : "not a regular file"));
+    }
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
     std::ifstream in(path, std::ios::binary);
-    if (!in) return fail(ErrorCode::io, "cannot open " + path.string());
-    std::vector<char> file((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (ec || !in) return fail(ErrorCode::io, "cannot open " + path.string());
+    Expected<std::vector<char>> read_buffer = catching_bad_alloc(
+        "a buffer of " + std::to_string(size) + " bytes for " + path.string(), [&] { return std::vector<char>(std::size_t(size)); });
+    if (!read_buffer) return Unexpected<Error>(read_buffer.error());
+    std::vector<char>& file = *read_buffer;
+    in.read(file.data(), std::streamsize(file.size()));
+    if (std::size_t(in.gcount()) != file.size()) return fail(ErrorCode::io, "cannot read " + path.string());
     const std::string where = path.string() + ": ";
     if (file.size() < 8) return fail(ErrorCode::corrupt_data, where + "truncated (no header length)");
     std::uint64_t n = 0;
@@ -303,8 +319,9 @@ class TensorFile {
               unsigned v = 0;
               for (int k = 0; k < 4; ++k) {
                 const char h = s[i++];
-                v = v * 16 + unsigned(h >= '0' && h <= '9' ? h - '0' : (h >= 'a' && h <= 'f' ? h - 'a' + 10 : (h >= 'A' && h <= 'F' ? h - 'A' + 10 : 99)));
-                if (v > 0xFFFF) return std::nullopt;
+                const int digit = h >= '0' && h <= '9' ? h - '0' : (h >= 'a' && h <= 'f' ? h - 'a' + 10 : (h >= 'A' && h <= 'F' ? h - 'A' + 10 : -1));
+                if (digit < 0) return std::nullopt;  // a bad last digit once passed, read as 99
+                v = v * 16 + unsigned(digit);
               }
               if (v >= 0x80) return std::nullopt;  // our files write ASCII only
               out += char(v);

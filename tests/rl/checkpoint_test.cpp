@@ -153,6 +153,12 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
   };
 
   SUBCASE("missing file") { expect_error(dir / "nope", sac::ErrorCode::io, "cannot open"); }
+  SUBCASE("a directory, a device") {
+    // A directory opened as a stream and then threw out of the read (std::terminate in `sac eval`).
+    fs::create_directories(dir / "a-dir");
+    expect_error(dir / "a-dir", sac::ErrorCode::io, "a-dir: a directory");
+    if (fs::exists("/dev/zero")) expect_error("/dev/zero", sac::ErrorCode::io, "not a regular file");  // read without end before
+  }
   SUBCASE("truncated") {
     for (std::size_t keep : {std::size_t(3), std::size_t(100), bytes.size() - 10}) {
       write_bytes(dir / "t", std::vector<char>(bytes.begin(), bytes.begin() + std::ptrdiff_t(keep)));
@@ -205,6 +211,16 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
     w.metadata("format_version", "99");
     REQUIRE(w.write_atomic(dir / "v").has_value());
     expect_error(dir / "v", sac::ErrorCode::unsupported, "version 99");
+  }
+  SUBCASE("an escape with a bad hex digit") {
+    // The JSON reader took the last digit of a \u escape without checking it ('G' as 99), so
+    // this header read as metadata "k" = "c" and failed later, for want of a checksum.
+    const std::string header = R"({"__metadata__":{"k":"\u000G"}})";
+    std::vector<char> file(8, '\0');
+    file[0] = char(header.size());
+    file.insert(file.end(), header.begin(), header.end());
+    write_bytes(dir / "u", file);
+    expect_error(dir / "u", sac::ErrorCode::corrupt_data, "bad header: metadata values must be strings");
   }
   SUBCASE("not JSON") {
     std::vector<char> junk = bytes;
