@@ -53,13 +53,11 @@ if(SAC_BUILD_TESTS)
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume-bf16 "-DEXTRA=--products;bfloat16"
             -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_check.cmake)
   add_test(NAME cli_list_envs COMMAND sac_cli list-envs)
-  add_test(NAME cli_eval_missing_checkpoint COMMAND sac_cli eval --checkpoint ${CMAKE_BINARY_DIR}/no-such-file)
-  set_tests_properties(cli_eval_missing_checkpoint PROPERTIES WILL_FAIL TRUE)
   # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
   foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "train;--products;float16" "eval" "frobnicate")
     string(REPLACE ";" "_" id "${bad}")
     add_test(NAME cli_usage_error_${id}
-      COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${bad}" -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
+      COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${bad}" -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
     set_tests_properties(cli_usage_error_${id} PROPERTIES LABELS cli)
   endforeach()
   # Numbers out of their range get a message naming the range or the field, never a saturated
@@ -67,7 +65,7 @@ if(SAC_BUILD_TESTS)
   function(sac_cli_refuses id expect)
     add_test(NAME cli_refuses_${id}
       COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${ARGN}" "-DEXPECT=${expect}"
-              -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit_2.cmake)
+              -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
     set_tests_properties(cli_refuses_${id} PROPERTIES LABELS cli)
   endfunction()
   sac_cli_refuses(steps_overflow "--steps: 99999999999999999999 is not a whole number from 1 to 9223372036854775807"
@@ -83,6 +81,22 @@ if(SAC_BUILD_TESTS)
     sac_cli_refuses(buffer_too_large "out_of_memory: a replay buffer of 1000000000000000 transitions could not be allocated"
                     "train;--buffer-size;1000000000000000;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
   endif()
+  # Files that cannot be read exit with 1 and name the file: a directory opened as a stream and then
+  # threw out of its first read (a checkpoint: std::terminate) or read as empty (a config).
+  function(sac_cli_cannot_read id expect)
+    add_test(NAME cli_cannot_read_${id}
+      COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${ARGN}" "-DEXPECT=${expect}" -DCODE=1
+              -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
+    set_tests_properties(cli_cannot_read_${id} PROPERTIES LABELS cli)
+  endfunction()
+  set(dir ${CMAKE_BINARY_DIR}/cli-a-directory)
+  file(MAKE_DIRECTORY ${dir}/metrics.csv)
+  sac_cli_cannot_read(missing_checkpoint "io: cannot open [^\n]*no-such-file: No such file" "eval;--checkpoint;${CMAKE_BINARY_DIR}/no-such-file")
+  sac_cli_cannot_read(checkpoint_directory "io: cannot open [^\n]*cli-a-directory: a directory" "eval;--checkpoint;${dir}")
+  sac_cli_cannot_read(resume_directory "cannot resume from [^\n]*cli-a-directory: io: cannot open [^\n]*: a directory"
+                      "train;--resume;${dir};--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
+  sac_cli_cannot_read(metrics_directory "cannot read [^\n]*cli-a-directory/metrics.csv" "plot;${dir}")
+  sac_cli_refuses(config_directory "cannot read config file [^\n]*cli-a-directory: a directory" "train;--config;${dir}")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-key.ini "steps = 300\nbogus = 1\n")
   sac_cli_refuses(config_unknown_key "cli-bad-key.ini:2: unknown key 'bogus'" "train;--config;${CMAKE_BINARY_DIR}/cli-bad-key.ini")
   sac_cli_refuses(eval_episodes_fraction "--episodes: 1.5 is not a whole number" "eval;--checkpoint;x;--episodes;1.5")
@@ -122,7 +136,7 @@ if(SAC_BUILD_TESTS)
               ${CMAKE_BINARY_DIR}/cli-ablate/auto-alpha-seed0/checkpoint.safetensors)
     set_tests_properties(cli_checkpoint_opens_in_python PROPERTIES DEPENDS cli_ablate LABELS cli)
   endif()
-  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_eval_missing_checkpoint cli_ablate PROPERTIES LABELS cli)
+  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_ablate PROPERTIES LABELS cli)
 endif()
 
 # The README's C++ snippet is built (not run: it trains for 20k steps), so it cannot go stale.

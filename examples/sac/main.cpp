@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
@@ -116,6 +117,10 @@ bool expand_config(std::vector<std::string>& args, const CLI::App* command) {
         return false;
       }
       from_file.push_back("--" + key + "=" + trim(line.substr(eq + 1)));  // one argument: flags take `quiet = true` too
+    }
+    if (in.bad()) {  // a directory opens, then fails its first read: it read as an empty file before
+      std::fprintf(stderr, "sac: cannot read config file %s%s\n", path.c_str(), std::filesystem::is_directory(path) ? ": a directory" : "");
+      return false;
     }
     args.erase(args.begin() + std::ptrdiff_t(i), args.begin() + std::ptrdiff_t(i + consumed));
     args.insert(args.begin() + 2, from_file.begin(), from_file.end());

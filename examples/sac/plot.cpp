@@ -55,6 +55,10 @@ bool read_curve(const fs::path& dir, int smooth, Curve& curve, std::string& why)
     curve.steps.push_back(step);
     curve.smoothed.push_back(mean);
   }
+  if (in.bad()) {  // e.g. a directory by that name, which opens and then fails its first read
+    why = "cannot read " + path.string();
+    return false;
+  }
   if (curve.steps.empty()) why = path.string() + " has no episodes";
   return !curve.steps.empty();
 }

@@ -1,0 +1,15 @@
+# Run by CTest: CMD with ARGS must exit with code CODE (2, a usage error, unless given) and print a
+# message on stderr; when EXPECT is given, the message must match that regular expression.
+if(NOT DEFINED CODE)
+  set(CODE 2)
+endif()
+execute_process(COMMAND ${CMD} ${ARGS} RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL CODE)
+  message(FATAL_ERROR "expected exit code ${CODE}, got ${rc}: ${err}")
+endif()
+if(err STREQUAL "")
+  message(FATAL_ERROR "no message on stderr")
+endif()
+if(DEFINED EXPECT AND NOT err MATCHES "${EXPECT}")
+  message(FATAL_ERROR "stderr does not match '${EXPECT}': ${err}")
+endif()
