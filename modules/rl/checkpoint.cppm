@@ -266,7 +266,7 @@ Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
 }
 
 /// Loads a save_checkpoint file into `trainer` (and its agent and task). Checks everything first;
-/// on error nothing changes. A file without the replay buffer resumes with an empty buffer.
+/// on error nothing changes. A file without the replay buffer empties the trainer's buffer.
 template <Environment E, int S, int A, class H>
 Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer) {
   Expected<TensorFile> f = TensorFile::read(path);
@@ -309,6 +309,13 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   }
   // The replay buffer, if saved: check it before touching anything.
   const bool has_buffer = f->contains("replay.info");
+  if (!has_buffer) {
+    // A file saved without the buffer has none of its tensors: one without replay.info that holds
+    // the others is corrupt, and resuming from it with an empty buffer would lose them unsaid.
+    for (const char* name : {"replay.states", "replay.actions", "replay.rewards", "replay.next_states", "replay.terminated"}) {
+      if (f->contains(name)) return fail(ErrorCode::corrupt_data, std::string("checkpoint holds ") + name + " but no replay.info");
+    }
+  }
   std::array<std::uint64_t, 3> info{};
   std::span<const std::byte> rs, ra, rr, rn, rt;
   if (has_buffer) {
@@ -345,6 +352,8 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
                                                 std::span<const std::uint8_t>(reinterpret_cast<const std::uint8_t*>(rt.data()), rt.size()),
                                                 std::size_t(info[1]), std::size_t(info[2]));
     if (!r) return r;
+  } else {
+    trainer.buffer().clear();  // what the trainer held belongs to another run
   }
   typename Trainer<E, S, A, H>::LoopState loop;
   loop.step = (*counters)[0];

@@ -133,6 +133,12 @@ class ReplayBuffer {
   /// Bytes reserved for the contents.
   [[nodiscard]] std::size_t reserved_bytes() const noexcept { return capacity_ * bytes_per_transition; }
 
+  /// Forgets every transition (the memory stays reserved); the next add() writes slot 0.
+  void clear() noexcept {
+    size_ = 0;
+    next_ = 0;
+  }
+
   /// Replaces the contents (from a checkpoint): `size` transitions in ring slots [0, size), the
   /// next write at `next`. The arrays must hold size x S, size x A, size, size x S and size values.
   [[nodiscard]] Expected<void> restore(std::span<const float> states, std::span<const float> actions,

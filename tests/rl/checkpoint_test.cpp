@@ -1,6 +1,7 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -99,6 +100,56 @@ std::vector<char> with_value(std::vector<char> bytes, const std::string& name, c
   REQUIRE(sum != std::string::npos);
   std::memcpy(bytes.data() + 8 + sum + key.size(), hex, 16);
   return bytes;
+}
+
+// Loads `bytes` with each header byte replaced by each character that JSON's structure turns on
+// (and by itself with its low bit flipped), then cut at every length up to 64 bytes past the
+// header. `load(path)` returns the load's result and whether the target is as it was. A refused
+// load must name why and change nothing; a load may succeed only when the byte changed lies in a
+// metadata entry of `unread` (its key or value: text the load does not read).
+template <class Load>
+void sweep_header(const std::vector<char>& bytes, const fs::path& path, const std::vector<std::string>& unread, Load load) {
+  std::uint64_t n = 0;
+  std::memcpy(&n, bytes.data(), 8);
+  REQUIRE(n < bytes.size());
+  const std::string header(bytes.data() + 8, std::size_t(n));
+  auto in_unread = [&](std::size_t i) {
+    for (const std::string& key : unread) {
+      const std::size_t entry = header.find("\"" + key + "\":\"");
+      REQUIRE(entry != std::string::npos);
+      const std::size_t value_end = header.find('"', entry + key.size() + 4);
+      if (i >= 8 + entry && i <= 8 + value_end) return true;
+    }
+    return false;
+  };
+  int loaded = 0, refused = 0;
+  auto attempt = [&](const std::vector<char>& file, std::size_t changed) {
+    write_bytes(path, file);
+    const auto [result, unchanged] = load(path);
+    if (result.has_value()) {
+      ++loaded;
+      if (!in_unread(changed)) {
+        const std::size_t at = changed - 8, from = at < 40 ? 0 : at - 40;
+        FAIL("a file changed at byte " << changed << " (header byte " << at << " of '" << header.substr(from, 80) << "') to "
+                                       << int(file[changed]) << " loaded");
+      }
+    } else {
+      ++refused;
+      if (!unchanged) FAIL("a refused load changed the target: " << result.error().message());
+      if (result.error().detail.empty()) FAIL("an error without a detail");
+    }
+  };
+  for (std::size_t i = 0; i < 8 + n; ++i) {
+    for (char c : {'\0', '"', '\\', '{', '}', '[', ']', ',', ':', '9', char(bytes[i] ^ 1)}) {
+      if (c == bytes[i]) continue;
+      std::vector<char> file = bytes;
+      file[i] = c;
+      attempt(file, i);
+    }
+  }
+  for (std::size_t keep = 0; keep < 8 + n + 64; ++keep) attempt({bytes.begin(), bytes.begin() + std::ptrdiff_t(keep)}, bytes.size());
+  MESSAGE(loaded << " loaded, " << refused << " refused; header " << n << " bytes");
+  CHECK(refused > 10 * std::int64_t(n));
 }
 }  // namespace
 
@@ -231,6 +282,46 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
   fs::remove_all(dir);
 }
 
+TEST_CASE("every byte of the header changed, and every cut of the file, is refused and changes nothing, or changes only text a load does not read") {
+  // A sweep in place of a fuzzer; under AddressSanitizer it is the reader's memory test. Its 95,000
+  // files go to memory where /dev/shm is (16 s on this machine's disk, 6 s there).
+  const fs::path dir = temp_dir();
+  const fs::path sweep_file = (fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : dir) /
+                              ("sac-ckpt-sweep-" + std::to_string(::getpid()) + ".safetensors");
+  SUBCASE("load_agent") {
+    REQUIRE(sac::rl::save_agent(dir / "good.safetensors", trained_agent(8)).has_value());
+    SmallAgent target = SmallAgent::create(small_options(), 9).value();
+    const std::uint64_t before = agent_hash(target);
+    sweep_header(read_bytes(dir / "good.safetensors"), sweep_file, {"options"}, [&](const fs::path& p) {
+      const auto r = sac::rl::load_agent(p, target);
+      if (r.has_value()) target = SmallAgent::create(small_options(), 9).value();  // back to the state a refused load must keep
+      return std::pair{r, agent_hash(target) == before};
+    });
+  }
+  SUBCASE("load_checkpoint") {
+    {
+      auto agent = SmallAgent::create(small_options(), 11).value();
+      sac::envs::Pendulum env, eval;
+      SmallTrainer trainer(agent, env, eval, small_train());
+      REQUIRE(trainer.run(150).has_value());
+      REQUIRE(sac::rl::save_checkpoint(dir / "good.safetensors", trainer).has_value());
+    }
+    auto agent = SmallAgent::create(small_options(), 5).value();
+    sac::envs::Pendulum env, eval;
+    SmallTrainer trainer(agent, env, eval, small_train());
+    REQUIRE(sac::rl::save_checkpoint(dir / "start.safetensors", trainer).has_value());
+    const std::uint64_t before = agent_hash(agent);
+    const std::vector<double> env_before = env.save_state();
+    sweep_header(read_bytes(dir / "good.safetensors"), sweep_file, {"options", "resume"}, [&](const fs::path& p) {
+      const auto r = sac::rl::load_checkpoint(p, trainer);
+      if (r.has_value()) REQUIRE(sac::rl::load_checkpoint(dir / "start.safetensors", trainer).has_value());
+      return std::pair{r, agent_hash(agent) == before && trainer.steps() == 0 && env.save_state() == env_before};
+    });
+  }
+  fs::remove(sweep_file);
+  fs::remove_all(dir);
+}
+
 TEST_CASE("a failed save leaves the previous checkpoint intact") {
   const fs::path dir = temp_dir();
   SmallAgent a = trained_agent(4);
@@ -289,6 +380,16 @@ TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a
   refused(with_value(bytes, "loop.episode", Episode{std::nan(""), 3.0}), "episode in progress");
   refused(with_value(bytes, "rng.sampling", std::array<std::uint64_t, 4>{}), "all-zero generator state");
   refused(with_value(bytes, "log_alpha", std::numeric_limits<float>::infinity()), "log_alpha is not finite");
+  {
+    // The buffer's tensors without replay.info (its name changed in the header; the checksum covers
+    // the data only): resuming from it with an empty buffer would drop them unsaid.
+    std::vector<char> renamed = bytes;
+    const std::string from = "\"replay.info\"", to = "\"replay.infx\"";
+    const auto at = std::search(renamed.begin(), renamed.end(), from.begin(), from.end());
+    REQUIRE(at != renamed.end());
+    std::copy(to.begin(), to.end(), at);
+    refused(renamed, "checkpoint holds replay.states but no replay.info");
+  }
   fs::remove_all(dir);
 }
 
@@ -330,6 +431,12 @@ TEST_CASE("resume is exact: N steps, save, load into fresh objects, M more == N 
     } else {
       CHECK(agent_hash(agent_a) != agent_hash(agent_c));  // an empty buffer changes what follows
       CHECK(tc.buffer().size() > 0);
+      // Into a trainer that holds transitions of its own: they go, as the file has none.
+      REQUIRE(tc.buffer().size() > 0);
+      REQUIRE(sac::rl::load_checkpoint(dir / "mid.safetensors", tc).has_value());
+      CHECK(tc.buffer().size() == 0);
+      CHECK(tc.buffer().next_index() == 0);
+      CHECK(tc.steps() == 350);
     }
   }
   fs::remove_all(dir);

@@ -52,6 +52,24 @@ TEST_CASE("the ring overwrites the oldest transition when full") {
   CHECK(batch.dones()(0, 0) == 0.0f);
 }
 
+TEST_CASE("clear forgets every transition: the next add writes slot 0, and sampling sees only what follows") {
+  sac::test::ThrowOnContract guard;
+  Buffer b(4);
+  for (int k = 0; k < 6; ++k) add_numbered(b, k);
+  b.clear();
+  CHECK(b.size() == 0);
+  CHECK(b.next_index() == 0);
+  CHECK(b.capacity() == 4);
+  sac::rl::TransitionBatch<3, 1> batch(8);
+  sac::Rng rng(3);
+  CHECK_THROWS_AS(b.sample(rng, batch), sac::test::ContractBroken);  // empty again
+  add_numbered(b, 7);
+  CHECK(b.size() == 1);
+  CHECK(b.next_index() == 1);
+  b.sample(rng, batch);
+  for (int i = 0; i < 8; ++i) CHECK(batch.states()(0, i) == 7.0f);
+}
+
 TEST_CASE("sampling is uniform over what is stored, reproducible from the seed") {
   Buffer b(100);
   for (int k = 0; k < 10; ++k) add_numbered(b, k);
