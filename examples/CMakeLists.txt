@@ -99,6 +99,20 @@ if(SAC_BUILD_TESTS)
   sac_cli_refuses(config_directory "cannot read config file [^\n]*cli-a-directory: a directory" "train;--config;${dir}")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-key.ini "steps = 300\nbogus = 1\n")
   sac_cli_refuses(config_unknown_key "cli-bad-key.ini:2: unknown key 'bogus'" "train;--config;${CMAKE_BINARY_DIR}/cli-bad-key.ini")
+  # An empty value took the next argument as its value; a repeated key and a file naming another
+  # passed unsaid (the last value won, the other file was never read).
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-no-value.ini "seed = 1\nsteps =\n")
+  sac_cli_refuses(config_no_value "cli-no-value.ini:2: 'steps' has no value" "train;--config;${CMAKE_BINARY_DIR}/cli-no-value.ini;--quiet")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-repeated.ini "steps = 300\n# a comment\nsteps = 400\n")
+  sac_cli_refuses(config_repeated_key "cli-repeated.ini:3: 'steps' given again \\(first on line 1\\)"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-repeated.ini")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-nested.ini "config = ${CMAKE_BINARY_DIR}/cli-bad-key.ini\n")
+  sac_cli_refuses(config_nested "cli-nested.ini:1: a config file cannot name another" "train;--config;${CMAKE_BINARY_DIR}/cli-nested.ini")
+  # Two files: the second is read, and it overrides the first (a second --config was ignored before).
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-gamma-ok.ini "gamma = 0.9\n")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-gamma-bad.ini "gamma = 1.5\n")
+  sac_cli_refuses(config_second_file "gamma must be in \\[0, 1\\]"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-gamma-ok.ini;--config=${CMAKE_BINARY_DIR}/cli-gamma-bad.ini;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
   sac_cli_refuses(eval_episodes_fraction "--episodes: 1.5 is not a whole number" "eval;--checkpoint;x;--episodes;1.5")
   if(EXISTS /dev/full)
     add_test(NAME cli_full_disk

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -72,14 +73,67 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   cmd.add_option("--log-prob", log_prob, "tanh correction: tutorial or exact")->check(CLI::IsMember({"tutorial", "exact"}))->capture_default_str();
   cmd.add_flag("--quiet,-q", c.quiet, "print nothing but errors");
   cmd.add_flag("!--no-plot", c.plot, "do not render the learning curve");
-  cmd.add_option("--config", c.config_file, "read options from this file (key = value lines, as the options.ini a run writes)");
+  cmd.add_option("--config", c.config_file, "read options from this file (key = value lines, as the options.ini a run writes); several apply in order, flags over them");
 }
 
-// Expands `--config FILE` into `--key=value` arguments placed before the rest of the command
-// line, so flags given explicitly override the file. Returns false (with a message) on a bad file,
-// or on a key that `command` (the subcommand, when it takes --config) has no option for.
+// Appends the `--key=value` arguments of config file `path` (key = value lines; #, ; and [section]
+// lines skipped) to `out`. Returns false with a message on a file that cannot be read, a line
+// without '=', a key that is not one of `command`'s flags, a key without a value, a key given twice
+// and a key naming another config file.
+bool read_config(const std::string& path, const CLI::App* command, std::vector<std::string>& out) {
+  std::ifstream in(path);
+  if (!in) {
+    std::fprintf(stderr, "sac: cannot read config file %s\n", path.c_str());
+    return false;
+  }
+  std::map<std::string, int> first_line;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    const auto first = line.find_first_not_of(" \t");
+    if (first == std::string::npos || line[first] == '#' || line[first] == ';' || line[first] == '[') continue;
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) {
+      std::fprintf(stderr, "sac: %s:%d: expected key = value\n", path.c_str(), number);
+      return false;
+    }
+    auto trim = [](std::string t) {
+      const auto b = t.find_first_not_of(" \t\r"), e = t.find_last_not_of(" \t\r");
+      return b == std::string::npos ? std::string() : t.substr(b, e - b + 1);
+    };
+    const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
+    if (command != nullptr && command->get_option_no_throw("--" + key) == nullptr) {
+      std::fprintf(stderr, "sac: %s:%d: unknown key '%s' (the keys are sac %s's flags without the dashes)\n", path.c_str(), number,
+                   key.c_str(), command->get_name().c_str());
+      return false;
+    }
+    if (key == "config") {  // its file was never read before: give both files with --config
+      std::fprintf(stderr, "sac: %s:%d: a config file cannot name another; give each with --config\n", path.c_str(), number);
+      return false;
+    }
+    if (value.empty()) {  // "--steps=" took the next argument as its value before
+      std::fprintf(stderr, "sac: %s:%d: '%s' has no value\n", path.c_str(), number, key.c_str());
+      return false;
+    }
+    if (const auto [it, fresh] = first_line.emplace(key, number); !fresh) {
+      std::fprintf(stderr, "sac: %s:%d: '%s' given again (first on line %d)\n", path.c_str(), number, key.c_str(), it->second);
+      return false;
+    }
+    out.push_back("--" + key + "=" + value);  // one argument: flags take `quiet = true` too
+  }
+  if (in.bad()) {  // a directory opens, then fails its first read: it read as an empty file before
+    std::fprintf(stderr, "sac: cannot read config file %s%s\n", path.c_str(), std::filesystem::is_directory(path) ? ": a directory" : "");
+    return false;
+  }
+  return true;
+}
+
+// Replaces each `--config FILE` (or `--config=FILE`) by its file's `--key=value` arguments, all
+// placed before the rest of the command line, files in the order given: with the options' TakeLast
+// policy a later file overrides an earlier one, and flags given explicitly override both (a second
+// file was ignored before). Returns false (with a message) on a bad file.
 bool expand_config(std::vector<std::string>& args, const CLI::App* command) {
-  for (std::size_t i = 2; i < args.size(); ++i) {
+  std::vector<std::string> from_files;
+  for (std::size_t i = 2; i < args.size();) {
     std::string path;
     std::size_t consumed = 0;
     if (args[i] == "--config" && i + 1 < args.size()) {
@@ -89,43 +143,13 @@ bool expand_config(std::vector<std::string>& args, const CLI::App* command) {
       path = args[i].substr(9);
       consumed = 1;
     } else {
+      ++i;
       continue;
     }
-    std::ifstream in(path);
-    if (!in) {
-      std::fprintf(stderr, "sac: cannot read config file %s\n", path.c_str());
-      return false;
-    }
-    std::vector<std::string> from_file;
-    std::string line;
-    for (int number = 1; std::getline(in, line); ++number) {
-      const auto first = line.find_first_not_of(" \t");
-      if (first == std::string::npos || line[first] == '#' || line[first] == ';' || line[first] == '[') continue;
-      const auto eq = line.find('=');
-      if (eq == std::string::npos) {
-        std::fprintf(stderr, "sac: %s:%d: expected key = value\n", path.c_str(), number);
-        return false;
-      }
-      auto trim = [](std::string t) {
-        const auto b = t.find_first_not_of(" \t\r"), e = t.find_last_not_of(" \t\r");
-        return b == std::string::npos ? std::string() : t.substr(b, e - b + 1);
-      };
-      const std::string key = trim(line.substr(0, eq));
-      if (command != nullptr && command->get_option_no_throw("--" + key) == nullptr) {
-        std::fprintf(stderr, "sac: %s:%d: unknown key '%s' (the keys are sac %s's flags without the dashes)\n", path.c_str(), number,
-                     key.c_str(), command->get_name().c_str());
-        return false;
-      }
-      from_file.push_back("--" + key + "=" + trim(line.substr(eq + 1)));  // one argument: flags take `quiet = true` too
-    }
-    if (in.bad()) {  // a directory opens, then fails its first read: it read as an empty file before
-      std::fprintf(stderr, "sac: cannot read config file %s%s\n", path.c_str(), std::filesystem::is_directory(path) ? ": a directory" : "");
-      return false;
-    }
+    if (!read_config(path, command, from_files)) return false;
     args.erase(args.begin() + std::ptrdiff_t(i), args.begin() + std::ptrdiff_t(i + consumed));
-    args.insert(args.begin() + 2, from_file.begin(), from_file.end());
-    return true;
   }
+  args.insert(args.begin() + 2, from_files.begin(), from_files.end());
   return true;
 }
 
