@@ -97,6 +97,13 @@ if(SAC_BUILD_TESTS)
                       "train;--resume;${dir};--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
   sac_cli_cannot_read(metrics_directory "cannot read [^\n]*cli-a-directory/metrics.csv" "plot;${dir}")
   sac_cli_refuses(config_directory "cannot read config file [^\n]*cli-a-directory: a directory" "train;--config;${dir}")
+  # A folder that holds a run is not written over without --overwrite (it was, without a word).
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-holds-a-run/eval.csv "step,mean_return,std_return,success_rate\n")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-holds-a-run/ablation/single-q-seed1/checkpoint.safetensors "")
+  sac_cli_refuses(out_holds_a_run "sac train: [^\n]*cli-holds-a-run already holds a run \\(eval.csv\\)[^\n]*--overwrite"
+                  "train;--steps;10;--out;${CMAKE_BINARY_DIR}/cli-holds-a-run")
+  sac_cli_refuses(ablate_out_holds_a_run "sac ablate: [^\n]*single-q-seed1 already holds a run \\(checkpoint.safetensors\\)"
+                  "ablate;--steps;10;--seeds;2;--out;${CMAKE_BINARY_DIR}/cli-holds-a-run/ablation")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-key.ini "steps = 300\nbogus = 1\n")
   sac_cli_refuses(config_unknown_key "cli-bad-key.ini:2: unknown key 'bogus'" "train;--config;${CMAKE_BINARY_DIR}/cli-bad-key.ini")
   # An empty value took the next argument as its value; a repeated key and a file naming another
@@ -128,12 +135,12 @@ if(SAC_BUILD_TESTS)
   # sac ablate end to end with tiny budgets: four modes x two seeds, the table and the figure.
   add_test(NAME cli_ablate
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2
-            --eval-episodes 2 --out ${CMAKE_BINARY_DIR}/cli-ablate)
+            --eval-episodes 2 --overwrite --out ${CMAKE_BINARY_DIR}/cli-ablate)
   # 80 runs at once with 2 threads each outnumber the CPUs of any machine under 160: ablate says so on stderr
   # (counting the CPUs the process may run on, as taskset or a cgroup leaves them).
   add_test(NAME cli_ablate_threads_warning
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 120 --start-steps 100 --seeds 20
-            --jobs 80 --threads 2 --eval-episodes 1 --quiet --out ${CMAKE_BINARY_DIR}/cli-ablate-threads)
+            --jobs 80 --threads 2 --eval-episodes 1 --quiet --overwrite --out ${CMAKE_BINARY_DIR}/cli-ablate-threads)
   set_tests_properties(cli_ablate_threads_warning PROPERTIES LABELS cli
     PASS_REGULAR_EXPRESSION "80 runs at once x 2 threads outnumber the CPUs this process may use \\([0-9]+\\)")
   # sac train's default thread count follows the CPUs the process may use (taskset, from util-linux).

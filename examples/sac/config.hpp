@@ -19,6 +19,7 @@ struct RunConfig {
   std::string resume;                 // checkpoint to continue from
   long long checkpoint_every = 0;     // also save every N steps (0: only at the end)
   bool save_buffer = true;            // put the replay buffer in the checkpoint (exact resume)
+  bool overwrite = false;             // --overwrite: a new run may replace the run already in `out`
   bool quiet = false;
   bool plot = true;                   // render the learning curve at the end
   std::string config_file;            // --config (expanded into flags before parsing)

@@ -72,6 +72,7 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
   cmd.add_option("--log-std-max", s.policy.log_std_max, "upper clamp of log sigma")->capture_default_str();
   cmd.add_option("--log-prob", log_prob, "tanh correction: tutorial or exact")->check(CLI::IsMember({"tutorial", "exact"}))->capture_default_str();
   cmd.add_flag("--quiet,-q", c.quiet, "print nothing but errors");
+  cmd.add_flag("--overwrite", c.overwrite, "start a new run in an --out folder that holds one (its files are replaced)");
   cmd.add_flag("!--no-plot", c.plot, "do not render the learning curve");
   cmd.add_option("--config", c.config_file, "read options from this file (key = value lines, as the options.ini a run writes); several apply in order, flags over them");
 }

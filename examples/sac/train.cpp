@@ -30,7 +30,32 @@ unsigned usable_cpus() {
   return std::thread::hardware_concurrency();
 }
 
-int run_train(const RunConfig& c) { return c.hidden == 256 ? train_h256(c) : train_h64(c); }
+// The files of a run that `dir` already holds, as "metrics.csv, checkpoint.safetensors" (empty if none).
+std::string run_files_in(const fs::path& dir) {
+  std::string found;
+  for (const char* name : {"metrics.csv", "eval.csv", "checkpoint.safetensors"}) {
+    std::error_code ec;
+    if (fs::exists(fs::symlink_status(dir / name, ec))) found += (found.empty() ? "" : ", ") + std::string(name);
+  }
+  return found;
+}
+
+// Whether a new run may write in c.out: a fresh folder, a resumed run (which appends to its logs),
+// or --overwrite. Otherwise says so: a second `sac train` into the same folder replaced the first
+// run's checkpoint and logs without a word.
+bool may_write_run(const RunConfig& c, const fs::path& dir, const char* who) {
+  if (c.overwrite || !c.resume.empty()) return true;
+  const std::string found = run_files_in(dir);
+  if (found.empty()) return true;
+  std::fprintf(stderr, "%s: %s already holds a run (%s): resume it (--resume), choose another --out, or pass --overwrite\n", who,
+               dir.c_str(), found.c_str());
+  return false;
+}
+
+int run_train(const RunConfig& c) {
+  if (!may_write_run(c, c.out, "sac train")) return 2;
+  return c.hidden == 256 ? train_h256(c) : train_h64(c);
+}
 
 int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet) {
   auto file = sac::TensorFile::read(checkpoint);
@@ -104,6 +129,8 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
       c.out = (fs::path(base.out) / (modes[m].name + "-seed" + std::to_string(k))).string();
       c.quiet = true;
       c.plot = false;
+      // Every folder is checked before the first run starts, so none is half replaced.
+      if (!may_write_run(c, c.out, "sac ablate")) return 2;
       queue.push_back({m, k, c});
     }
   }

@@ -3,7 +3,7 @@
 file(REMOVE_RECURSE ${WORK})
 file(MAKE_DIRECTORY ${WORK})
 file(CREATE_LINK /dev/full ${WORK}/metrics.csv SYMBOLIC)
-execute_process(COMMAND ${SAC} train --env pendulum --steps 300 --start-steps 100 --out ${WORK} --quiet --no-plot
+execute_process(COMMAND ${SAC} train --env pendulum --steps 300 --start-steps 100 --out ${WORK} --overwrite --quiet --no-plot
                 RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(NOT rc EQUAL 1)
   message(FATAL_ERROR "expected exit code 1, got ${rc}: ${err}")
