@@ -81,8 +81,9 @@ if(SAC_BUILD_TESTS)
     sac_cli_refuses(buffer_too_large "out_of_memory: a replay buffer of 1000000000000000 transitions could not be allocated"
                     "train;--buffer-size;1000000000000000;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
   endif()
-  # Files that cannot be read exit with 1 and name the file: a directory opened as a stream and then
-  # threw out of its first read (a checkpoint: std::terminate) or read as empty (a config).
+  # A file that cannot be read is named: a checkpoint or metrics.csv exits with 1, a config file with
+  # 2 (a usage error). A directory opened as a stream, then threw out of its first read (a
+  # checkpoint: std::terminate) or read as an empty file (a config, metrics.csv).
   function(sac_cli_cannot_read id expect)
     add_test(NAME cli_cannot_read_${id}
       COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DARGS=${ARGN}" "-DEXPECT=${expect}" -DCODE=1

@@ -172,8 +172,8 @@ class TensorWriter {
 /// A safetensors file read and checked: its metadata and tensors (by name).
 class TensorFile {
  public:
-  /// Reads and checks `path`: header size, JSON, dtypes, shapes against byte ranges, ranges inside
-  /// the data and not overlapping, and the data checksum. Any failure is an Error.
+  /// Reads and checks `path`, which must be a regular file: header size, JSON, dtypes, shapes against
+  /// byte ranges, ranges inside the data and not overlapping, and the data checksum. Any failure is an Error.
   [[nodiscard]] static Expected<TensorFile> read(const std::filesystem::path& path) {
     // Only a regular file: a directory made the read throw out of the stream, and a device or a
     // pipe (/dev/zero) could be read without end.
