@@ -101,6 +101,20 @@ int train_on(const RunConfig& c) {
     return 2;
   }
   auto& trainer = *made;
+  const bool resuming = !c.resume.empty();
+  if (resuming) {
+    if (auto r = sac::rl::load_checkpoint(c.resume, trainer); !r) {
+      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
+      return 1;
+    }
+    // Nothing to train: the run used to go on as "step 400/300", append its final evaluation to
+    // eval.csv again and write --steps over the options.
+    if (trainer.steps() >= c.train.total_steps) {
+      std::fprintf(stderr, "sac train: %s is at step %lld already; --steps %lld would not continue it (give more)\n", c.resume.c_str(),
+                   static_cast<long long>(trainer.steps()), c.train.total_steps);
+      return 2;
+    }
+  }
   const fs::path out = c.out;
   std::error_code ec;
   fs::create_directories(out, ec);
@@ -108,23 +122,21 @@ int train_on(const RunConfig& c) {
     std::fprintf(stderr, "sac train: cannot create %s: %s\n", out.c_str(), ec.message().c_str());
     return 1;
   }
-  const bool resuming = !c.resume.empty();
-  if (resuming) {
-    if (auto r = sac::rl::load_checkpoint(c.resume, trainer); !r) {
-      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
-      return 1;
-    }
-  }
-  const auto mode = resuming ? std::ios::app : std::ios::trunc;
-  std::ofstream metrics(out / "metrics.csv", mode), evals(out / "eval.csv", mode);
+  // A resumed run appends to its logs; logs that start here (a new run, or a resumed one in
+  // another folder, whose files got no header before) begin with their header.
+  auto starts_here = [&](const char* name) {
+    std::error_code e;
+    return !resuming || !fs::exists(out / name, e) || fs::file_size(out / name, e) == 0;
+  };
+  const bool new_metrics = starts_here("metrics.csv"), new_evals = starts_here("eval.csv");
+  std::ofstream metrics(out / "metrics.csv", new_metrics ? std::ios::trunc : std::ios::app);
+  std::ofstream evals(out / "eval.csv", new_evals ? std::ios::trunc : std::ios::app);
   if (!metrics || !evals) {
     std::fprintf(stderr, "sac train: cannot write in %s\n", out.c_str());
     return 1;
   }
-  if (!resuming) {
-    metrics << "kind,step,return,length,critic_loss,actor_loss,alpha,entropy,mean_q\n";
-    evals << "step,mean_return,std_return,success_rate\n";
-  }
+  if (new_metrics) metrics << "kind,step,return,length,critic_loss,actor_loss,alpha,entropy,mean_q\n";
+  if (new_evals) evals << "step,mean_return,std_return,success_rate\n";
   if (std::ofstream options(out / "options.ini"); !(options << config_text(c)) || !options.flush()) {
     std::fprintf(stderr, "sac train: cannot write %s\n", (out / "options.ini").c_str());
     return 1;
