@@ -128,7 +128,11 @@ void sweep_header(const std::vector<char>& bytes, const fs::path& path, const st
     const auto [result, unchanged] = load(path);
     if (result.has_value()) {
       ++loaded;
-      if (!in_unread(changed)) {
+      if (changed >= 8 + n) {
+        FAIL("a file cut to " << file.size() << " bytes loaded");
+      } else if (changed < 8) {
+        FAIL("a file whose header length's byte " << changed << " changed loaded");
+      } else if (!in_unread(changed)) {
         const std::size_t at = changed - 8, from = at < 40 ? 0 : at - 40;
         FAIL("a file changed at byte " << changed << " (header byte " << at << " of '" << header.substr(from, 80) << "') to "
                                        << int(file[changed]) << " loaded");
@@ -282,7 +286,7 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
   fs::remove_all(dir);
 }
 
-TEST_CASE("every byte of the header changed, and every cut of the file, is refused and changes nothing, or changes only text a load does not read") {
+TEST_CASE("each header byte changed, and each cut through the header, is refused and changes nothing, or changes only text a load does not read") {
   // A sweep in place of a fuzzer; under AddressSanitizer it is the reader's memory test. Its 95,000
   // files go to memory where /dev/shm is (16 s on this machine's disk, 6 s there).
   const fs::path dir = temp_dir();
@@ -315,7 +319,7 @@ TEST_CASE("every byte of the header changed, and every cut of the file, is refus
     sweep_header(read_bytes(dir / "good.safetensors"), sweep_file, {"options", "resume"}, [&](const fs::path& p) {
       const auto r = sac::rl::load_checkpoint(p, trainer);
       if (r.has_value()) REQUIRE(sac::rl::load_checkpoint(dir / "start.safetensors", trainer).has_value());
-      return std::pair{r, agent_hash(agent) == before && trainer.steps() == 0 && env.save_state() == env_before};
+      return std::pair{r, agent_hash(agent) == before && trainer.steps() == 0 && trainer.buffer().size() == 0 && env.save_state() == env_before};
     });
   }
   fs::remove(sweep_file);
