@@ -4,6 +4,13 @@
 # EXTRA: more options for all the runs (e.g. --products;bfloat16).
 set(common --env pendulum --hidden 64 --batch-size 32 --start-steps 300 --seed 5 --eval-episodes 2 -q --no-plot ${EXTRA})
 file(REMOVE_RECURSE ${WORK})
+# Runs a command (ARGN); `what` failing ends the test.
+function(must_run what)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(rc)
+    message(FATAL_ERROR "${what} failed: ${rc} ${err}")
+  endif()
+endfunction()
 execute_process(COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/whole RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(rc AND err MATCHES "needs a build with AVX512-BF16")
   message(STATUS "skipped: ${err}")  # --products bfloat16 on a build without the instructions: refused, as it must be
@@ -12,10 +19,7 @@ endif()
 if(rc)
   message(FATAL_ERROR "uninterrupted run failed: ${rc} ${err}")
 endif()
-execute_process(COMMAND ${SAC} train ${common} --steps 450 --out ${WORK}/parts RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "first part failed: ${rc}")
-endif()
+must_run("first part" ${SAC} train ${common} --steps 450 --out ${WORK}/parts)
 # Resuming with nothing left to train is refused and changes nothing (it appended the final
 # evaluation to eval.csv again and wrote --steps over options.ini).
 file(READ ${WORK}/parts/eval.csv evals_before)
@@ -31,11 +35,7 @@ if(NOT evals_after STREQUAL evals_before OR NOT options_after STREQUAL options_b
   message(FATAL_ERROR "a refused resume changed eval.csv or options.ini")
 endif()
 # Resumed into another folder: the same run, and its logs begin with their headers (they had none).
-execute_process(COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --resume ${WORK}/parts/checkpoint.safetensors
-  RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "resumed part in another folder failed: ${rc}")
-endif()
+must_run("resumed part in another folder" ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --resume ${WORK}/parts/checkpoint.safetensors)
 execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${WORK}/whole/checkpoint.safetensors ${WORK}/elsewhere/checkpoint.safetensors
   RESULT_VARIABLE rc)
 if(rc)
@@ -48,11 +48,7 @@ foreach(f metrics.csv eval.csv)
     message(FATAL_ERROR "${f} of the run resumed in another folder begins '${first}', not its header '${header}'")
   endif()
 endforeach()
-execute_process(COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/parts --resume ${WORK}/parts/checkpoint.safetensors
-  RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "resumed part failed: ${rc}")
-endif()
+must_run("resumed part" ${SAC} train ${common} --steps 1000 --out ${WORK}/parts --resume ${WORK}/parts/checkpoint.safetensors)
 foreach(f checkpoint.safetensors metrics.csv)
   execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${WORK}/whole/${f} ${WORK}/parts/${f} RESULT_VARIABLE rc)
   if(rc)
