@@ -53,6 +53,9 @@ if(SAC_BUILD_TESTS)
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume-bf16 "-DEXTRA=--products;bfloat16"
             -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_check.cmake)
   add_test(NAME cli_list_envs COMMAND sac_cli list-envs)
+  add_test(NAME cli_eval_products
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-eval-products
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/eval_products.cmake)
   # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
   foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "train;--products;float16" "eval" "frobnicate")
     string(REPLACE ";" "_" id "${bad}")
@@ -158,7 +161,7 @@ if(SAC_BUILD_TESTS)
               ${CMAKE_BINARY_DIR}/cli-ablate/auto-alpha-seed0/checkpoint.safetensors)
     set_tests_properties(cli_checkpoint_opens_in_python PROPERTIES DEPENDS cli_ablate LABELS cli)
   endif()
-  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_ablate PROPERTIES LABELS cli)
+  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_eval_products cli_ablate PROPERTIES LABELS cli)
 endif()
 
 # The README's C++ snippet is built (not run: it trains for 20k steps), so it cannot go stale.

@@ -26,6 +26,16 @@ struct RunConfig {
   std::string products = "float32";   // --products, into sac.products (float32 or bfloat16)
 };
 
+/// What `sac eval` evaluates, and how.
+struct EvalConfig {
+  std::string env;                    // the task the checkpoint names
+  std::string checkpoint;             // its path
+  int episodes = 10;                  // --episodes
+  std::uint64_t seed = 0;             // --seed of the episodes' starts
+  bool quiet = false;                 // --quiet
+  sac::nn::Products products = sac::nn::Products::float32;  // the policy's hidden products
+};
+
 /// A task the command line can train on.
 struct TaskInfo {
   std::string name, observation, action, episode, what;
@@ -55,8 +65,9 @@ inline int default_train_threads() { return usable_cpus() >= 2 ? 2 : 1; }
 
 /// `sac train`: 0 on success, 1 on a runtime error (printed).
 int run_train(const RunConfig& c);
-/// `sac eval`: 0 on success.
-int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet);
+/// `sac eval`: 0 on success. `products` is "float32", "bfloat16", or empty for the products the
+/// checkpoint was trained with (its options metadata).
+int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products);
 /// `sac plot`: renders the runs' learning curves to `out`.png and .svg; 0 on success.
 int run_plot(const std::vector<std::string>& runs, const std::string& out, int smooth, const std::string& title);
 /// `sac ablate`: the tutorial's exercise 3 over `seeds` seeds; table, CSV and figure in c.out.

@@ -198,6 +198,9 @@ int main(int argc, char** argv) {
   eval->add_option("--episodes", episodes, "episodes")->check(whole(episodes, 1))->capture_default_str();
   eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->check(whole(eval_seed, std::uint64_t{0}))->capture_default_str();
   eval->add_flag("--quiet,-q", eval_quiet, "print nothing but errors");
+  std::string eval_products;
+  eval->add_option("--products", eval_products, "act's products: float32 or bfloat16 (default: those the checkpoint was trained with)")
+      ->check(CLI::IsMember({"float32", "bfloat16"}));
 
   std::vector<std::string> plot_runs;
   std::string plot_out = "learning_curve", plot_title = "SAC learning curve";
@@ -242,7 +245,7 @@ int main(int argc, char** argv) {
     if (!finish_run_options(run, alpha_mode, log_prob, single_q, *train, target_entropy)) return 2;
     return sac_cli::run_train(run);
   }
-  if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet);
+  if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet, eval_products);
   if (plot->parsed()) return sac_cli::run_plot(plot_runs, plot_out, smooth, plot_title);
   if (ablate->parsed()) {
     if (!finish_run_options(ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, *ablate, ab_target_entropy)) return 2;

@@ -31,9 +31,9 @@ int train_h64(const RunConfig& c);
 /// `sac train` at hidden sizes (256, 256): 0 on success.
 int train_h256(const RunConfig& c);
 /// `sac eval` of a checkpoint with hidden sizes (64, 64) on environment `env`: 0 on success.
-int eval_h64(const std::string& env, const std::string& path, int episodes, std::uint64_t seed, bool quiet);
+int eval_h64(const EvalConfig& e);
 /// `sac eval` of a checkpoint with hidden sizes (256, 256) on environment `env`: 0 on success.
-int eval_h256(const std::string& env, const std::string& path, int episodes, std::uint64_t seed, bool quiet);
+int eval_h256(const EvalConfig& e);
 
 namespace runs {
 namespace fs = std::filesystem;
@@ -211,31 +211,41 @@ int train_hidden(const RunConfig& c) {
 }
 
 template <class Env, class H>
-int eval_on(const std::string& path, int episodes, std::uint64_t seed, bool quiet) {
+int eval_on(const EvalConfig& c) {
   constexpr int S = Env::observation_size, A = Env::action_size;
-  auto agent = sac::rl::Agent<S, A, H>::create({}, 0).value();
-  if (auto r = sac::rl::load_agent(path, agent); !r) {
+  sac::rl::SacOptions options;
+  options.products = c.products;  // act's products: those of training, unless --products says otherwise
+  auto agent = sac::rl::Agent<S, A, H>::create(options, 0);
+  if (!agent) {
+    std::fprintf(stderr, "sac eval: %s (--products float32 evaluates the policy with float32 products)\n",
+                 agent.error().message().c_str());
+    return 1;
+  }
+  if (auto r = sac::rl::load_agent(c.checkpoint, *agent); !r) {
     std::fprintf(stderr, "sac eval: %s\n", r.error().message().c_str());
     return 1;
   }
   Env env;
-  sac::Rng seeds(seed, 3);
-  auto e = sac::rl::evaluate(agent, env, episodes, seeds);
+  sac::Rng seeds(c.seed, 3);
+  auto e = sac::rl::evaluate(*agent, env, c.episodes, seeds);
   if (!e) {
     std::fprintf(stderr, "sac eval: %s\n", e.error().message().c_str());
     return 1;
   }
-  if (!quiet) std::printf("mean return %.2f +- %.2f over %d episodes (success rate %.2f)\n", e->mean_return, e->std_return, episodes, e->success_rate);
+  if (!c.quiet) {
+    std::printf("mean return %.2f +- %.2f over %d episodes (success rate %.2f; %s products)\n", e->mean_return, e->std_return, c.episodes,
+                e->success_rate, std::string(sac::nn::products_name(c.products)).c_str());
+  }
   return 0;
 }
 
 template <class H>
-int eval_hidden(const std::string& env, const std::string& path, int episodes, std::uint64_t seed, bool quiet) {
-  if (env == "pendulum") return eval_on<sac::envs::Pendulum, H>(path, episodes, seed, quiet);
-  if (env == "point-reach") return eval_on<sac::envs::PointReach, H>(path, episodes, seed, quiet);
-  if (env == "box2d-pendulum") return eval_on<sac::envs::Box2dPendulum, H>(path, episodes, seed, quiet);
-  if (env == "box2d-reacher") return eval_on<sac::envs::Box2dReacher, H>(path, episodes, seed, quiet);
-  std::fprintf(stderr, "sac eval: the checkpoint names an unknown environment '%s'\n", env.c_str());
+int eval_hidden(const EvalConfig& c) {
+  if (c.env == "pendulum") return eval_on<sac::envs::Pendulum, H>(c);
+  if (c.env == "point-reach") return eval_on<sac::envs::PointReach, H>(c);
+  if (c.env == "box2d-pendulum") return eval_on<sac::envs::Box2dPendulum, H>(c);
+  if (c.env == "box2d-reacher") return eval_on<sac::envs::Box2dReacher, H>(c);
+  std::fprintf(stderr, "sac eval: the checkpoint names an unknown environment '%s'\n", c.env.c_str());
   return 1;
 }
 }  // namespace runs

@@ -5,8 +5,6 @@ namespace sac_cli {
 
 int train_h256(const RunConfig& c) { return runs::train_hidden<sac::nn::Hidden<256, 256>>(c); }
 
-int eval_h256(const std::string& env, const std::string& path, int episodes, std::uint64_t seed, bool quiet) {
-  return runs::eval_hidden<sac::nn::Hidden<256, 256>>(env, path, episodes, seed, quiet);
-}
+int eval_h256(const EvalConfig& e) { return runs::eval_hidden<sac::nn::Hidden<256, 256>>(e); }
 
 }  // namespace sac_cli

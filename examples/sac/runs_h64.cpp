@@ -5,8 +5,6 @@ namespace sac_cli {
 
 int train_h64(const RunConfig& c) { return runs::train_hidden<sac::nn::Hidden<64, 64>>(c); }
 
-int eval_h64(const std::string& env, const std::string& path, int episodes, std::uint64_t seed, bool quiet) {
-  return runs::eval_hidden<sac::nn::Hidden<64, 64>>(env, path, episodes, seed, quiet);
-}
+int eval_h64(const EvalConfig& e) { return runs::eval_hidden<sac::nn::Hidden<64, 64>>(e); }
 
 }  // namespace sac_cli

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -57,7 +58,7 @@ int run_train(const RunConfig& c) {
   return c.hidden == 256 ? train_h256(c) : train_h64(c);
 }
 
-int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet) {
+int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products) {
   auto file = sac::TensorFile::read(checkpoint);
   if (!file) {
     std::fprintf(stderr, "sac eval: %s\n", file.error().message().c_str());
@@ -69,8 +70,24 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     std::fprintf(stderr, "sac eval: %s was not written by `sac train` (no env in its metadata)\n", checkpoint.c_str());
     return 1;
   }
-  if (*hidden == "256,256") return eval_h256(*env, checkpoint, episodes, seed, quiet);
-  if (*hidden == "64,64") return eval_h64(*env, checkpoint, episodes, seed, quiet);
+  EvalConfig e{*env, checkpoint, episodes, seed, quiet};
+  // The products the policy was trained with (options "... products=bfloat16"); `sac eval` used
+  // float32 for every checkpoint before, so a bfloat16 policy was evaluated with other actions.
+  std::string trained = "float32";
+  if (const std::string* options = file->metadata("options"); options != nullptr) {
+    if (const std::size_t at = options->find("products="); at != std::string::npos) {
+      const std::size_t from = at + 9, to = options->find(' ', from);
+      trained = options->substr(from, to == std::string::npos ? std::string::npos : to - from);
+    }
+  }
+  const std::optional<sac::nn::Products> chosen = sac::nn::parse_products(products.empty() ? trained : products);
+  if (!chosen) {
+    std::fprintf(stderr, "sac eval: %s names products '%s' (float32 or bfloat16 expected)\n", checkpoint.c_str(), trained.c_str());
+    return 1;
+  }
+  e.products = *chosen;
+  if (*hidden == "256,256") return eval_h256(e);
+  if (*hidden == "64,64") return eval_h64(e);
   std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", hidden->c_str());
   return 1;
 }
