@@ -30,9 +30,9 @@ inline std::string g17(double x) {
 int train_h64(const RunConfig& c);
 /// `sac train` at hidden sizes (256, 256): 0 on success.
 int train_h256(const RunConfig& c);
-/// `sac eval` of a checkpoint with hidden sizes (64, 64) on environment `env`: 0 on success.
+/// `sac eval` of a checkpoint with hidden sizes (64, 64) on its task `e.env`: 0 on success.
 int eval_h64(const EvalConfig& e);
-/// `sac eval` of a checkpoint with hidden sizes (256, 256) on environment `env`: 0 on success.
+/// `sac eval` of a checkpoint with hidden sizes (256, 256) on its task `e.env`: 0 on success.
 int eval_h256(const EvalConfig& e);
 
 namespace runs {
