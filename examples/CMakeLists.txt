@@ -43,6 +43,21 @@ if(SAC_BUILD_TESTS)
   add_test(NAME example_compare_algorithms_bad_products COMMAND compare_algorithms --products fp8)
   set_tests_properties(example_compare_algorithms_bad_products PROPERTIES LABELS example
     PASS_REGULAR_EXPRESSION "--products takes float32 or bfloat16")
+  # --help prints the usage on stdout and exits with 0 (it was a bad step count or a missing value).
+  foreach(name fit_sine custom_env compare_algorithms train_pendulum)
+    add_test(NAME example_${name}_help
+      COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:${name}> -DARGS=--help -DCODE=0 "-DEXPECT=^usage: ${name} "
+              -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
+    set_tests_properties(example_${name}_help PROPERTIES LABELS example)
+  endforeach()
+  # An --out folder that cannot be made is an error, exit code 1 (the throwing create_directories
+  # ended the process).
+  file(WRITE ${CMAKE_BINARY_DIR}/example-a-file "")
+  add_test(NAME example_train_pendulum_bad_out
+    COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:train_pendulum> "-DARGS=--steps;10;--out;${CMAKE_BINARY_DIR}/example-a-file/run"
+            -DCODE=1 "-DEXPECT=train_pendulum: cannot create [^\n]*example-a-file/run"
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
+  set_tests_properties(example_train_pendulum_bad_out PROPERTIES LABELS example)
 endif()
 
 if(SAC_BUILD_TESTS)

@@ -30,12 +30,11 @@
 import sac;
 
 namespace {
+constexpr const char* usage_line =
+    "usage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] [--ppo-steps N] [--start-steps N] [--seeds N] "
+    "[--eval-every N] [--threads 1|2] [--threshold R] [--products float32|bfloat16] [--only sac|td3|ddpg|ppo]\n";
 int usage(const std::string& why) {
-  std::fprintf(stderr,
-               "compare_algorithms: %s\nusage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] "
-               "[--ppo-steps N] [--start-steps N] [--seeds N] [--eval-every N] [--threads 1|2] [--threshold R] "
-               "[--products float32|bfloat16] [--only sac|td3|ddpg|ppo]\n",
-               why.c_str());
+  std::fprintf(stderr, "compare_algorithms: %s\n%s", why.c_str(), usage_line);
   return 2;
 }
 bool parse_number(const char* text, double& out) {
@@ -182,6 +181,10 @@ int main(int argc, char** argv) {
   bool threshold_given = false;
   for (int i = 1; i < argc; ++i) {
     const std::string_view flag = argv[i];
+    if (flag == "--help" || flag == "-h") {
+      std::fputs(usage_line, stdout);
+      return 0;
+    }
     if (i + 1 >= argc) return usage("missing value after " + std::string(flag));
     const char* value = argv[++i];
     if (flag == "--only") {

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <string_view>
 
 #include "whole_number.hpp"
 
@@ -47,9 +48,14 @@ static_assert(sac::rl::Environment<Reaching>);
 
 int main(int argc, char** argv) {
   sac::rl::TrainOptions train;
+  constexpr const char* usage_line = "usage: custom_env [steps, a whole number >= 1 (default 20000)]\n";
   if (argc > 1) {  // the step budget, a whole number (20000 without one)
+    if (std::string_view(argv[1]) == "--help" || std::string_view(argv[1]) == "-h") {
+      std::fputs(usage_line, stdout);
+      return 0;
+    }
     if (!sac_examples::parse_whole(argv[1], train.total_steps) || train.total_steps < 1 || argc > 2) {
-      std::fprintf(stderr, "usage: custom_env [steps, a whole number >= 1 (default 20000)]\n");
+      std::fputs(usage_line, stderr);
       return 2;
     }
   }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <string_view>
 
 #include "whole_number.hpp"
 
@@ -11,9 +12,14 @@ import sac.nn;
 
 int main(int argc, char** argv) {
   int steps = 2000;
+  constexpr const char* usage_line = "usage: fit_sine [steps, a whole number >= 0 (default 2000)]\n";
   if (argc > 1) {
+    if (std::string_view(argv[1]) == "--help" || std::string_view(argv[1]) == "-h") {
+      std::fputs(usage_line, stdout);
+      return 0;
+    }
     if (!sac_examples::parse_whole(argv[1], steps) || steps < 0 || argc > 2) {
-      std::fprintf(stderr, "usage: fit_sine [steps, a whole number >= 0 (default 2000)]\n");
+      std::fputs(usage_line, stderr);
       return 2;
     }
   }

@@ -10,14 +10,16 @@
 #include <fstream>
 #include <string>
 #include <string_view>
+#include <system_error>
 
 #include "whole_number.hpp"
 
 import sac;
 
 namespace {
+constexpr const char* usage_line = "usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]\n";
 int usage(const char* why) {
-  std::fprintf(stderr, "train_pendulum: %s\nusage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]\n", why);
+  std::fprintf(stderr, "train_pendulum: %s\n%s", why, usage_line);
   return 2;
 }
 }  // namespace
@@ -28,6 +30,10 @@ int main(int argc, char** argv) {
   std::string out = "runs/pendulum";
   for (int i = 1; i < argc; ++i) {
     const std::string_view flag = argv[i];
+    if (flag == "--help" || flag == "-h") {
+      std::fputs(usage_line, stdout);
+      return 0;
+    }
     if (i + 1 >= argc) return usage(("missing value after " + std::string(flag)).c_str());
     long long v = 0;
     if (flag == "--out") {
@@ -49,8 +55,17 @@ int main(int argc, char** argv) {
   auto agent = sac::rl::Agent<3, 1>::create(sac::rl::SacOptions{}, train.seed);
   if (!agent) return usage(agent.error().message().c_str());
   sac::envs::Pendulum env, eval_env;
-  std::filesystem::create_directories(out);
+  std::error_code ec;
+  std::filesystem::create_directories(out, ec);  // the throwing overload ended the process on --out /proc/x
+  if (ec) {
+    std::fprintf(stderr, "train_pendulum: cannot create %s: %s\n", out.c_str(), ec.message().c_str());
+    return 1;
+  }
   std::ofstream metrics(out + "/metrics.csv"), evals(out + "/eval.csv");
+  if (!metrics || !evals) {
+    std::fprintf(stderr, "train_pendulum: cannot write in %s\n", out.c_str());
+    return 1;
+  }
   metrics << "step,return,length\n";
   evals << "step,mean_return,std_return\n";
   int episodes = 0;
@@ -80,6 +95,10 @@ int main(int argc, char** argv) {
   std::printf("done: %lld steps, %lld updates in %.1f s; final deterministic return %.1f +- %.1f over %d episodes\n",
               result->steps, result->updates, secs, result->final_eval.mean_return, result->final_eval.std_return,
               train.eval_episodes);
+  if (!metrics.flush() || !evals.flush()) {
+    std::fprintf(stderr, "train_pendulum: writing %s/metrics.csv or %s/eval.csv failed\n", out.c_str(), out.c_str());
+    return 1;
+  }
   std::printf("wrote %s/metrics.csv and %s/eval.csv\n", out.c_str(), out.c_str());
   return 0;
 }
