@@ -68,6 +68,9 @@ if(SAC_BUILD_TESTS)
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume-bf16 "-DEXTRA=--products;bfloat16"
             -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_check.cmake)
   add_test(NAME cli_list_envs COMMAND sac_cli list-envs)
+  # A run that ends no episode draws no curve, and says nothing of it (sac plot's "has no episodes").
+  add_test(NAME cli_short_run COMMAND sac_cli train --steps 10 --quiet --overwrite --out ${CMAKE_BINARY_DIR}/cli-short-run)
+  set_tests_properties(cli_short_run PROPERTIES LABELS cli FAIL_REGULAR_EXPRESSION "sac plot|has no episodes")
   add_test(NAME cli_eval_products
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-eval-products
             -P ${PROJECT_SOURCE_DIR}/tests/cli/eval_products.cmake)

@@ -196,7 +196,8 @@ int train_on(const RunConfig& c) {
     if (c.env == "point-reach") std::printf(", %.0f%% reached the target", 100 * final_eval->success_rate);
     std::printf("\nwrote %s/{metrics.csv,eval.csv,options.ini,checkpoint.safetensors}\n", out.c_str());
   }
-  if (c.plot) (void)run_plot({c.out}, (out / "learning_curve").string(), 10, c.env);
+  // A run too short to end an episode has no curve to draw (sac plot said so, as if it had failed).
+  if (c.plot && trainer.loop_state().episodes > 0) (void)run_plot({c.out}, (out / "learning_curve").string(), 10, c.env);
   return 0;
 }
 
