@@ -177,8 +177,18 @@ if(SAC_BUILD_TESTS)
     add_test(NAME cli_checkpoint_opens_in_python
       COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/read_checkpoint.py
               ${CMAKE_BINARY_DIR}/cli-ablate/auto-alpha-seed0/checkpoint.safetensors)
-    set_tests_properties(cli_checkpoint_opens_in_python PROPERTIES DEPENDS cli_ablate LABELS cli)
+    set_tests_properties(cli_checkpoint_opens_in_python PROPERTIES FIXTURES_REQUIRED ablate_runs LABELS cli)
   endif()
+  # A Pendulum checkpoint resumed on box2d-pendulum, a task of the same sizes, is refused (it went
+  # on without a word, with Pendulum's replay buffer).
+  add_test(NAME cli_refuses_resume_other_task
+    COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DEXPECT=trained on pendulum, not --env box2d-pendulum"
+            "-DARGS=train;--env;box2d-pendulum;--hidden;64;--batch-size;32;--steps;1500;--out;${CMAKE_BINARY_DIR}/cli-refused;--resume;${CMAKE_BINARY_DIR}/cli-resume/whole/checkpoint.safetensors"
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
+  set_tests_properties(cli_refuses_resume_other_task PROPERTIES FIXTURES_REQUIRED resume_runs LABELS cli)
+  # The runs other tests read: CTest runs these first, even when only the readers are selected.
+  set_tests_properties(cli_ablate PROPERTIES FIXTURES_SETUP ablate_runs)
+  set_tests_properties(cli_resume_exact PROPERTIES FIXTURES_SETUP resume_runs)
   set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_eval_products cli_ablate PROPERTIES LABELS cli)
 endif()
 

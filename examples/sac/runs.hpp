@@ -103,6 +103,14 @@ int train_on(const RunConfig& c) {
   auto& trainer = *made;
   const bool resuming = !c.resume.empty();
   if (resuming) {
+    // The task the checkpoint was trained on (`sac train` records it): a Pendulum checkpoint, of
+    // the same sizes as box2d-pendulum's, resumed there without a word, its replay buffer and all.
+    if (auto file = sac::TensorFile::read(c.resume); file) {
+      if (const std::string* trained_on = file->metadata("env"); trained_on != nullptr && *trained_on != c.env) {
+        std::fprintf(stderr, "sac train: %s was trained on %s, not --env %s\n", c.resume.c_str(), trained_on->c_str(), c.env.c_str());
+        return 2;
+      }
+    }  // a file that cannot be read is reported by load_checkpoint below
     if (auto r = sac::rl::load_checkpoint(c.resume, trainer); !r) {
       std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
       return 1;
