@@ -29,7 +29,6 @@ struct RunConfig {
 /// What `sac eval` evaluates, and how.
 struct EvalConfig {
   std::string env;                    // the task the checkpoint names
-  std::string checkpoint;             // its path
   int episodes = 10;                  // --episodes
   std::uint64_t seed = 0;             // --seed of the episodes' starts
   bool quiet = false;                 // --quiet

@@ -12,6 +12,8 @@
 #include <fstream>
 #include <string>
 #include <system_error>
+#include <type_traits>
+#include <optional>
 
 #include "config.hpp"
 
@@ -30,10 +32,10 @@ inline std::string g17(double x) {
 int train_h64(const RunConfig& c);
 /// `sac train` at hidden sizes (256, 256): 0 on success.
 int train_h256(const RunConfig& c);
-/// `sac eval` of a checkpoint with hidden sizes (64, 64) on its task `e.env`: 0 on success.
-int eval_h64(const EvalConfig& e);
-/// `sac eval` of a checkpoint with hidden sizes (256, 256) on its task `e.env`: 0 on success.
-int eval_h256(const EvalConfig& e);
+/// `sac eval` of `checkpoint` (read once, by run_eval), hidden sizes (64, 64), on its task `e.env`: 0 on success.
+int eval_h64(const EvalConfig& e, const sac::TensorFile& checkpoint);
+/// `sac eval` of `checkpoint` (read once, by run_eval), hidden sizes (256, 256), on its task `e.env`: 0 on success.
+int eval_h256(const EvalConfig& e, const sac::TensorFile& checkpoint);
 
 namespace runs {
 namespace fs = std::filesystem;
@@ -105,13 +107,17 @@ int train_on(const RunConfig& c) {
   if (resuming) {
     // The task the checkpoint was trained on (`sac train` records it): a Pendulum checkpoint, of
     // the same sizes as box2d-pendulum's, resumed there without a word, its replay buffer and all.
-    if (auto file = sac::TensorFile::read(c.resume); file) {
-      if (const std::string* trained_on = file->metadata("env"); trained_on != nullptr && *trained_on != c.env) {
-        std::fprintf(stderr, "sac train: %s was trained on %s, not --env %s\n", c.resume.c_str(), trained_on->c_str(), c.env.c_str());
-        return 2;
-      }
-    }  // a file that cannot be read is reported by load_checkpoint below
-    if (auto r = sac::rl::load_checkpoint(c.resume, trainer); !r) {
+    // The file is read once, for that check and the load.
+    sac::Expected<sac::TensorFile> file = sac::TensorFile::read(c.resume);
+    if (!file) {
+      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), file.error().message().c_str());
+      return 1;
+    }
+    if (const std::string* trained_on = file->metadata("env"); trained_on != nullptr && *trained_on != c.env) {
+      std::fprintf(stderr, "sac train: %s was trained on %s, not --env %s\n", c.resume.c_str(), trained_on->c_str(), c.env.c_str());
+      return 2;
+    }
+    if (auto r = sac::rl::load_checkpoint(*file, trainer); !r) {
       std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
       return 1;
     }
@@ -209,18 +215,26 @@ int train_on(const RunConfig& c) {
   return 0;
 }
 
+// run(std::type_identity<Env>{}) for the task type that `name` (a name of tasks()) stands for;
+// nothing for another name. `sac train` and `sac eval` dispatch through it.
+template <class Run>
+std::optional<int> on_task(const std::string& name, Run&& run) {
+  if (name == "pendulum") return run(std::type_identity<sac::envs::Pendulum>{});
+  if (name == "point-reach") return run(std::type_identity<sac::envs::PointReach>{});
+  if (name == "box2d-pendulum") return run(std::type_identity<sac::envs::Box2dPendulum>{});
+  if (name == "box2d-reacher") return run(std::type_identity<sac::envs::Box2dReacher>{});
+  return std::nullopt;
+}
+
 template <class H>
 int train_hidden(const RunConfig& c) {
-  if (c.env == "pendulum") return train_on<sac::envs::Pendulum, H>(c);
-  if (c.env == "point-reach") return train_on<sac::envs::PointReach, H>(c);
-  if (c.env == "box2d-pendulum") return train_on<sac::envs::Box2dPendulum, H>(c);
-  if (c.env == "box2d-reacher") return train_on<sac::envs::Box2dReacher, H>(c);
+  if (std::optional<int> rc = on_task(c.env, [&]<class Env>(std::type_identity<Env>) { return train_on<Env, H>(c); })) return *rc;
   std::fprintf(stderr, "sac: unknown environment '%s' (sac list-envs shows the names)\n", c.env.c_str());
   return 2;
 }
 
 template <class Env, class H>
-int eval_on(const EvalConfig& c) {
+int eval_on(const EvalConfig& c, const sac::TensorFile& checkpoint) {
   constexpr int S = Env::observation_size, A = Env::action_size;
   sac::rl::SacOptions options;
   options.products = c.products;  // act's products: those of training, unless --products says otherwise
@@ -230,7 +244,7 @@ int eval_on(const EvalConfig& c) {
                  agent.error().message().c_str());
     return 1;
   }
-  if (auto r = sac::rl::load_agent(c.checkpoint, *agent); !r) {
+  if (auto r = sac::rl::load_agent(checkpoint, *agent); !r) {
     std::fprintf(stderr, "sac eval: %s\n", r.error().message().c_str());
     return 1;
   }
@@ -249,11 +263,10 @@ int eval_on(const EvalConfig& c) {
 }
 
 template <class H>
-int eval_hidden(const EvalConfig& c) {
-  if (c.env == "pendulum") return eval_on<sac::envs::Pendulum, H>(c);
-  if (c.env == "point-reach") return eval_on<sac::envs::PointReach, H>(c);
-  if (c.env == "box2d-pendulum") return eval_on<sac::envs::Box2dPendulum, H>(c);
-  if (c.env == "box2d-reacher") return eval_on<sac::envs::Box2dReacher, H>(c);
+int eval_hidden(const EvalConfig& c, const sac::TensorFile& checkpoint) {
+  if (std::optional<int> rc = on_task(c.env, [&]<class Env>(std::type_identity<Env>) { return eval_on<Env, H>(c, checkpoint); })) {
+    return *rc;
+  }
   std::fprintf(stderr, "sac eval: the checkpoint names an unknown environment '%s'\n", c.env.c_str());
   return 1;
 }

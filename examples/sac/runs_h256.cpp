@@ -5,6 +5,8 @@ namespace sac_cli {
 
 int train_h256(const RunConfig& c) { return runs::train_hidden<sac::nn::Hidden<256, 256>>(c); }
 
-int eval_h256(const EvalConfig& e) { return runs::eval_hidden<sac::nn::Hidden<256, 256>>(e); }
+int eval_h256(const EvalConfig& e, const sac::TensorFile& checkpoint) {
+  return runs::eval_hidden<sac::nn::Hidden<256, 256>>(e, checkpoint);
+}
 
 }  // namespace sac_cli

@@ -5,6 +5,8 @@ namespace sac_cli {
 
 int train_h64(const RunConfig& c) { return runs::train_hidden<sac::nn::Hidden<64, 64>>(c); }
 
-int eval_h64(const EvalConfig& e) { return runs::eval_hidden<sac::nn::Hidden<64, 64>>(e); }
+int eval_h64(const EvalConfig& e, const sac::TensorFile& checkpoint) {
+  return runs::eval_hidden<sac::nn::Hidden<64, 64>>(e, checkpoint);
+}
 
 }  // namespace sac_cli

@@ -70,7 +70,7 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     std::fprintf(stderr, "sac eval: %s was not written by `sac train` (no env in its metadata)\n", checkpoint.c_str());
     return 1;
   }
-  EvalConfig e{*env, checkpoint, episodes, seed, quiet};
+  EvalConfig e{*env, episodes, seed, quiet};
   // The products the policy was trained with (options "... products=bfloat16"); `sac eval` used
   // float32 for every checkpoint before, so a bfloat16 policy was evaluated with other actions.
   std::string trained = "float32";
@@ -86,8 +86,8 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     return 1;
   }
   e.products = *chosen;
-  if (*hidden == "256,256") return eval_h256(e);
-  if (*hidden == "64,64") return eval_h64(e);
+  if (*hidden == "256,256") return eval_h256(e, *file);
+  if (*hidden == "64,64") return eval_h64(e, *file);
   std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", hidden->c_str());
   return 1;
 }

@@ -214,13 +214,20 @@ Expected<void> load_agent_from(const TensorFile& f, Agent<S, A, H>& agent) {
 }
 }  // namespace detail
 
+/// Loads what save_agent (or save_checkpoint) wrote, read into `f`, into `agent`; on any error
+/// (wrong sizes, dtype, unknown version) the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const TensorFile& f, Agent<S, A, H>& agent) {
+  return detail::load_agent_from(f, agent);
+}
+
 /// Loads what save_agent (or save_checkpoint) wrote into `agent`; on any error (wrong sizes,
 /// dtype, truncated file, bad checksum, unknown version) the agent is left unchanged.
 template <int S, int A, class H>
 Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& agent) {
   Expected<TensorFile> f = TensorFile::read(path);
   if (!f) return Unexpected<Error>(f.error());
-  return detail::load_agent_from(*f, agent);
+  return load_agent(*f, agent);
 }
 
 /// Saves the agent and the training loop: counters, the four seed streams, the episode in
@@ -265,20 +272,19 @@ Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   return w.write_atomic(path);
 }
 
-/// Loads a save_checkpoint file into `trainer` (and its agent and task). Checks everything first;
-/// on error nothing changes. A file without the replay buffer empties the trainer's buffer.
+/// Loads a save_checkpoint file, read into `f`, into `trainer` (and its agent and task). Checks
+/// everything first; on error nothing changes. A file without the replay buffer empties the
+/// trainer's buffer.
 template <Environment E, int S, int A, class H>
-Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer) {
-  Expected<TensorFile> f = TensorFile::read(path);
-  if (!f) return Unexpected<Error>(f.error());
-  if (Expected<void> h = detail::check_header(*f, S, A, detail::HiddenText<H>::text()); !h) return h;
-  auto counters = detail::read_array<std::int64_t, 4>(*f, "loop.counters");
-  auto resets = detail::read_array<std::uint64_t, 4>(*f, "rng.resets");
-  auto actions = detail::read_array<std::uint64_t, 4>(*f, "rng.random_actions");
-  auto sampling = detail::read_array<std::uint64_t, 4>(*f, "rng.sampling");
-  auto evaluation = detail::read_array<std::uint64_t, 4>(*f, "rng.evaluation");
-  auto observation = detail::read_array<float, std::size_t(S)>(*f, "loop.observation");
-  auto episode = detail::read_array<double, 2>(*f, "loop.episode");
+Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer) {
+  if (Expected<void> h = detail::check_header(f, S, A, detail::HiddenText<H>::text()); !h) return h;
+  auto counters = detail::read_array<std::int64_t, 4>(f, "loop.counters");
+  auto resets = detail::read_array<std::uint64_t, 4>(f, "rng.resets");
+  auto actions = detail::read_array<std::uint64_t, 4>(f, "rng.random_actions");
+  auto sampling = detail::read_array<std::uint64_t, 4>(f, "rng.sampling");
+  auto evaluation = detail::read_array<std::uint64_t, 4>(f, "rng.evaluation");
+  auto observation = detail::read_array<float, std::size_t(S)>(f, "loop.observation");
+  auto episode = detail::read_array<double, 2>(f, "loop.episode");
   for (const Error* e : {counters ? nullptr : &counters.error(), resets ? nullptr : &resets.error(),
                          actions ? nullptr : &actions.error(), sampling ? nullptr : &sampling.error(),
                          evaluation ? nullptr : &evaluation.error(), observation ? nullptr : &observation.error(),
@@ -297,9 +303,9 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   }
   std::vector<double> env_state;
   if constexpr (StatefulEnvironment<E>) {
-    const auto shape = f->shape("env.state");
+    const auto shape = f.shape("env.state");
     if (!shape || shape->size() != 1) return fail(ErrorCode::mismatch, "checkpoint has no task state (saved from another task?)");
-    Expected<std::span<const std::byte>> t = f->tensor("env.state", Dtype::f64, *shape);
+    Expected<std::span<const std::byte>> t = f.tensor("env.state", Dtype::f64, *shape);
     if (!t) return Unexpected<Error>(t.error());
     env_state.resize(std::size_t((*shape)[0]));
     std::memcpy(env_state.data(), t->data(), t->size());
@@ -308,18 +314,18 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
     if (Expected<void> ok_state = probe.load_state(env_state); !ok_state) return ok_state;
   }
   // The replay buffer, if saved: check it before touching anything.
-  const bool has_buffer = f->contains("replay.info");
+  const bool has_buffer = f.contains("replay.info");
   if (!has_buffer) {
     // A file saved without the buffer has none of its tensors: one without replay.info that holds
     // the others is corrupt, and resuming from it with an empty buffer would lose them unsaid.
     for (const char* name : {"replay.states", "replay.actions", "replay.rewards", "replay.next_states", "replay.terminated"}) {
-      if (f->contains(name)) return fail(ErrorCode::corrupt_data, std::string("checkpoint holds ") + name + " but no replay.info");
+      if (f.contains(name)) return fail(ErrorCode::corrupt_data, std::string("checkpoint holds ") + name + " but no replay.info");
     }
   }
   std::array<std::uint64_t, 3> info{};
   std::span<const std::byte> rs, ra, rr, rn, rt;
   if (has_buffer) {
-    auto i = detail::read_array<std::uint64_t, 3>(*f, "replay.info");
+    auto i = detail::read_array<std::uint64_t, 3>(f, "replay.info");
     if (!i) return Unexpected<Error>(i.error());
     info = *i;
     if (info[0] != trainer.buffer().capacity()) {
@@ -331,7 +337,7 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
     }
     const auto n = std::int64_t(info[1]);
     auto get = [&](const char* name, Dtype d, std::vector<std::int64_t> shape, std::span<const std::byte>& out) -> Expected<void> {
-      Expected<std::span<const std::byte>> t = f->tensor(name, d, shape);
+      Expected<std::span<const std::byte>> t = f.tensor(name, d, shape);
       if (!t) return Unexpected<Error>(t.error());
       out = *t;
       return ok();
@@ -343,7 +349,7 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
     }
   }
   // Everything else is checked: the agent's tensors are checked and applied last but one.
-  if (Expected<void> a = detail::load_agent_from(*f, trainer.agent()); !a) return a;
+  if (Expected<void> a = detail::load_agent_from(f, trainer.agent()); !a) return a;
   if (has_buffer) {
     auto floats = [](std::span<const std::byte> b) {
       return std::span<const float>(reinterpret_cast<const float*>(b.data()), b.size() / sizeof(float));
@@ -381,6 +387,15 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   }
   trainer.set_loop_state(loop);
   return ok();
+}
+
+/// Reads `path` and loads it with load_checkpoint(const TensorFile&, ...) above; a file that cannot
+/// be read or fails its checks changes nothing.
+template <Environment E, int S, int A, class H>
+Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  return load_checkpoint(*f, trainer);
 }
 
 }  // namespace sac::rl
