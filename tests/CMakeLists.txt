@@ -1,6 +1,6 @@
 # Test executables (one per layer, doctest's main shared), compile-fail checks, the install
-# consumer check, under TSan the two-thread tests alone and under ASan the symbolizer probe. Labels: unit, allocation, compile_fail,
-# consumer, determinism, learning.
+# consumer check, under TSan the two-thread tests alone and under ASan the symbolizer probe.
+# Labels: unit, allocation, compile_fail, consumer, determinism, learning.
 add_library(sac_doctest_main OBJECT doctest_main.cpp)
 target_link_libraries(sac_doctest_main PUBLIC doctest::doctest)
 
