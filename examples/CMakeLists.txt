@@ -149,6 +149,12 @@ if(SAC_BUILD_TESTS)
               -P ${PROJECT_SOURCE_DIR}/tests/cli/full_disk.cmake)
     set_tests_properties(cli_full_disk PROPERTIES LABELS cli)
   endif()
+  # A training that diverges says so and keeps its last checkpoint (it failed later, at an action
+  # the task refused, "Pendulum::step: the action is NaN or Inf").
+  add_test(NAME cli_diverged
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-diverged
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/diverged.cmake)
+  set_tests_properties(cli_diverged PROPERTIES LABELS cli)
   # A malformed metrics.csv is named with its line, not an uncaught std::stod exception.
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-metrics/metrics.csv "kind,step,return\nepisode,200,abc\n")
   add_test(NAME cli_plot_malformed_metrics COMMAND sac_cli plot ${CMAKE_BINARY_DIR}/cli-bad-metrics)

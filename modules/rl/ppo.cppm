@@ -24,6 +24,7 @@ module;
 #include <cstdint>
 #include <functional>
 #include <numbers>
+#include <optional>
 #include <span>
 #include <string>
 #include <utility>
@@ -630,7 +631,12 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
   TrainSummary summary;
   EpisodeRecord episode;
 
+  // What cannot be learnt from is refused (non_finite) before it reaches the normaliser or the rollout.
+  const auto refuse = [](long long step, const std::string& what) {
+    return fail(ErrorCode::non_finite, "training step " + std::to_string(step) + ": " + what);
+  };
   Observation<S> raw = env.reset(reset_seeds.next_u64());
+  if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(0, "the task's reset " + *bad);
   agent.observe(raw);
   nn::Vector<S, Scalar> s = agent.normalize(raw);
   for (long long step = 0; step < options.total_steps; ++step) {
@@ -638,10 +644,14 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
       agent.set_learning_rate(o.lr * (1.0 - double(summary.updates) / double(iterations)));  // frac = 1 - (k - 1) / K
     }
     const PpoSample<A, Scalar> sample = agent.sample(s);
+    if (std::optional<std::string> bad = non_finite_entry<A>(sample.action.template cast<float>(), "action")) {
+      return refuse(step, "the policy's " + *bad + ": training diverged (the agent's parameters are no longer finite)");
+    }
     Action<A> a;
     for (int j = 0; j < A; ++j) a[j] = float(std::clamp(sample.action[j], Scalar(-1), Scalar(1)));  // ClipAction
     Expected<Step<S>> st = env.step(rescale_action<A>(a, low, high));
     if (!st) return fail(st.error().code, "training step " + std::to_string(step) + ": " + st.error().detail);
+    if (std::optional<std::string> bad = unlearnable_step<S>(*st)) return refuse(step, *bad + " (not stored)");
     const bool ended = st->terminated || st->truncated;
     double r = o.normalize_rewards ? rewards.scale(st->reward, st->terminated) : st->reward;
     if (st->truncated && !st->terminated) {  // a time limit: bootstrap, r += gamma V(s_final)
@@ -657,6 +667,7 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
       if (callbacks.on_episode) callbacks.on_episode(episode);
       episode = {};
       raw = env.reset(reset_seeds.next_u64());
+      if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(step + 1, "the task's reset " + *bad);
     }
     agent.observe(raw);
     s = agent.normalize(raw);
@@ -666,6 +677,14 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
       const PpoStats stats = agent.update(rollout);
       rollout.clear();
       ++summary.updates;
+      const std::pair<const char*, double> measures[] = {{"policy_loss", stats.policy_loss}, {"value_loss", stats.value_loss},
+                                                         {"entropy", stats.entropy}, {"approx_kl", stats.approx_kl}};
+      for (const auto& [name, value] : measures) {
+        if (!std::isfinite(value)) {
+          return refuse(step, "update " + std::to_string(summary.updates) + ": " + name + " is " + (std::isnan(value) ? "NaN" : "Inf") +
+                                  ": training diverged (lower the learning rate)");
+        }
+      }
       if (callbacks.on_update) callbacks.on_update(step + 1, stats);
     }
     if (options.eval_interval > 0 && (step + 1) % options.eval_interval == 0 && step + 1 < options.total_steps) {

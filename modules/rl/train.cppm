@@ -12,9 +12,11 @@ module;
 #include <cstdint>
 #include <concepts>
 #include <functional>
+#include <optional>
 #include <span>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 export module sac.rl:train;
@@ -107,8 +109,23 @@ struct TrainSummary {
   EvalRecord final_eval;     ///< the evaluation after the last step
 };
 
+namespace detail {
+/// Names the first measure of an update that is NaN or Inf ("critic_loss is Inf"); nullopt when all are finite.
+[[nodiscard]] inline std::optional<std::string> non_finite_measure(const UpdateStats& s) {
+  const std::pair<const char*, double> measures[] = {{"critic_loss", s.critic_loss}, {"actor_loss", s.actor_loss},
+                                                     {"alpha_loss", s.alpha_loss},   {"alpha", s.alpha},
+                                                     {"entropy", s.entropy},         {"mean_q", s.mean_q}};
+  for (const auto& [name, value] : measures) {
+    if (!std::isfinite(value)) return std::string(name) + " is " + (std::isnan(value) ? "NaN" : "Inf");
+  }
+  return std::nullopt;
+}
+}  // namespace detail
+
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`);
-/// fewer than one is an invalid_argument Error (the mean of none is not a number).
+/// fewer than one is an invalid_argument Error (the mean of none is not a number). A task error,
+/// and a NaN or Inf observation, reward or action (non_finite), is an Error naming the episode
+/// and step (a finite reward beyond float's range is summed: evaluation stores nothing).
 template <Environment E, ActingAgent Ag>
 Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
   constexpr int S = Ag::state_size, A = Ag::action_size;
@@ -120,10 +137,22 @@ Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
   for (int k = 0; k < episodes; ++k) {
     Observation<S> obs = env.reset(seeds.next_u64());
     double ret = 0;
-    for (;;) {
+    const auto refuse = [&](ErrorCode code, int t, const std::string& what) {
+      return fail(code, "evaluation episode " + std::to_string(k) + ", step " + std::to_string(t) + ": " + what);
+    };
+    if (std::optional<std::string> bad = non_finite_entry<S>(obs, "observation")) {
+      return refuse(ErrorCode::non_finite, 0, "the task's reset " + *bad);
+    }
+    for (int t = 0;; ++t) {
       const Action<A> a = agent.act(obs, ActMode::deterministic);
+      if (std::optional<std::string> bad = non_finite_entry<A>(a, "action")) {
+        return refuse(ErrorCode::non_finite, t, "the policy's " + *bad + " (the agent's parameters are not finite, or overflow)");
+      }
       Expected<Step<S>> s = env.step(rescale_action<A>(a, low, high));
-      if (!s) return Unexpected<Error>(s.error());
+      if (!s) return refuse(s.error().code, t, s.error().detail);
+      std::optional<std::string> bad = non_finite_entry<S>(s->observation, "observation");
+      if (!bad && !std::isfinite(s->reward)) bad = std::string("reward is ") + (std::isnan(s->reward) ? "NaN" : "Inf");
+      if (bad) return refuse(ErrorCode::non_finite, t, "the task's " + *bad);
       ret += s->reward;
       obs = s->observation;
       if (s->terminated) ++successes;
@@ -178,10 +207,14 @@ class Trainer {
   }
 
   /// Runs environment steps until `until` steps are done in total (capped at total_steps).
-  /// An environment error stops the run and is returned with the step where it happened.
+  /// An environment error stops the run and is returned with the step where it happened. So is,
+  /// as a non_finite Error, what cannot be learnt from: a task's observation or reward that is
+  /// NaN or Inf (or a reward beyond float's range), never stored in the buffer; and a training
+  /// that diverged, a policy action or an update's measure (UpdateStats) that is NaN or Inf. The
+  /// agent is then no longer finite: go back to the last checkpoint.
   Expected<void> run(long long until, const TrainCallbacks& callbacks = {}) {
     if (!started_) {
-      obs_ = env_->reset(reset_seeds_.next_u64());
+      if (Expected<void> r = reset_task(step_); !r) return r;
       started_ = true;
     }
     const Action<A> low = env_->action_low(), high = env_->action_high();
@@ -192,9 +225,16 @@ class Trainer {
         for (int j = 0; j < A; ++j) a[j] = random_actions_.uniform(-1.0f, 1.0f);
       } else {
         a = agent_->act(obs_, ActMode::stochastic);
+        if (std::optional<std::string> bad = non_finite_entry<A>(a, "action")) {
+          return fail(ErrorCode::non_finite, "training step " + std::to_string(step_) + ": the policy's " + *bad +
+                                                 ": training diverged (the agent's parameters are no longer finite)");
+        }
       }
       Expected<Step<S>> s = env_->step(rescale_action<A>(a, low, high));
       if (!s) return fail(s.error().code, "training step " + std::to_string(step_) + ": " + s.error().detail);
+      if (std::optional<std::string> bad = unlearnable_step<S>(*s)) {
+        return fail(ErrorCode::non_finite, "training step " + std::to_string(step_) + ": " + *bad + " (not stored)");
+      }
       buffer_.add(obs_, a, static_cast<float>(s->reward), s->observation, s->terminated);  // done = terminated
       obs_ = s->observation;
       episode_.episode_return += s->reward;
@@ -204,13 +244,21 @@ class Trainer {
         ++episodes_;
         if (callbacks.on_episode) callbacks.on_episode(episode_);
         episode_ = {};
-        obs_ = env_->reset(reset_seeds_.next_u64());
+        if (Expected<void> r = reset_task(step_ + 1); !r) {
+          ++step_;          // this step is done and stored; its updates are not
+          started_ = false;  // the next run() resets the task again
+          return r;
+        }
       }
       if (step_ >= options_.start_steps && buffer_.size() >= std::size_t(agent_->options().batch_size)) {
         for (int u = 0; u < options_.updates_per_step; ++u) {
           buffer_.sample(sampling_, batch_);
           const UpdateStats stats = agent_->update(batch_);
           ++updates_;
+          if (std::optional<std::string> bad = detail::non_finite_measure(stats)) {
+            return fail(ErrorCode::non_finite, "training step " + std::to_string(step_) + ", update " + std::to_string(updates_) +
+                                                   ": " + *bad + ": training diverged (lower the learning rates, or scale the rewards)");
+          }
           if (callbacks.on_update && updates_ % options_.log_interval == 0) callbacks.on_update(step_ + 1, stats);
         }
       }
@@ -277,6 +325,17 @@ class Trainer {
   }
 
  private:
+  // Resets the training task from the next seed for training step `step`; a first observation that
+  // is NaN or Inf is refused (and obs_ keeps the last one).
+  Expected<void> reset_task(long long step) {
+    const Observation<S> first = env_->reset(reset_seeds_.next_u64());
+    if (std::optional<std::string> bad = non_finite_entry<S>(first, "observation")) {
+      return fail(ErrorCode::non_finite, "training step " + std::to_string(step) + ": the task's reset " + *bad);
+    }
+    obs_ = first;
+    return ok();
+  }
+
   AgentType* agent_;  // non-owning: the caller owns agent and tasks
   E* env_;
   E* eval_env_;

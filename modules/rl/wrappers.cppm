@@ -1,8 +1,12 @@
 // Environment wrappers: a time limit, action rescaling from the policy's [-1, 1] to the task's
-// bounds, and a guard that turns NaN/Inf from an environment into an Error value.
+// bounds, and a guard that turns NaN/Inf from an environment into an Error value; the checks the
+// guard and the training loops make of what crosses them.
 module;
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -13,6 +17,41 @@ import sac.nn;
 import :environment;
 
 export namespace sac::rl {
+
+/// Names the first NaN or Inf entry of `values` as "<what>[j] is NaN" (or Inf); nullopt when all
+/// are finite (and then allocates nothing).
+template <int N>
+[[nodiscard]] std::optional<std::string> non_finite_entry(const nn::Vector<N, float>& values, const char* what) {
+  for (int j = 0; j < N; ++j) {
+    if (!std::isfinite(values[j])) {
+      return std::string(what) + "[" + std::to_string(j) + "] is " + (std::isnan(values[j]) ? "NaN" : "Inf");
+    }
+  }
+  return std::nullopt;
+}
+
+/// Names a reward no loop can learn from: NaN, Inf, or a magnitude beyond float's range (the
+/// replay buffer and the rollouts store rewards as float, where it would be Inf); nullopt otherwise.
+[[nodiscard]] inline std::optional<std::string> unlearnable_reward(double reward) {
+  if (std::isnan(reward)) return std::string("reward is NaN");
+  if (std::isinf(reward)) return std::string("reward is Inf");
+  if (std::fabs(reward) > double(std::numeric_limits<float>::max())) {
+    char text[80];
+    std::snprintf(text, sizeof text, "reward %.6g is beyond float's range", reward);
+    return std::string(text);
+  }
+  return std::nullopt;
+}
+
+/// Names what in a task's step output no loop can learn from (a NaN or Inf observation entry,
+/// then an unlearnable_reward) as "the task's <field> is ..."; nullopt when it is all usable.
+template <int S>
+[[nodiscard]] std::optional<std::string> unlearnable_step(const Step<S>& step) {
+  std::optional<std::string> bad = non_finite_entry<S>(step.observation, "observation");
+  if (!bad) bad = unlearnable_reward(step.reward);
+  if (bad) return "the task's " + *bad;
+  return std::nullopt;
+}
 
 /// Ends episodes after `max_steps` steps with truncated = true (Gymnasium's TimeLimit).
 template <Environment E>
@@ -100,8 +139,10 @@ class RescaleAction {
   E env_;
 };
 
-/// Refuses NaN/Inf: a non-finite action, observation or reward becomes an Error naming the step
-/// and the field (never silent propagation into the replay buffer).
+/// Refuses NaN/Inf: a non-finite action, observation or reward (or a reward beyond float's range,
+/// unlearnable_reward) becomes an Error naming the step and the field (never silent propagation
+/// into the replay buffer). The training loops make the same checks themselves; the guard also
+/// checks what goes in, and serves code that steps a task on its own.
 template <Environment E>
 class FiniteGuard {
  public:
@@ -120,15 +161,11 @@ class FiniteGuard {
   /// Steps the task and checks what goes in and comes out.
   Expected<Step<observation_size>> step(const ActionType& action) {
     const long long index = step_++;
-    for (int j = 0; j < action_size; ++j) {
-      if (!std::isfinite(action[j])) return bad(index, "action[" + std::to_string(j) + "]", action[j]);
-    }
+    if (std::optional<std::string> bad = non_finite_entry<action_size>(action, "action")) return refuse(index, *bad);
     Expected<Step<observation_size>> s = env_.step(action);
     if (!s) return s;
-    for (int j = 0; j < observation_size; ++j) {
-      if (!std::isfinite(s->observation[j])) return bad(index, "observation[" + std::to_string(j) + "]", s->observation[j]);
-    }
-    if (!std::isfinite(s->reward)) return bad(index, "reward", s->reward);
+    if (std::optional<std::string> bad = non_finite_entry<observation_size>(s->observation, "observation")) return refuse(index, *bad);
+    if (std::optional<std::string> bad = unlearnable_reward(s->reward)) return refuse(index, *bad);
     return s;
   }
   /// As the wrapped task.
@@ -139,9 +176,8 @@ class FiniteGuard {
   [[nodiscard]] const E& inner() const noexcept { return env_; }
 
  private:
-  static Unexpected<Error> bad(long long step, const std::string& field, double value) {
-    return fail(ErrorCode::non_finite,
-                "step " + std::to_string(step) + ": " + field + " is " + (std::isnan(value) ? "NaN" : "Inf"));
+  static Unexpected<Error> refuse(long long step, const std::string& what) {
+    return fail(ErrorCode::non_finite, "step " + std::to_string(step) + ": " + what);
   }
   E env_;
   long long step_ = 0;

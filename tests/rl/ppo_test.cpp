@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -342,9 +343,53 @@ TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, s
   Countdown env3, eval3;
   const auto failed = sac::rl::train_ppo(broken, env3, eval3, t);
   REQUIRE_FALSE(failed.has_value());
-  CHECK(failed.error().detail.find("training step 0") != std::string::npos);
+  CHECK(failed.error().code == sac::ErrorCode::non_finite);
+  CHECK(failed.error().detail == "training step 0: the policy's action[0] is NaN: training diverged (the agent's parameters are no longer finite)");
   t.total_steps = 0;
   CHECK_FALSE(sac::rl::train_ppo(agent, env, eval_env, t).has_value());
+}
+
+TEST_CASE("train_ppo refuses a task's NaN or Inf, and a reward beyond float, before the normaliser or the rollout sees it") {
+  using sac::test::Fault;
+  using Agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>;
+  PpoOptions o;
+  o.rollout_steps = 8;
+  o.minibatch_size = 4;
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = 24;
+  t.eval_episodes = 2;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  struct Case {
+    Fault fault;
+    long long at;
+    double value;
+    std::string detail;
+  };
+  for (const Case& c : {Case{Fault::observation, 3, nan, "training step 3: the task's observation[1] is NaN (not stored)"},
+                        Case{Fault::reward, 10, 1e39, "training step 10: the task's reward 1e+39 is beyond float's range (not stored)"},
+                        Case{Fault::reset, 12, nan, "training step 13: the task's reset observation[0] is NaN"}}) {
+    CAPTURE(c.detail);
+    auto agent = Agent::create(o, 3).value();
+    sac::test::Faulty<sac::test::TargetBandit> env, eval_env;
+    env.fault = c.fault;
+    env.at = c.at;
+    env.value = c.value;
+    long long rollouts = 0;
+    sac::rl::PpoCallbacks<2, 1> callbacks;
+    callbacks.on_rollout = [&](const sac::rl::PpoRollout<2, 1>& r) {
+      ++rollouts;
+      CHECK(r.rewards().allFinite());
+      CHECK(r.states().allFinite());
+    };
+    const auto r = sac::rl::train_ppo(agent, env, eval_env, t, callbacks);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::non_finite);
+    CHECK(r.error().detail == c.detail);
+    CHECK(rollouts == c.at / 8);  // the rollouts that ended before the fault
+    // The normaliser saw every observation before the bad one (it starts from a count of 1e-4).
+    CHECK(agent.observation_statistics().count() == doctest::Approx(double(c.at + 1) + 1e-4).epsilon(1e-12));
+    CHECK(agent.observation_statistics().mean().allFinite());
+  }
 }
 
 }  // namespace ppo_test

@@ -37,4 +37,38 @@ struct TargetBandit {
   ObservationType s = ObservationType::Zero();
 };
 
+/// What Faulty breaks.
+enum class Fault { none, observation, reward, reset };
+
+/// `Base` with one fault, for the loops' checks of what a task returns: the step() call numbered
+/// `at` (from 0, counted across episodes) returns `value` as its last observation entry
+/// (Fault::observation) or as its reward (Fault::reward); with Fault::reset, the first reset after
+/// that step returns it as observation[0], once.
+template <class Base>
+struct Faulty : Base {
+  Fault fault = Fault::none;
+  long long at = 0;
+  double value = 0;
+  long long calls = 0;
+  bool fired = false;
+
+  typename Base::ObservationType reset(std::uint64_t seed) {
+    typename Base::ObservationType o = Base::reset(seed);
+    if (fault == Fault::reset && calls == at + 1 && !fired) {
+      fired = true;
+      o[0] = float(value);
+    }
+    return o;
+  }
+  Expected<rl::Step<Base::observation_size>> step(const typename Base::ActionType& a) {
+    Expected<rl::Step<Base::observation_size>> s = Base::step(a);
+    if (s && calls == at) {
+      if (fault == Fault::observation) s->observation[Base::observation_size - 1] = float(value);
+      if (fault == Fault::reward) s->reward = value;
+    }
+    ++calls;
+    return s;
+  }
+};
+
 }  // namespace sac::test

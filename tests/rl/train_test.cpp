@@ -1,8 +1,11 @@
 // The training loop's set-up: TrainOptions::validate_with, make_trainer and train() refuse, as
-// Errors, a replay buffer that could never hold a batch and one that cannot be allocated.
+// Errors, a replay buffer that could never hold a batch and one that cannot be allocated. Its
+// run: what a task returns that cannot be learnt from, and a training that diverged, are Errors
+// naming the step, and nothing of them is stored.
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -22,7 +25,9 @@ namespace train_test {  // this file's names: tests/CMakeLists.txt compiles the 
 
 namespace {
 using sac::nn::Hidden;
+using sac::test::Fault;
 using sac::test::TargetBandit;
+using FaultyBandit = sac::test::Faulty<TargetBandit>;
 using SmallAgent = sac::rl::Agent<2, 1, Hidden<8, 8>>;
 
 SmallAgent small_agent(int batch_size) {
@@ -41,6 +46,16 @@ sac::rl::TrainOptions small_train() {
 }
 
 bool names(const sac::Error& e, const std::string& text) { return e.detail.find(text) != std::string::npos; }
+
+template <class Buffer>
+bool all_finite(const Buffer& b) {
+  for (auto column : {b.raw_states(), b.raw_actions(), b.raw_rewards(), b.raw_next_states()}) {
+    for (float x : column) {
+      if (!std::isfinite(x)) return false;
+    }
+  }
+  return true;
+}
 }  // namespace
 
 TEST_CASE("a replay buffer smaller than one batch is refused: no update would ever run") {
@@ -117,6 +132,131 @@ TEST_CASE("evaluate() over no episodes is an error, not a NaN mean") {
   REQUIRE(three.has_value());
   CHECK(std::isfinite(three->mean_return));
   CHECK(three->success_rate == 1.0);  // every bandit episode ends terminated after one step
+}
+
+TEST_CASE("the training loop refuses a task's NaN or Inf, and a reward beyond float, naming the step, and stores none of it") {
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  struct Case {
+    Fault fault;
+    long long at;
+    double value;
+    std::string detail;
+  };
+  // Steps 0-19 are random actions; the updates begin at step 20.
+  for (const Case& c : {Case{Fault::observation, 12, nan, "training step 12: the task's observation[1] is NaN (not stored)"},
+                        Case{Fault::observation, 30, -inf, "training step 30: the task's observation[1] is Inf (not stored)"},
+                        Case{Fault::reward, 30, nan, "training step 30: the task's reward is NaN (not stored)"},
+                        Case{Fault::reward, 5, inf, "training step 5: the task's reward is Inf (not stored)"},
+                        Case{Fault::reward, 30, -1e39, "training step 30: the task's reward -1e+39 is beyond float's range (not stored)"}}) {
+    CAPTURE(c.detail);
+    SmallAgent agent = small_agent(16);
+    FaultyBandit env, eval_env;
+    env.fault = c.fault;
+    env.at = c.at;
+    env.value = c.value;
+    auto trainer = sac::rl::make_trainer(agent, env, eval_env, small_train()).value();
+    const sac::Expected<void> r = trainer.run(60);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::non_finite);
+    CHECK(r.error().detail == c.detail);
+    CHECK(trainer.steps() == c.at);
+    CHECK(trainer.buffer().size() == std::size_t(c.at));  // the steps before it, and not it
+    CHECK(trainer.updates() == std::max(0LL, c.at - 20));
+    CHECK(all_finite(trainer.buffer()));
+  }
+  // A reward within float's range is stored (no updates here: the critics' squares would overflow).
+  SmallAgent agent = small_agent(16);
+  FaultyBandit env, eval_env;
+  env.fault = Fault::reward;
+  env.at = 30;
+  env.value = -3e38;
+  sac::rl::TrainOptions t = small_train();
+  t.start_steps = t.total_steps;
+  auto trainer = sac::rl::make_trainer(agent, env, eval_env, t).value();
+  REQUIRE(trainer.run(60).has_value());
+  CHECK(trainer.buffer().raw_rewards()[30] == -3e38f);
+}
+
+TEST_CASE("a NaN first observation from a reset stops the run after the step before it; the next run resets again") {
+  SmallAgent agent = small_agent(16);
+  FaultyBandit env, eval_env;  // every bandit episode is one step, so a reset follows every step
+  env.fault = Fault::reset;
+  env.at = 30;
+  env.value = std::numeric_limits<double>::quiet_NaN();
+  auto trainer = sac::rl::make_trainer(agent, env, eval_env, small_train()).value();
+  const sac::Expected<void> r = trainer.run(60);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().code == sac::ErrorCode::non_finite);
+  CHECK(r.error().detail == "training step 31: the task's reset observation[0] is NaN");
+  CHECK(trainer.steps() == 31);  // step 30 was taken and stored; its update was not
+  CHECK(trainer.buffer().size() == 31);
+  CHECK(trainer.updates() == 10);
+  CHECK(trainer.episodes() == 31);
+  CHECK(trainer.loop_state().observation.allFinite());
+  REQUIRE(trainer.run(60).has_value());  // the fault fires once: this run resets and goes on
+  CHECK(trainer.steps() == 60);
+  CHECK(trainer.updates() == 10 + 29);
+  CHECK(all_finite(trainer.buffer()));
+}
+
+TEST_CASE("a training that diverges stops with an Error naming the step, not with NaN parameters run to the end") {
+  for (const double lr : {1e6, 1e12}) {
+    CAPTURE(lr);
+    sac::rl::SacOptions o;
+    o.batch_size = 16;
+    o.actor_lr = o.critic_lr = lr;
+    SmallAgent agent = SmallAgent::create(o, 0).value();
+    TargetBandit env, eval_env;  // checks nothing of the actions it is given
+    auto trainer = sac::rl::make_trainer(agent, env, eval_env, small_train()).value();
+    const sac::Expected<void> r = trainer.run(60);
+    REQUIRE_FALSE(r.has_value());
+    CAPTURE(r.error().detail);
+    CHECK(r.error().code == sac::ErrorCode::non_finite);
+    // Caught at an update's measures, or at the next step's action when the update's Adam step made
+    // the parameters NaN (its losses, computed before it, were finite).
+    CHECK(r.error().detail.starts_with("training step " + std::to_string(trainer.steps()) + ", update " +
+                                       std::to_string(trainer.updates()) + ": ") != names(r.error(), "the policy's action"));
+    CHECK(names(r.error(), "training diverged"));
+    CHECK(trainer.steps() >= 20);
+    CHECK(trainer.steps() < 60);
+    // train() returns the same Error, not a summary with a NaN return.
+    SmallAgent again = SmallAgent::create(o, 0).value();
+    const auto summary = sac::rl::train(again, env, eval_env, small_train());
+    REQUIRE_FALSE(summary.has_value());
+    CHECK(summary.error().detail == r.error().detail);
+  }
+}
+
+TEST_CASE("evaluate() refuses a NaN or Inf observation or reward, and a NaN action, naming the episode and step") {
+  SmallAgent agent = small_agent(16);
+  sac::Rng seeds(7);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  auto evaluated = [&](Fault fault, long long at, double value) {
+    FaultyBandit env;  // one step per episode: step k is episode k's step 0
+    env.fault = fault;
+    env.at = at;
+    env.value = value;
+    return sac::rl::evaluate(agent, env, 5, seeds);
+  };
+  const auto obs = evaluated(Fault::observation, 2, std::numeric_limits<double>::infinity());
+  REQUIRE_FALSE(obs.has_value());
+  CHECK(obs.error().code == sac::ErrorCode::non_finite);
+  CHECK(obs.error().detail == "evaluation episode 2, step 0: the task's observation[1] is Inf");
+  const auto reward = evaluated(Fault::reward, 4, nan);
+  REQUIRE_FALSE(reward.has_value());
+  CHECK(reward.error().detail == "evaluation episode 4, step 0: the task's reward is NaN");
+  const auto reset = evaluated(Fault::reset, 0, nan);
+  REQUIRE_FALSE(reset.has_value());
+  CHECK(reset.error().detail == "evaluation episode 1, step 0: the task's reset observation[0] is NaN");
+  // A finite reward beyond float's range is summed: evaluation stores nothing.
+  const auto large = evaluated(Fault::reward, 1, 1e39);
+  REQUIRE(large.has_value());
+  CHECK(large->mean_return > 1e38);
+  // A policy that is not finite acts NaN.
+  agent.policy().network().parameters()[0] = std::numeric_limits<float>::quiet_NaN();
+  const auto diverged = evaluated(Fault::none, 0, 0);
+  REQUIRE_FALSE(diverged.has_value());
+  CHECK(diverged.error().detail == "evaluation episode 0, step 0: the policy's action[0] is NaN (the agent's parameters are not finite, or overflow)");
 }
 
 }  // namespace train_test

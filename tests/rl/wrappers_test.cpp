@@ -2,6 +2,7 @@
 #include <doctest/doctest.h>
 
 #include <limits>
+#include <optional>
 #include <string>
 
 #include "test_envs.hpp"
@@ -11,7 +12,8 @@ import sac.rl;
 namespace wrappers_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
 
 namespace {
-// Echoes the action it was given as its observation; reward 0, or NaN when the action is 0.5.
+// Echoes the action it was given as its observation; reward 0, or NaN when action[0] is 0.5, 1e39
+// (beyond float) when it is 0.25 and 3e38 when it is 0.125.
 struct Echo {
   static constexpr int observation_size = 2;
   static constexpr int action_size = 2;
@@ -19,12 +21,14 @@ struct Echo {
   using ActionType = sac::rl::Action<2>;
   ObservationType reset(std::uint64_t) { return ObservationType::Zero(); }
   sac::Expected<sac::rl::Step<2>> step(const ActionType& a) {
-    const double r = a[0] == 0.5f ? std::numeric_limits<double>::quiet_NaN() : 0.0;
+    const double r = a[0] == 0.5f ? std::numeric_limits<double>::quiet_NaN() : a[0] == 0.25f ? 1e39 : a[0] == 0.125f ? 3e38 : 0.0;
     return sac::rl::Step<2>{a, r, false, false};
   }
   ActionType action_low() const { return ActionType(-2.0f, 0.0f); }
   ActionType action_high() const { return ActionType(2.0f, 10.0f); }
 };
+// What a check named, or "(nothing)".
+std::string named(const std::optional<std::string>& what) { return what.value_or("(nothing)"); }
 }  // namespace
 
 TEST_CASE("TimeLimit truncates on the max_steps-th step and resets its count") {
@@ -66,6 +70,32 @@ TEST_CASE("FiniteGuard turns NaN/Inf into an error naming the step and the field
   const auto bad_reward = env.step(Echo::ActionType(0.5f, 0.0f));
   REQUIRE_FALSE(bad_reward.has_value());
   CHECK(bad_reward.error().detail == "step 2: reward is NaN");
+  const auto huge_reward = env.step(Echo::ActionType(0.25f, 0.0f));
+  REQUIRE_FALSE(huge_reward.has_value());
+  CHECK(huge_reward.error().detail == "step 3: reward 1e+39 is beyond float's range");
+  const auto large_reward = env.step(Echo::ActionType(0.125f, 0.0f));
+  REQUIRE(large_reward.has_value());
+  CHECK(large_reward->reward == 3e38);
+}
+
+TEST_CASE("the loops' checks name the first field that cannot be learnt from, and nothing else") {
+  using sac::rl::non_finite_entry;
+  using sac::rl::unlearnable_reward;
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  CHECK_FALSE(non_finite_entry<3>(Eigen::Vector3f(1, -2, 3e38f), "observation").has_value());
+  CHECK(named(non_finite_entry<3>(Eigen::Vector3f(1, inf, nan), "observation")) == "observation[1] is Inf");
+  CHECK(named(non_finite_entry<3>(Eigen::Vector3f(nan, inf, 0), "action")) == "action[0] is NaN");
+  CHECK_FALSE(unlearnable_reward(-3.4e38).has_value());
+  CHECK_FALSE(unlearnable_reward(0.0).has_value());
+  CHECK(named(unlearnable_reward(-3.5e38)) == "reward -3.5e+38 is beyond float's range");
+  CHECK(named(unlearnable_reward(-std::numeric_limits<double>::infinity())) == "reward is Inf");
+  CHECK(named(unlearnable_reward(std::numeric_limits<double>::quiet_NaN())) == "reward is NaN");
+  sac::rl::Step<2> s{Eigen::Vector2f(0, nan), nan, false, false};
+  CHECK(named(sac::rl::unlearnable_step<2>(s)) == "the task's observation[1] is NaN");  // the observation first
+  s.observation[1] = 0;
+  CHECK(named(sac::rl::unlearnable_step<2>(s)) == "the task's reward is NaN");
+  s.reward = 1;
+  CHECK_FALSE(sac::rl::unlearnable_step<2>(s).has_value());
 }
 
 }  // namespace wrappers_test
