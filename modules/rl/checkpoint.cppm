@@ -12,8 +12,10 @@ module;
 #include <cstdio>
 #include <cstring>
 #include <type_traits>
+#include <utility>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -146,6 +148,36 @@ struct Copy {
   std::span<std::byte> to;
 };
 
+// Whether every float in a tensor's bytes is finite (and, with `non_negative`, >= 0); the bytes
+// of a file's tensor need not be aligned for float.
+inline bool all_finite_floats(std::span<const std::byte> bytes, bool non_negative = false) {
+  for (std::size_t i = 0; i + sizeof(float) <= bytes.size(); i += sizeof(float)) {
+    float x;
+    std::memcpy(&x, bytes.data() + i, sizeof x);
+    if (!std::isfinite(x) || (non_negative && x < 0.0f)) return false;
+  }
+  return true;
+}
+// Adam's second moments are sums of squares: a negative one would make its step NaN.
+inline bool is_second_moment(const std::string& name) { return name.ends_with(".exp_avg_sq"); }
+// What a tensor that fails all_finite_floats holds, for the message.
+inline const char* holds_what(const std::string& name) {
+  return is_second_moment(name) ? " holds NaN, Inf or a negative value" : " holds NaN or Inf";
+}
+
+// The first agent tensor that holds NaN or Inf (or a negative second moment), as "the agent's
+// <name> ..."; nullopt when the agent can be saved. A trained agent never holds one: one that
+// does has diverged, and a file of it could not be loaded.
+template <int S, int A, class H>
+std::optional<std::string> unsavable_tensor(const Agent<S, A, H>& agent) {
+  std::optional<std::string> bad;
+  for_each_agent_tensor(agent, [&](const std::string& name, const std::vector<std::int64_t>&, auto span) {
+    if (!bad && !all_finite_floats(std::as_bytes(span), is_second_moment(name))) bad = "the agent's " + name + holds_what(name);
+  });
+  if (!bad && !std::isfinite(agent.log_alpha())) bad = "the agent's log_alpha is not finite";
+  return bad;
+}
+
 template <int S, int A, class H>
 Expected<void> stage_agent(const TensorFile& f, Agent<S, A, H>& agent, std::vector<Copy>& copies) {
   if (Expected<void> h = check_header(f, S, A, HiddenText<H>::text()); !h) return h;
@@ -155,6 +187,10 @@ Expected<void> stage_agent(const TensorFile& f, Agent<S, A, H>& agent, std::vect
     Expected<std::span<const std::byte>> t = f.tensor(name, dtype_of<typename decltype(span)::element_type>(), shape);
     if (!t) {
       result = Unexpected<Error>(t.error());
+      return;
+    }
+    if (!all_finite_floats(*t, is_second_moment(name))) {
+      result = fail(ErrorCode::corrupt_data, "checkpoint's " + name + holds_what(name));
       return;
     }
     copies.push_back({*t, std::as_writable_bytes(span)});
@@ -181,9 +217,11 @@ inline bool all_zero(const std::array<std::uint64_t, 4>& state) { return (state[
 }  // namespace detail
 
 /// Saves the agent: parameters, target critics, Adam moments and step counts, log_alpha and its
-/// random-number state. The write is atomic.
+/// random-number state. The write is atomic. An agent holding NaN or Inf (it diverged) is a
+/// non_finite Error and the file is left as it was.
 template <int S, int A, class H>
 Expected<void> save_agent(const std::filesystem::path& path, const Agent<S, A, H>& agent) {
+  if (std::optional<std::string> bad = detail::unsavable_tensor(agent)) return fail(ErrorCode::non_finite, *bad + ": nothing written");
   TensorWriter w;
   detail::write_agent(w, agent);
   return w.write_atomic(path);
@@ -233,10 +271,14 @@ Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& age
 /// Saves the agent and the training loop: counters, the four seed streams, the episode in
 /// progress, the task's state (when it is a StatefulEnvironment) and, if `with_buffer`, the
 /// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
-/// `extra` adds metadata entries (the command line records the task's name).
+/// `extra` adds metadata entries (the command line records the task's name). An agent holding NaN
+/// or Inf (it diverged) is a non_finite Error and the file is left as it was.
 template <Environment E, int S, int A, class H>
 Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer, bool with_buffer = true,
                                const std::map<std::string, std::string>& extra = {}) {
+  if (std::optional<std::string> bad = detail::unsavable_tensor(trainer.agent())) {
+    return fail(ErrorCode::non_finite, *bad + ": nothing written");
+  }
   TensorWriter w;
   for (const auto& [k, v] : extra) w.metadata(k, v);
   detail::write_agent(w, trainer.agent());
@@ -301,6 +343,9 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer
   if (detail::all_zero(*resets) || detail::all_zero(*actions) || detail::all_zero(*sampling) || detail::all_zero(*evaluation)) {
     return fail(ErrorCode::corrupt_data, "checkpoint holds an all-zero generator state");
   }
+  for (int j = 0; j < S; ++j) {
+    if (!std::isfinite((*observation)[std::size_t(j)])) return fail(ErrorCode::corrupt_data, "checkpoint's loop.observation holds NaN or Inf");
+  }
   std::vector<double> env_state;
   if constexpr (StatefulEnvironment<E>) {
     const auto shape = f.shape("env.state");
@@ -346,6 +391,14 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer
                              get("replay.rewards", Dtype::f32, {n}, rr), get("replay.next_states", Dtype::f32, {n, S}, rn),
                              get("replay.terminated", Dtype::u8, {n}, rt)}) {
       if (!r) return r;
+    }
+    // The training loop stores only finite transitions, done flags 0 or 1.
+    for (const auto& [name, bytes] : {std::pair<const char*, std::span<const std::byte>>{"replay.states", rs}, {"replay.actions", ra},
+                                      {"replay.rewards", rr}, {"replay.next_states", rn}}) {
+      if (!detail::all_finite_floats(bytes)) return fail(ErrorCode::corrupt_data, std::string("checkpoint's ") + name + " holds NaN or Inf");
+    }
+    for (const std::byte d : rt) {
+      if (d != std::byte{0} && d != std::byte{1}) return fail(ErrorCode::corrupt_data, "checkpoint's replay.terminated holds a flag other than 0 or 1");
     }
   }
   // Everything else is checked: the agent's tensors are checked and applied last but one.

@@ -342,6 +342,41 @@ TEST_CASE("a failed save leaves the previous checkpoint intact") {
   fs::remove_all(dir);
 }
 
+TEST_CASE("an agent holding NaN or Inf (it diverged) is not saved, and the last checkpoint stays") {
+  const fs::path dir = temp_dir();
+  auto agent = SmallAgent::create(small_options(), 12).value();
+  sac::envs::Pendulum env, eval;
+  SmallTrainer trainer(agent, env, eval, small_train());
+  REQUIRE(trainer.run(150).has_value());
+  const fs::path agent_file = dir / "agent.safetensors", trainer_file = dir / "trainer.safetensors";
+  REQUIRE(sac::rl::save_agent(agent_file, agent).has_value());
+  REQUIRE(sac::rl::save_checkpoint(trainer_file, trainer).has_value());
+  const std::vector<char> agent_bytes = read_bytes(agent_file), trainer_bytes = read_bytes(trainer_file);
+  auto refused = [&](const std::string& message) {
+    const auto a = sac::rl::save_agent(agent_file, agent);
+    REQUIRE_FALSE(a.has_value());
+    CHECK(a.error().message() == message);
+    const auto t = sac::rl::save_checkpoint(trainer_file, trainer);
+    REQUIRE_FALSE(t.has_value());
+    CHECK(t.error().message() == message);
+    CHECK(read_bytes(agent_file) == agent_bytes);
+    CHECK(read_bytes(trainer_file) == trainer_bytes);
+  };
+  float& w = agent.target_critic().q1_network().parameters()[7];
+  const float kept = w;
+  w = std::numeric_limits<float>::quiet_NaN();
+  refused("non_finite: the agent's target.q1.l0.weight holds NaN or Inf: nothing written");
+  w = kept;
+  float& v = agent.critic_optimizer().second_moments()[3];
+  const float kept_v = v;
+  v = -1.0f;
+  refused("non_finite: the agent's optim.critic.exp_avg_sq holds NaN, Inf or a negative value: nothing written");
+  v = kept_v;
+  CHECK(sac::rl::save_agent(agent_file, agent).has_value());  // finite again, so saved
+  CHECK(read_bytes(agent_file) == agent_bytes);
+  fs::remove_all(dir);
+}
+
 TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a good checksum, and changes nothing") {
   const fs::path dir = temp_dir();
   std::vector<char> bytes;
@@ -384,6 +419,25 @@ TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a
   refused(with_value(bytes, "loop.episode", Episode{std::nan(""), 3.0}), "episode in progress");
   refused(with_value(bytes, "rng.sampling", std::array<std::uint64_t, 4>{}), "all-zero generator state");
   refused(with_value(bytes, "log_alpha", std::numeric_limits<float>::infinity()), "log_alpha is not finite");
+  // NaN or Inf anywhere in the agent or the buffer: no trainer holds one, and resuming from it
+  // would train on it (a negative second moment makes Adam's step NaN).
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  refused(with_value(bytes, "policy.l0.weight", nan), "checkpoint's policy.l0.weight holds NaN or Inf");
+  refused(with_value(bytes, "target.q2.l2.bias", -inf), "checkpoint's target.q2.l2.bias holds NaN or Inf");
+  refused(with_value(bytes, "optim.critic.exp_avg", inf), "checkpoint's optim.critic.exp_avg holds NaN or Inf");
+  refused(with_value(bytes, "optim.actor.exp_avg_sq", -1e-3f), "checkpoint's optim.actor.exp_avg_sq holds NaN, Inf or a negative value");
+  refused(with_value(bytes, "loop.observation", nan), "checkpoint's loop.observation holds NaN or Inf");
+  refused(with_value(bytes, "replay.rewards", nan), "checkpoint's replay.rewards holds NaN or Inf");
+  refused(with_value(bytes, "replay.next_states", inf), "checkpoint's replay.next_states holds NaN or Inf");
+  refused(with_value(bytes, "replay.terminated", std::uint8_t{2}), "checkpoint's replay.terminated holds a flag other than 0 or 1");
+  {
+    // load_agent reads the same agent tensors.
+    write_bytes(dir / "bad.safetensors", with_value(bytes, "critic.q1.l1.weight", nan));
+    const auto r = sac::rl::load_agent(dir / "bad.safetensors", agent);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().message() == "corrupt_data: checkpoint's critic.q1.l1.weight holds NaN or Inf");
+    CHECK(agent_hash(agent) == before);
+  }
   {
     // The buffer's tensors without replay.info (its name changed in the header; the checksum covers
     // the data only): resuming from it with an empty buffer would drop them unsaid.
