@@ -25,6 +25,21 @@ struct PendulumDef {
   double m = 1.0;              ///< mass
   double l = 1.0;              ///< length
   int max_episode_steps = 200; ///< gym.make's TimeLimit for Pendulum-v1
+
+  /// The first invalid field, as an invalid_options Error naming it: every constant finite,
+  /// max_speed, max_torque, dt, m and l > 0, max_episode_steps >= 1.
+  [[nodiscard]] Expected<void> validate() const {
+    auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, "PendulumDef: " + what); };
+    auto positive = [](double x) { return x > 0.0 && std::isfinite(x); };
+    if (!positive(max_speed)) return bad("max_speed must be > 0 and finite");
+    if (!positive(max_torque)) return bad("max_torque must be > 0 and finite");
+    if (!positive(dt)) return bad("dt must be > 0 and finite");
+    if (!std::isfinite(g)) return bad("g must be finite");
+    if (!positive(m)) return bad("m must be > 0 and finite");
+    if (!positive(l)) return bad("l must be > 0 and finite");
+    if (max_episode_steps < 1) return bad("max_episode_steps must be >= 1");
+    return ok();
+  }
 };
 
 /// ((x + pi) mod 2 pi) - pi with Python's floored modulo (the result has the divisor's sign).
@@ -43,8 +58,16 @@ class Pendulum {
   using ObservationType = rl::Observation<3>;       ///< float32, as Gymnasium's
   using ActionType = rl::Action<1>;                 ///< float32, as Gymnasium's
 
-  /// A pendulum with Pendulum-v1's constants (or others).
-  explicit Pendulum(PendulumDef def = {}) : def_(def) {}
+  /// A pendulum with `def`, or the Error naming its first invalid field (PendulumDef::validate).
+  static Expected<Pendulum> create(const PendulumDef& def = {}) {
+    if (Expected<void> valid = def.validate(); !valid) return Unexpected<Error>(valid.error());
+    return Pendulum(def);
+  }
+  /// A pendulum with Pendulum-v1's constants (or others); precondition: def.validate() succeeds
+  /// (create() returns the Error instead).
+  explicit Pendulum(PendulumDef def = {}) : def_(def) {
+    expects(def.validate().has_value(), "Pendulum: invalid PendulumDef (see its validate(), or use Pendulum::create)");
+  }
 
   /// th ~ U(-pi, pi), thdot ~ U(-1, 1) from Rng(seed) (numpy's uniform: low + (high - low) u).
   ObservationType reset(std::uint64_t seed) {
@@ -53,8 +76,10 @@ class Pendulum {
     const double thdot = rng.uniform(-1.0, 1.0);
     return reset_to(th, thdot);
   }
-  /// Starts from an explicit state, to check trajectories against Gymnasium's equations.
+  /// Starts from an explicit state, to check trajectories against Gymnasium's equations;
+  /// precondition: th and thdot are finite.
   ObservationType reset_to(double th, double thdot) {
+    expects(std::isfinite(th) && std::isfinite(thdot), "Pendulum::reset_to: th and thdot must be finite");
     th_ = th;
     thdot_ = thdot;
     steps_ = 0;

@@ -22,6 +22,18 @@ struct PointReachDef {
   double step_scale = 0.1;     ///< pos += action * 0.1
   double success_radius = 0.05;  ///< done = dist < 0.05
   int max_episode_steps = 100; ///< truncation (not in the tutorial)
+
+  /// The first invalid field, as an invalid_options Error naming it: a finite target,
+  /// step_scale and success_radius > 0 and finite, max_episode_steps >= 1.
+  [[nodiscard]] Expected<void> validate() const {
+    auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, "PointReachDef: " + what); };
+    auto positive = [](double x) { return x > 0.0 && std::isfinite(x); };
+    if (!std::isfinite(target_x) || !std::isfinite(target_y)) return bad("target_x and target_y must be finite");
+    if (!positive(step_scale)) return bad("step_scale must be > 0 and finite");
+    if (!positive(success_radius)) return bad("success_radius must be > 0 and finite");
+    if (max_episode_steps < 1) return bad("max_episode_steps must be >= 1");
+    return ok();
+  }
 };
 
 /// Move a point to a fixed target: observation (pos x, pos y, target x, target y).
@@ -32,8 +44,16 @@ class PointReach {
   using ObservationType = rl::Observation<4>;  ///< float32
   using ActionType = rl::Action<2>;            ///< float32
 
-  /// A task with the tutorial's settings (or others).
-  explicit PointReach(PointReachDef def = {}) : def_(def) {}
+  /// A task with `def`, or the Error naming its first invalid field (PointReachDef::validate).
+  static Expected<PointReach> create(const PointReachDef& def = {}) {
+    if (Expected<void> valid = def.validate(); !valid) return Unexpected<Error>(valid.error());
+    return PointReach(def);
+  }
+  /// A task with the tutorial's settings (or others); precondition: def.validate() succeeds
+  /// (create() returns the Error instead).
+  explicit PointReach(PointReachDef def = {}) : def_(def) {
+    expects(def.validate().has_value(), "PointReach: invalid PointReachDef (see its validate(), or use PointReach::create)");
+  }
   /// pos ~ U(-1, 1)^2 from Rng(seed).
   ObservationType reset(std::uint64_t seed) {
     Rng rng(seed);

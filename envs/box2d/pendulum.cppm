@@ -9,6 +9,7 @@ module;
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <string>
 
 export module sac.envs.box2d:pendulum;
 
@@ -31,6 +32,25 @@ struct Box2dPendulumDef {
   int velocity_iterations = 8;  ///< Box2D solver (its recommended value)
   int position_iterations = 3;  ///< Box2D solver (its recommended value)
   int max_episode_steps = 200;  ///< as Pendulum-v1
+
+  /// The first invalid field, as an invalid_options Error naming it: every setting finite,
+  /// length, width, mass, max_speed, max_torque and dt > 0, velocity_iterations and
+  /// max_episode_steps >= 1, position_iterations >= 0.
+  [[nodiscard]] Expected<void> validate() const {
+    auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, "Box2dPendulumDef: " + what); };
+    auto positive = [](float x) { return x > 0.0f && std::isfinite(x); };
+    if (!positive(length)) return bad("length must be > 0 and finite");
+    if (!positive(width)) return bad("width must be > 0 and finite");
+    if (!positive(mass)) return bad("mass must be > 0 and finite");
+    if (!std::isfinite(gravity)) return bad("gravity must be finite");
+    if (!positive(max_speed)) return bad("max_speed must be > 0 and finite");
+    if (!positive(max_torque)) return bad("max_torque must be > 0 and finite");
+    if (!positive(dt)) return bad("dt must be > 0 and finite");
+    if (velocity_iterations < 1) return bad("velocity_iterations must be >= 1");
+    if (position_iterations < 0) return bad("position_iterations must be >= 0");
+    if (max_episode_steps < 1) return bad("max_episode_steps must be >= 1");
+    return ok();
+  }
 };
 
 /// Pendulum swing-up in Box2D: observation (cos th, sin th, thdot), torque in [-2, 2].
@@ -41,8 +61,17 @@ class Box2dPendulum {
   using ObservationType = rl::Observation<3>;  ///< float32
   using ActionType = rl::Action<1>;            ///< float32
 
-  /// A task with the given settings.
-  explicit Box2dPendulum(Box2dPendulumDef def = {}) : def_(def), world_(0.0f, -def.gravity) { build(0.0f, 0.0f); }
+  /// A task with `def`, or the Error naming its first invalid field (Box2dPendulumDef::validate).
+  static Expected<Box2dPendulum> create(const Box2dPendulumDef& def = {}) {
+    if (Expected<void> valid = def.validate(); !valid) return Unexpected<Error>(valid.error());
+    return Box2dPendulum(def);
+  }
+  /// A task with the given settings; precondition: def.validate() succeeds (create() returns the
+  /// Error instead).
+  explicit Box2dPendulum(Box2dPendulumDef def = {}) : def_(def), world_(0.0f, -def.gravity) {
+    expects(def.validate().has_value(), "Box2dPendulum: invalid Box2dPendulumDef (see its validate(), or use Box2dPendulum::create)");
+    build(0.0f, 0.0f);
+  }
 
   /// th ~ U(-pi, pi), thdot ~ U(-1, 1) from Rng(seed), as Pendulum.
   ObservationType reset(std::uint64_t seed) {
@@ -51,8 +80,10 @@ class Box2dPendulum {
     const double thdot = rng.uniform(-1.0, 1.0);
     return reset_to(th, thdot);
   }
-  /// Rebuilds the world with the pole at angle th (0 is upright) turning at thdot.
+  /// Rebuilds the world with the pole at angle th (0 is upright) turning at thdot; precondition:
+  /// both finite (Box2D takes no NaN position).
   ObservationType reset_to(double th, double thdot) {
+    expects(std::isfinite(th) && std::isfinite(thdot), "Box2dPendulum::reset_to: th and thdot must be finite");
     world_ = Box2dWorld(0.0f, -def_.gravity);
     build(float(th), float(thdot));
     steps_ = 0;

@@ -6,6 +6,7 @@ module;
 #include <box2d/box2d.h>
 #include <cmath>
 #include <cstdint>
+#include <string>
 
 export module sac.envs.box2d:reacher;
 
@@ -27,6 +28,25 @@ struct Box2dReacherDef {
   int substeps = 2;              ///< steps per action (Reacher's frame_skip)
   float target_radius = 0.2f;    ///< target uniform in this disc (Reacher's goal sampling)
   int max_episode_steps = 50;    ///< Reacher's time limit
+
+  /// The first invalid field, as an invalid_options Error naming it: every setting finite,
+  /// link1, link2, width, density, torque_scale, dt and target_radius > 0, angular_damping >= 0,
+  /// substeps and max_episode_steps >= 1 (a target_radius of 0 made reset's draw loop forever).
+  [[nodiscard]] Expected<void> validate() const {
+    auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, "Box2dReacherDef: " + what); };
+    auto positive = [](float x) { return x > 0.0f && std::isfinite(x); };
+    if (!positive(link1)) return bad("link1 must be > 0 and finite");
+    if (!positive(link2)) return bad("link2 must be > 0 and finite");
+    if (!positive(width)) return bad("width must be > 0 and finite");
+    if (!positive(density)) return bad("density must be > 0 and finite");
+    if (!positive(torque_scale)) return bad("torque_scale must be > 0 and finite");
+    if (!(angular_damping >= 0.0f) || !std::isfinite(angular_damping)) return bad("angular_damping must be >= 0 and finite");
+    if (!positive(dt)) return bad("dt must be > 0 and finite");
+    if (substeps < 1) return bad("substeps must be >= 1");
+    if (!positive(target_radius)) return bad("target_radius must be > 0 and finite");
+    if (max_episode_steps < 1) return bad("max_episode_steps must be >= 1");
+    return ok();
+  }
 };
 
 /// Two-link reaching: observation (cos q1, cos q2, sin q1, sin q2, target x, target y, q1dot,
@@ -38,8 +58,17 @@ class Box2dReacher {
   using ObservationType = rl::Observation<10>;  ///< float32
   using ActionType = rl::Action<2>;             ///< float32
 
-  /// A task with the given settings.
-  explicit Box2dReacher(Box2dReacherDef def = {}) : def_(def) { build(0.0f, 0.0f, 0.0f, 0.0f); }
+  /// A task with `def`, or the Error naming its first invalid field (Box2dReacherDef::validate).
+  static Expected<Box2dReacher> create(const Box2dReacherDef& def = {}) {
+    if (Expected<void> valid = def.validate(); !valid) return Unexpected<Error>(valid.error());
+    return Box2dReacher(def);
+  }
+  /// A task with the given settings; precondition: def.validate() succeeds (create() returns the
+  /// Error instead).
+  explicit Box2dReacher(Box2dReacherDef def = {}) : def_(def) {
+    expects(def.validate().has_value(), "Box2dReacher: invalid Box2dReacherDef (see its validate(), or use Box2dReacher::create)");
+    build(0.0f, 0.0f, 0.0f, 0.0f);
+  }
 
   /// Joint angles ~ U(-0.1, 0.1), speeds ~ U(-0.005, 0.005), target uniform in the disc
   /// (rejection from the square, as Reacher), all from Rng(seed).

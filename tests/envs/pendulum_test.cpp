@@ -6,6 +6,8 @@
 #include <numbers>
 #include <vector>
 
+#include "../support/contract_throw.hpp"
+#include "../support/invalid_options.hpp"
 #include "../support/saved_state.hpp"
 
 import sac.envs;
@@ -95,4 +97,27 @@ TEST_CASE("Pendulum's saved state loads back exactly; a step count that is not w
   sac::test::check_saved_state(b, a.save_state(), 3, sac::rl::Action<1>(-1.0f), {1e300, -1.0, 2.5, 201.0});
   CHECK(b.load_state(a.save_state()).has_value());  // and from there both take the same step
   CHECK(b.step(sac::rl::Action<1>(-1.0f))->observation == a.step(sac::rl::Action<1>(-1.0f))->observation);
+}
+
+TEST_CASE("PendulumDef: each invalid constant is refused by validate() and create(), naming it; the constructor checks it") {
+  using Def = sac::envs::PendulumDef;
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  sac::test::check_invalid_options<Def>({{"max_speed", [](Def& d) { d.max_speed = 0; }},
+                                         {"max_torque", [&](Def& d) { d.max_torque = -2; }},
+                                         {"dt", [&](Def& d) { d.dt = nan; }},
+                                         {"g", [&](Def& d) { d.g = inf; }},
+                                         {"m", [](Def& d) { d.m = 0; }},
+                                         {"l", [&](Def& d) { d.l = -inf; }},
+                                         {"max_episode_steps", [](Def& d) { d.max_episode_steps = 0; }}},
+                                        [](const Def& d) { return sac::envs::Pendulum::create(d); });
+  Def zero_g;
+  zero_g.g = 0;  // a pendulum in free fall, or on a table: valid
+  CHECK(sac::envs::Pendulum::create(zero_g).has_value());
+  sac::test::ThrowOnContract throwing;
+  Def bad;
+  bad.m = 0;  // 3 / (m l^2) was Inf: the state went NaN at the first step with u = 0
+  CHECK_THROWS_AS(sac::envs::Pendulum{bad}, sac::test::ContractBroken);
+  sac::envs::Pendulum env;
+  CHECK_THROWS_AS((void)env.reset_to(nan, 0.0), sac::test::ContractBroken);
+  CHECK_THROWS_AS((void)env.reset_to(0.0, inf), sac::test::ContractBroken);
 }

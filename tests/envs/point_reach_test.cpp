@@ -3,8 +3,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
+#include "../support/contract_throw.hpp"
+#include "../support/invalid_options.hpp"
 #include "../support/saved_state.hpp"
 
 import sac.envs;
@@ -53,4 +56,19 @@ TEST_CASE("PointReach's saved state loads back exactly; a step count that is not
   sac::envs::PointReach b;
   (void)b.reset(9);
   sac::test::check_saved_state(b, a.save_state(), 2, sac::rl::Action<2>(-0.5f, 0.5f), {1e300, -1.0, 0.5, 101.0});
+}
+
+TEST_CASE("PointReachDef: each invalid setting is refused by validate() and create(), naming it; the constructor checks it") {
+  using Def = sac::envs::PointReachDef;
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  sac::test::check_invalid_options<Def>({{"target_x", [&](Def& d) { d.target_x = nan; }},
+                                         {"target_y", [&](Def& d) { d.target_y = inf; }},
+                                         {"step_scale", [](Def& d) { d.step_scale = 0; }},
+                                         {"success_radius", [](Def& d) { d.success_radius = -0.05; }},
+                                         {"max_episode_steps", [](Def& d) { d.max_episode_steps = -1; }}},
+                                        [](const Def& d) { return sac::envs::PointReach::create(d); });
+  sac::test::ThrowOnContract throwing;
+  Def bad;
+  bad.step_scale = nan;
+  CHECK_THROWS_AS(sac::envs::PointReach{bad}, sac::test::ContractBroken);
 }
