@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "../support/allocation_counter.hpp"
+#include "test_envs.hpp"
 
 import sac.rl;
 
@@ -100,4 +101,29 @@ TEST_CASE("PPO: act, the rollout's sample and the update allocate nothing after 
   (void)agent.update(rollout);
   const std::size_t allocations = scope.count();
   CHECK(allocations == 0);
+}
+
+TEST_CASE("the training loop allocates nothing per step once it runs: its checks of what the task returns, of the actions and of each update's measures too") {
+  for (const int threads : {1, 2}) {
+    sac::rl::SacOptions options;
+    options.batch_size = 32;
+    options.threads = threads;
+    auto agent = sac::rl::Agent<2, 1, sac::nn::Hidden<64, 64>>::create(options, 1).value();
+    sac::test::TargetBandit env, eval_env;  // one-step episodes: a reset after every step
+    sac::rl::TrainOptions t;
+    t.total_steps = 400;
+    t.start_steps = 50;
+    t.buffer_capacity = 1000;
+    t.eval_interval = 100;  // evaluate() inside the loop too
+    t.eval_episodes = 3;
+    auto trainer = sac::rl::make_trainer(agent, env, eval_env, t).value();
+    REQUIRE(trainer.run(100).has_value());  // random actions, then the policy's and the first updates
+    sac::test::AllocationScope scope;
+    const bool ran = trainer.run(400).has_value();
+    const std::size_t allocations = scope.count();
+    CAPTURE(threads);
+    CHECK(ran);
+    CHECK(trainer.updates() == 400 - 50);
+    CHECK(allocations == 0);
+  }
 }
