@@ -1,5 +1,6 @@
 // One full SAC update (the tutorial's six steps) at the sizes, TD3's and DDPG's updates
-// at SAC's Pendulum sizes, act() at batch 1, and environment steps per second. FLOPs per update are counted from the layer shapes (see
+// at SAC's Pendulum sizes, act() at batch 1, environment steps per second, and the training loop's
+// steps without updates (LoopSteps: what its bookkeeping and checks cost). FLOPs per update are counted from the layer shapes (see
 // docs/benchmarks.md): forward/backward GEMMs only, 2 flops per multiply-add.
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
@@ -7,6 +8,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <cstdint>
 #include <span>
 #include <utility>
 
@@ -247,6 +249,50 @@ void BM_EnvStep(benchmark::State& state) {
   state.counters["steps/s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// Training-loop steps without updates at Pendulum's sizes, hidden (64, 64): a stochastic act, the
+// task's step and the store, per step. With `Loop`, Trainer::run does them, with its bookkeeping
+// and its checks of the action, the observation and the reward; without, a bare loop does the same
+// three calls, and with `Checks` the loop's checks too (so the three rows give the checks' cost and
+// the rest of the loop's). 1000 steps per iteration, 60 iterations: the batch of 65536 is never
+// reached, so no update runs (the agent's workspaces are that wide, which act does not read).
+template <bool Loop, bool Checks = false>
+void BM_LoopSteps(benchmark::State& state) {
+  constexpr int steps = 1000;
+  sac::rl::SacOptions options;
+  options.batch_size = 65536;
+  auto agent = sac::rl::Agent<3, 1, sac::nn::Hidden<64, 64>>::create(options, 1).value();
+  sac::envs::Pendulum env, eval_env;
+  sac::rl::TrainOptions t;
+  t.total_steps = 1'000'000;
+  t.start_steps = 0;
+  t.buffer_capacity = 65536;
+  auto trainer = sac::rl::make_trainer(agent, env, eval_env, t).value();
+  sac::rl::ReplayBuffer<3, 1> buffer(65536);
+  const sac::rl::Action<1> low = env.action_low(), high = env.action_high();
+  sac::rl::Observation<3> obs = env.reset(0);
+  std::uint64_t episode = 1;
+  for (auto _ : state) {
+    if constexpr (Loop) {
+      if (!trainer.run(trainer.steps() + steps).has_value()) state.SkipWithError("the loop failed");
+    } else {
+      for (int k = 0; k < steps; ++k) {
+        const sac::rl::Action<1> a = agent.act(obs, sac::rl::ActMode::stochastic);
+        if constexpr (Checks) {
+          if (sac::rl::non_finite_entry<1>(a, "action")) state.SkipWithError("a NaN action");
+        }
+        const auto s = env.step(sac::rl::rescale_action<1>(a, low, high));
+        if constexpr (Checks) {
+          if (sac::rl::unlearnable_step<3>(*s)) state.SkipWithError("a NaN step");
+        }
+        buffer.add(obs, a, float(s->reward), s->observation, s->terminated);
+        obs = s->observation;
+        if (s->terminated || s->truncated) obs = env.reset(episode++);
+      }
+    }
+  }
+  state.counters["steps/s"] = benchmark::Counter(steps, benchmark::Counter::kIsIterationInvariantRate);
+}
+
 }  // namespace
 
 // The roofline of the update's dominant shape (256 x 256 layers at batch 256 and 100, 64 x 64 at 100).
@@ -318,4 +364,7 @@ BENCHMARK(BM_EnvStep<sac::envs::Pendulum>)->Name("EnvStep/Pendulum");
 BENCHMARK(BM_EnvStep<sac::envs::PointReach>)->Name("EnvStep/PointReach");
 BENCHMARK(BM_EnvStep<sac::envs::Box2dPendulum>)->Name("EnvStep/Box2dPendulum");
 BENCHMARK(BM_EnvStep<sac::envs::Box2dReacher>)->Name("EnvStep/Box2dReacher");
+BENCHMARK(BM_LoopSteps<false>)->Name("LoopSteps/pendulum/h64/bare")->Iterations(60)->Repetitions(5)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LoopSteps<false, true>)->Name("LoopSteps/pendulum/h64/bare+checks")->Iterations(60)->Repetitions(5)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LoopSteps<true>)->Name("LoopSteps/pendulum/h64/trainer")->Iterations(60)->Repetitions(5)->Unit(benchmark::kMicrosecond);
 BENCHMARK_MAIN();
