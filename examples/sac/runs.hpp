@@ -28,6 +28,16 @@ inline std::string g17(double x) {
   return buf;
 }
 
+/// Whether `c` resumes its checkpoint in the checkpoint's own folder `out`: the run goes on there
+/// and appends to its logs. A resume into any other folder starts its logs there.
+inline bool resumes_in_place(const RunConfig& c, const std::filesystem::path& out) {
+  if (c.resume.empty()) return false;
+  std::filesystem::path home = std::filesystem::path(c.resume).parent_path();
+  if (home.empty()) home = ".";
+  std::error_code ec;
+  return std::filesystem::equivalent(home, out, ec);
+}
+
 /// `sac train` at hidden sizes (64, 64): 0 on success.
 int train_h64(const RunConfig& c);
 /// `sac train` at hidden sizes (256, 256): 0 on success.
@@ -136,11 +146,13 @@ int train_on(const RunConfig& c) {
     std::fprintf(stderr, "sac train: cannot create %s: %s\n", out.c_str(), ec.message().c_str());
     return 1;
   }
-  // A resumed run appends to its logs; logs that start here (a new run, or a resumed one in
-  // another folder, whose files got no header before) begin with their header.
+  // A run resumed in its checkpoint's folder appends to its logs; logs that start here (a new
+  // run, or a resumed one in another folder, whose files got no header before and were appended
+  // to another run's) begin with their header.
+  const bool in_place = resumes_in_place(c, out);
   auto starts_here = [&](const char* name) {
     std::error_code e;
-    return !resuming || !fs::exists(out / name, e) || fs::file_size(out / name, e) == 0;
+    return !in_place || !fs::exists(out / name, e) || fs::file_size(out / name, e) == 0;
   };
   const bool new_metrics = starts_here("metrics.csv"), new_evals = starts_here("eval.csv");
   std::ofstream metrics(out / "metrics.csv", new_metrics ? std::ios::trunc : std::ios::app);

@@ -41,13 +41,19 @@ std::string run_files_in(const fs::path& dir) {
   return found;
 }
 
-// Whether a new run may write in c.out: a fresh folder, a resumed run (which appends to its logs),
-// or --overwrite. Otherwise says so: a second `sac train` into the same folder replaced the first
-// run's checkpoint and logs without a word.
+// Whether a new run may write in c.out: a fresh folder, a run resumed in its checkpoint's folder
+// (which appends to its logs), or --overwrite. Otherwise says so: a second `sac train` into the
+// same folder replaced the first run's checkpoint and logs without a word, and so did a resume
+// into another run's folder (--out left at its default, say), appending to that run's logs.
 bool may_write_run(const RunConfig& c, const fs::path& dir, const char* who) {
-  if (c.overwrite || !c.resume.empty()) return true;
+  if (c.overwrite || resumes_in_place(c, dir)) return true;
   const std::string found = run_files_in(dir);
   if (found.empty()) return true;
+  if (!c.resume.empty()) {
+    std::fprintf(stderr, "%s: %s holds another run (%s), not the one of %s: resume in the checkpoint's folder (--out %s), choose another --out, or pass --overwrite\n",
+                 who, dir.c_str(), found.c_str(), c.resume.c_str(), fs::path(c.resume).parent_path().c_str());
+    return false;
+  }
   std::fprintf(stderr, "%s: %s already holds a run (%s): resume it (--resume), choose another --out, or pass --overwrite\n", who,
                dir.c_str(), found.c_str());
   return false;
