@@ -256,7 +256,8 @@ class Trainer {
           const UpdateStats stats = agent_->update(batch_);
           ++updates_;
           if (std::optional<std::string> bad = detail::non_finite_measure(stats)) {
-            return fail(ErrorCode::non_finite, "training step " + std::to_string(step_) + ", update " + std::to_string(updates_) +
+            const long long step = step_++;  // this step is done and stored, as steps() then says
+            return fail(ErrorCode::non_finite, "training step " + std::to_string(step) + ", update " + std::to_string(updates_) +
                                                    ": " + *bad + ": training diverged (lower the learning rates, or scale the rewards)");
           }
           if (callbacks.on_update && updates_ % options_.log_interval == 0) callbacks.on_update(step_ + 1, stats);

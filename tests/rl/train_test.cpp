@@ -212,10 +212,14 @@ TEST_CASE("a training that diverges stops with an Error naming the step, not wit
     REQUIRE_FALSE(r.has_value());
     CAPTURE(r.error().detail);
     CHECK(r.error().code == sac::ErrorCode::non_finite);
-    // Caught at an update's measures, or at the next step's action when the update's Adam step made
-    // the parameters NaN (its losses, computed before it, were finite).
-    CHECK(r.error().detail.starts_with("training step " + std::to_string(trainer.steps()) + ", update " +
-                                       std::to_string(trainer.updates()) + ": ") != names(r.error(), "the policy's action"));
+    // Caught at an update's measures (its step is stored and counted), or at the next step's action
+    // when the update's Adam step made the parameters NaN (its losses, computed before it, were
+    // finite; that step is not taken).
+    const bool at_update = r.error().detail.starts_with("training step " + std::to_string(trainer.steps() - 1) + ", update " +
+                                                        std::to_string(trainer.updates()) + ": ");
+    const bool at_action = r.error().detail.starts_with("training step " + std::to_string(trainer.steps()) + ": the policy's action");
+    CHECK(at_update != at_action);
+    CHECK(trainer.buffer().size() == std::size_t(trainer.steps()));
     CHECK(names(r.error(), "training diverged"));
     CHECK(trainer.steps() >= 20);
     CHECK(trainer.steps() < 60);
