@@ -1,7 +1,8 @@
 // One full SAC update (the tutorial's six steps) at the sizes, TD3's and DDPG's updates
 // at SAC's Pendulum sizes, act() at batch 1, environment steps per second, and the training loop's
-// steps without updates (LoopSteps: what its bookkeeping and checks cost). FLOPs per update are counted from the layer shapes (see
-// docs/benchmarks.md): forward/backward GEMMs only, 2 flops per multiply-add.
+// steps without updates (LoopSteps: what its bookkeeping and checks cost). FLOPs per update are
+// counted from the layer shapes (see docs/benchmarks.md): forward/backward GEMMs only, 2 flops per
+// multiply-add.
 #include <Eigen/Core>
 #include <benchmark/benchmark.h>
 

@@ -50,7 +50,9 @@ bool may_write_run(const RunConfig& c, const fs::path& dir, const char* who) {
   const std::string found = run_files_in(dir);
   if (found.empty()) return true;
   if (!c.resume.empty()) {
-    std::fprintf(stderr, "%s: %s holds another run (%s), not the one of %s: resume in the checkpoint's folder (--out %s), choose another --out, or pass --overwrite\n",
+    std::fprintf(stderr,
+                 "%s: %s holds another run (%s), not the one of %s: resume in the checkpoint's folder (--out %s), "
+                 "choose another --out, or pass --overwrite\n",
                  who, dir.c_str(), found.c_str(), c.resume.c_str(), fs::path(c.resume).parent_path().c_str());
     return false;
   }
