@@ -19,21 +19,34 @@ endif()
 if(rc)
   message(FATAL_ERROR "uninterrupted run failed: ${rc} ${err}")
 endif()
+# Runs the command after COMMAND, which must exit with 2 (a usage error) with a message matching
+# `expect`, and change none of the files after KEEPS.
+function(must_refuse what expect)
+  cmake_parse_arguments(PARSE_ARGV 2 R "" "" "KEEPS;COMMAND")
+  set(before "")
+  foreach(f IN LISTS R_KEEPS)
+    file(SHA256 ${f} h)
+    list(APPEND before ${h})
+  endforeach()
+  execute_process(COMMAND ${R_COMMAND} RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(NOT rc EQUAL 2 OR NOT err MATCHES "${expect}")
+    message(FATAL_ERROR "${what}: expected exit code 2 and a message matching '${expect}', got ${rc}: ${err}")
+  endif()
+  set(after "")
+  foreach(f IN LISTS R_KEEPS)
+    file(SHA256 ${f} h)
+    list(APPEND after ${h})
+  endforeach()
+  if(NOT after STREQUAL before)
+    message(FATAL_ERROR "${what}, refused, changed one of ${R_KEEPS}")
+  endif()
+endfunction()
 must_run("first part" ${SAC} train ${common} --steps 450 --out ${WORK}/parts)
 # Resuming with nothing left to train is refused and changes nothing (it appended the final
 # evaluation to eval.csv again and wrote --steps over options.ini).
-file(READ ${WORK}/parts/eval.csv evals_before)
-file(READ ${WORK}/parts/options.ini options_before)
-execute_process(COMMAND ${SAC} train ${common} --steps 450 --out ${WORK}/parts --resume ${WORK}/parts/checkpoint.safetensors
-  RESULT_VARIABLE rc ERROR_VARIABLE err)
-if(NOT rc EQUAL 2 OR NOT err MATCHES "is at step 450 already; --steps 450 would not continue it")
-  message(FATAL_ERROR "a resume with nothing to train: expected exit code 2 and a message, got ${rc}: ${err}")
-endif()
-file(READ ${WORK}/parts/eval.csv evals_after)
-file(READ ${WORK}/parts/options.ini options_after)
-if(NOT evals_after STREQUAL evals_before OR NOT options_after STREQUAL options_before)
-  message(FATAL_ERROR "a refused resume changed eval.csv or options.ini")
-endif()
+must_refuse("a resume with nothing to train" "is at step 450 already; --steps 450 would not continue it"
+  KEEPS ${WORK}/parts/eval.csv ${WORK}/parts/options.ini
+  COMMAND ${SAC} train ${common} --steps 450 --out ${WORK}/parts --resume ${WORK}/parts/checkpoint.safetensors)
 # Resumed into another folder: the same run, and its logs begin with their headers (they had none).
 must_run("resumed part in another folder" ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --resume ${WORK}/parts/checkpoint.safetensors)
 execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${WORK}/whole/checkpoint.safetensors ${WORK}/elsewhere/checkpoint.safetensors
@@ -52,17 +65,10 @@ endforeach()
 # nothing changed (it appended to the other run's logs and replaced its checkpoint). With
 # --overwrite the folder's logs start anew: the same files again, not the run's rows twice.
 file(READ ${WORK}/elsewhere/metrics.csv metrics_before)
-file(SHA256 ${WORK}/elsewhere/checkpoint.safetensors checkpoint_before)
-execute_process(COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --resume ${WORK}/parts/checkpoint.safetensors
-  RESULT_VARIABLE rc ERROR_VARIABLE err)
-if(NOT rc EQUAL 2 OR NOT err MATCHES "elsewhere holds another run \\(metrics.csv, eval.csv, checkpoint.safetensors\\), not the one of [^\n]*parts/checkpoint.safetensors")
-  message(FATAL_ERROR "a resume into another run's folder: expected exit code 2 and a message, got ${rc}: ${err}")
-endif()
-file(READ ${WORK}/elsewhere/metrics.csv metrics_after)
-file(SHA256 ${WORK}/elsewhere/checkpoint.safetensors checkpoint_after)
-if(NOT metrics_after STREQUAL metrics_before OR NOT checkpoint_after STREQUAL checkpoint_before)
-  message(FATAL_ERROR "a refused resume into another run's folder changed it")
-endif()
+must_refuse("a resume into another run's folder"
+  "elsewhere holds another run \\(metrics.csv, eval.csv, checkpoint.safetensors\\), not the one of [^\n]*parts/checkpoint.safetensors"
+  KEEPS ${WORK}/elsewhere/metrics.csv ${WORK}/elsewhere/eval.csv ${WORK}/elsewhere/checkpoint.safetensors
+  COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --resume ${WORK}/parts/checkpoint.safetensors)
 must_run("resumed over another run" ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --overwrite --resume ${WORK}/parts/checkpoint.safetensors)
 file(READ ${WORK}/elsewhere/metrics.csv metrics_after)
 if(NOT metrics_after STREQUAL metrics_before)
