@@ -103,51 +103,6 @@ inline std::string options_text(const SacOptions& o) {
          " products=" + std::string(nn::products_name(o.products));
 }
 
-template <int S, int A, class H>
-void write_agent(TensorWriter& w, const Agent<S, A, H>& agent) {
-  w.metadata("format", "sac.checkpoint");
-  w.metadata("format_version", std::to_string(checkpoint_version));
-  w.metadata("state_size", std::to_string(S));
-  w.metadata("action_size", std::to_string(A));
-  w.metadata("hidden", HiddenText<H>::text());
-  w.metadata("scalar", "F32");
-  w.metadata("options", options_text(agent.options()));
-  for_each_agent_tensor(agent, [&](const std::string& name, std::vector<std::int64_t> shape, auto span) {
-    w.add(name, dtype_of<typename decltype(span)::element_type>(), std::move(shape),
-          std::span<const typename decltype(span)::element_type>(span));
-  });
-  const float log_alpha[1] = {agent.log_alpha()};
-  w.add("log_alpha", Dtype::f32, {1}, std::span<const float>(log_alpha));
-  const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
-  w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
-  w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
-}
-
-inline Expected<void> check_header(const TensorFile& f, int s, int a, const std::string& hidden) {
-  const std::string* format = f.metadata("format");
-  if (format == nullptr || *format != "sac.checkpoint") return fail(ErrorCode::mismatch, "not a sac checkpoint");
-  const std::string* version = f.metadata("format_version");
-  if (version == nullptr || *version != std::to_string(checkpoint_version)) {
-    return fail(ErrorCode::unsupported, "checkpoint format version " + (version ? *version : std::string("?")) +
-                                            " is not supported (this build reads version " + std::to_string(checkpoint_version) + ")");
-  }
-  const std::string *fs = f.metadata("state_size"), *fa = f.metadata("action_size"), *fh = f.metadata("hidden");
-  const std::string* scalar = f.metadata("scalar");
-  if (!fs || !fa || !fh || !scalar) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks sizes");
-  if (*scalar != "F32") return fail(ErrorCode::mismatch, "checkpoint holds " + *scalar + " parameters, this agent F32");
-  if (*fs != std::to_string(s) || *fa != std::to_string(a) || *fh != hidden) {
-    return fail(ErrorCode::mismatch, "checkpoint is for state size " + *fs + ", action size " + *fa + ", hidden (" + *fh +
-                                         "); this agent has " + std::to_string(s) + ", " + std::to_string(a) + ", (" + hidden + ")");
-  }
-  return ok();
-}
-
-// A pending copy from the file into the agent; made only once every tensor has been checked.
-struct Copy {
-  std::span<const std::byte> from;
-  std::span<std::byte> to;
-};
-
 // Whether every float in a tensor's bytes is finite (and, with `non_negative`, >= 0); the bytes
 // of a file's tensor need not be aligned for float.
 inline bool all_finite_floats(std::span<const std::byte> bytes, bool non_negative = false) {
@@ -177,6 +132,55 @@ std::optional<std::string> unsavable_tensor(const Agent<S, A, H>& agent) {
   if (!bad && !std::isfinite(agent.log_alpha())) bad = "the agent's log_alpha is not finite";
   return bad;
 }
+
+// Writes the agent's metadata and tensors into `w`, or, for an agent holding NaN or Inf, nothing
+// and a non_finite Error.
+template <int S, int A, class H>
+Expected<void> write_agent(TensorWriter& w, const Agent<S, A, H>& agent) {
+  if (std::optional<std::string> bad = unsavable_tensor(agent)) return fail(ErrorCode::non_finite, *bad + ": nothing written");
+  w.metadata("format", "sac.checkpoint");
+  w.metadata("format_version", std::to_string(checkpoint_version));
+  w.metadata("state_size", std::to_string(S));
+  w.metadata("action_size", std::to_string(A));
+  w.metadata("hidden", HiddenText<H>::text());
+  w.metadata("scalar", "F32");
+  w.metadata("options", options_text(agent.options()));
+  for_each_agent_tensor(agent, [&](const std::string& name, std::vector<std::int64_t> shape, auto span) {
+    w.add(name, dtype_of<typename decltype(span)::element_type>(), std::move(shape),
+          std::span<const typename decltype(span)::element_type>(span));
+  });
+  const float log_alpha[1] = {agent.log_alpha()};
+  w.add("log_alpha", Dtype::f32, {1}, std::span<const float>(log_alpha));
+  const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
+  w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
+  w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
+  return ok();
+}
+
+inline Expected<void> check_header(const TensorFile& f, int s, int a, const std::string& hidden) {
+  const std::string* format = f.metadata("format");
+  if (format == nullptr || *format != "sac.checkpoint") return fail(ErrorCode::mismatch, "not a sac checkpoint");
+  const std::string* version = f.metadata("format_version");
+  if (version == nullptr || *version != std::to_string(checkpoint_version)) {
+    return fail(ErrorCode::unsupported, "checkpoint format version " + (version ? *version : std::string("?")) +
+                                            " is not supported (this build reads version " + std::to_string(checkpoint_version) + ")");
+  }
+  const std::string *fs = f.metadata("state_size"), *fa = f.metadata("action_size"), *fh = f.metadata("hidden");
+  const std::string* scalar = f.metadata("scalar");
+  if (!fs || !fa || !fh || !scalar) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks sizes");
+  if (*scalar != "F32") return fail(ErrorCode::mismatch, "checkpoint holds " + *scalar + " parameters, this agent F32");
+  if (*fs != std::to_string(s) || *fa != std::to_string(a) || *fh != hidden) {
+    return fail(ErrorCode::mismatch, "checkpoint is for state size " + *fs + ", action size " + *fa + ", hidden (" + *fh +
+                                         "); this agent has " + std::to_string(s) + ", " + std::to_string(a) + ", (" + hidden + ")");
+  }
+  return ok();
+}
+
+// A pending copy from the file into the agent; made only once every tensor has been checked.
+struct Copy {
+  std::span<const std::byte> from;
+  std::span<std::byte> to;
+};
 
 template <int S, int A, class H>
 Expected<void> stage_agent(const TensorFile& f, Agent<S, A, H>& agent, std::vector<Copy>& copies) {
@@ -221,9 +225,8 @@ inline bool all_zero(const std::array<std::uint64_t, 4>& state) { return (state[
 /// non_finite Error and the file is left as it was.
 template <int S, int A, class H>
 Expected<void> save_agent(const std::filesystem::path& path, const Agent<S, A, H>& agent) {
-  if (std::optional<std::string> bad = detail::unsavable_tensor(agent)) return fail(ErrorCode::non_finite, *bad + ": nothing written");
   TensorWriter w;
-  detail::write_agent(w, agent);
+  if (Expected<void> written = detail::write_agent(w, agent); !written) return written;
   return w.write_atomic(path);
 }
 
@@ -276,12 +279,9 @@ Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& age
 template <Environment E, int S, int A, class H>
 Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer, bool with_buffer = true,
                                const std::map<std::string, std::string>& extra = {}) {
-  if (std::optional<std::string> bad = detail::unsavable_tensor(trainer.agent())) {
-    return fail(ErrorCode::non_finite, *bad + ": nothing written");
-  }
   TensorWriter w;
   for (const auto& [k, v] : extra) w.metadata(k, v);
-  detail::write_agent(w, trainer.agent());
+  if (Expected<void> written = detail::write_agent(w, trainer.agent()); !written) return written;
   using Loop = typename Trainer<E, S, A, H>::LoopState;
   const Loop loop = trainer.loop_state();
   const std::int64_t counters[4] = {loop.step, loop.updates, loop.episodes, loop.started ? 1 : 0};
@@ -343,8 +343,8 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer
   if (detail::all_zero(*resets) || detail::all_zero(*actions) || detail::all_zero(*sampling) || detail::all_zero(*evaluation)) {
     return fail(ErrorCode::corrupt_data, "checkpoint holds an all-zero generator state");
   }
-  for (int j = 0; j < S; ++j) {
-    if (!std::isfinite((*observation)[std::size_t(j)])) return fail(ErrorCode::corrupt_data, "checkpoint's loop.observation holds NaN or Inf");
+  if (!detail::all_finite_floats(std::as_bytes(std::span<const float>(*observation)))) {
+    return fail(ErrorCode::corrupt_data, "checkpoint's loop.observation holds NaN or Inf");
   }
   std::vector<double> env_state;
   if constexpr (StatefulEnvironment<E>) {

@@ -677,13 +677,9 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
       const PpoStats stats = agent.update(rollout);
       rollout.clear();
       ++summary.updates;
-      const std::pair<const char*, double> measures[] = {{"policy_loss", stats.policy_loss}, {"value_loss", stats.value_loss},
-                                                         {"entropy", stats.entropy}, {"approx_kl", stats.approx_kl}};
-      for (const auto& [name, value] : measures) {
-        if (!std::isfinite(value)) {
-          return refuse(step, "update " + std::to_string(summary.updates) + ": " + name + " is " + (std::isnan(value) ? "NaN" : "Inf") +
-                                  ": training diverged (lower the learning rate)");
-        }
+      if (std::optional<std::string> bad = non_finite_value({{"policy_loss", stats.policy_loss}, {"value_loss", stats.value_loss},
+                                                             {"entropy", stats.entropy}, {"approx_kl", stats.approx_kl}})) {
+        return refuse(step, "update " + std::to_string(summary.updates) + ": " + *bad + ": training diverged (lower the learning rate)");
       }
       if (callbacks.on_update) callbacks.on_update(step + 1, stats);
     }

@@ -16,7 +16,6 @@ module;
 #include <span>
 #include <string>
 #include <type_traits>
-#include <utility>
 #include <vector>
 
 export module sac.rl:train;
@@ -109,19 +108,6 @@ struct TrainSummary {
   EvalRecord final_eval;     ///< the evaluation after the last step
 };
 
-namespace detail {
-/// Names the first measure of an update that is NaN or Inf ("critic_loss is Inf"); nullopt when all are finite.
-[[nodiscard]] inline std::optional<std::string> non_finite_measure(const UpdateStats& s) {
-  const std::pair<const char*, double> measures[] = {{"critic_loss", s.critic_loss}, {"actor_loss", s.actor_loss},
-                                                     {"alpha_loss", s.alpha_loss},   {"alpha", s.alpha},
-                                                     {"entropy", s.entropy},         {"mean_q", s.mean_q}};
-  for (const auto& [name, value] : measures) {
-    if (!std::isfinite(value)) return std::string(name) + " is " + (std::isnan(value) ? "NaN" : "Inf");
-  }
-  return std::nullopt;
-}
-}  // namespace detail
-
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`);
 /// fewer than one is an invalid_argument Error (the mean of none is not a number). A task error,
 /// and a NaN or Inf observation, reward or action (non_finite), is an Error naming the episode
@@ -151,7 +137,7 @@ Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
       Expected<Step<S>> s = env.step(rescale_action<A>(a, low, high));
       if (!s) return refuse(s.error().code, t, s.error().detail);
       std::optional<std::string> bad = non_finite_entry<S>(s->observation, "observation");
-      if (!bad && !std::isfinite(s->reward)) bad = std::string("reward is ") + (std::isnan(s->reward) ? "NaN" : "Inf");
+      if (!bad) bad = non_finite_value({{"reward", s->reward}});
       if (bad) return refuse(ErrorCode::non_finite, t, "the task's " + *bad);
       ret += s->reward;
       obs = s->observation;
@@ -255,7 +241,9 @@ class Trainer {
           buffer_.sample(sampling_, batch_);
           const UpdateStats stats = agent_->update(batch_);
           ++updates_;
-          if (std::optional<std::string> bad = detail::non_finite_measure(stats)) {
+          if (std::optional<std::string> bad = non_finite_value({{"critic_loss", stats.critic_loss}, {"actor_loss", stats.actor_loss},
+                                                                 {"alpha_loss", stats.alpha_loss}, {"alpha", stats.alpha},
+                                                                 {"entropy", stats.entropy}, {"mean_q", stats.mean_q}})) {
             const long long step = step_++;  // this step is done and stored, as steps() then says
             return fail(ErrorCode::non_finite, "training step " + std::to_string(step) + ", update " + std::to_string(updates_) +
                                                    ": " + *bad + ": training diverged (lower the learning rates, or scale the rewards)");

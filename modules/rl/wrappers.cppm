@@ -5,6 +5,7 @@ module;
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <initializer_list>
 #include <limits>
 #include <optional>
 #include <string>
@@ -30,11 +31,22 @@ template <int N>
   return std::nullopt;
 }
 
+/// A name and the value it names, for non_finite_value.
+using NamedValue = std::pair<const char*, double>;
+
+/// Names the first NaN or Inf of `values` as "<name> is NaN" (or Inf); nullopt when all are
+/// finite. The loops check a reward and an update's measures (losses, alpha, ...) with it.
+[[nodiscard]] inline std::optional<std::string> non_finite_value(std::initializer_list<NamedValue> values) {
+  for (const auto& [name, value] : values) {
+    if (!std::isfinite(value)) return std::string(name) + " is " + (std::isnan(value) ? "NaN" : "Inf");
+  }
+  return std::nullopt;
+}
+
 /// Names a reward no loop can learn from: NaN, Inf, or a magnitude beyond float's range (the
 /// replay buffer and the rollouts store rewards as float, where it would be Inf); nullopt otherwise.
 [[nodiscard]] inline std::optional<std::string> unlearnable_reward(double reward) {
-  if (std::isnan(reward)) return std::string("reward is NaN");
-  if (std::isinf(reward)) return std::string("reward is Inf");
+  if (std::optional<std::string> bad = non_finite_value({{"reward", reward}})) return bad;
   if (std::fabs(reward) > double(std::numeric_limits<float>::max())) {
     char text[80];
     std::snprintf(text, sizeof text, "reward %.6g is beyond float's range", reward);

@@ -85,6 +85,8 @@ TEST_CASE("the loops' checks name the first field that cannot be learnt from, an
   CHECK_FALSE(non_finite_entry<3>(Eigen::Vector3f(1, -2, 3e38f), "observation").has_value());
   CHECK(named(non_finite_entry<3>(Eigen::Vector3f(1, inf, nan), "observation")) == "observation[1] is Inf");
   CHECK(named(non_finite_entry<3>(Eigen::Vector3f(nan, inf, 0), "action")) == "action[0] is NaN");
+  CHECK_FALSE(sac::rl::non_finite_value({{"critic_loss", 1.0}, {"alpha", 0.0}}).has_value());
+  CHECK(named(sac::rl::non_finite_value({{"critic_loss", 1.0}, {"alpha", double(inf)}, {"mean_q", double(nan)}})) == "alpha is Inf");
   CHECK_FALSE(unlearnable_reward(-3.4e38).has_value());
   CHECK_FALSE(unlearnable_reward(0.0).has_value());
   CHECK(named(unlearnable_reward(-3.5e38)) == "reward -3.5e+38 is beyond float's range");
