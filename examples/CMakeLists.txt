@@ -126,6 +126,10 @@ if(SAC_BUILD_TESTS)
                   "train;--steps;10;--out;${CMAKE_BINARY_DIR}/cli-holds-a-run")
   sac_cli_refuses(ablate_out_holds_a_run "sac ablate: [^\n]*single-q-seed1 already holds a run \\(checkpoint.safetensors\\)"
                   "ablate;--steps;10;--seeds;2;--out;${CMAKE_BINARY_DIR}/cli-holds-a-run/ablation")
+  # An earlier ablation's table, its run folders gone, is not rewritten either (it was).
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-holds-a-table/ablation.csv "mode,seed,final_return\n")
+  sac_cli_refuses(ablate_out_holds_a_table "sac ablate: [^\n]*cli-holds-a-table already holds an ablation \\(ablation.csv\\)[^\n]*--overwrite"
+                  "ablate;--steps;10;--seeds;1;--out;${CMAKE_BINARY_DIR}/cli-holds-a-table")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-key.ini "steps = 300\nbogus = 1\n")
   sac_cli_refuses(config_unknown_key "cli-bad-key.ini:2: unknown key 'bogus'" "train;--config;${CMAKE_BINARY_DIR}/cli-bad-key.ini")
   # An empty value took the next argument as its value; a repeated key and a file naming another

@@ -146,6 +146,20 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
     int seed;
     RunConfig config;
   };
+  // The table and figure of an earlier ablation in --out are not replaced without --overwrite
+  // either: with its run folders gone (moved, or removed to save space), they were, unsaid.
+  if (!base.overwrite) {
+    std::string found;
+    for (const char* name : {"ablation.csv", "ablation.dat", "ablation.svg", "ablation.png"}) {
+      std::error_code ec;
+      if (fs::exists(fs::symlink_status(fs::path(base.out) / name, ec))) found += (found.empty() ? "" : ", ") + std::string(name);
+    }
+    if (!found.empty()) {
+      std::fprintf(stderr, "sac ablate: %s already holds an ablation (%s): choose another --out, or pass --overwrite\n",
+                   base.out.c_str(), found.c_str());
+      return 2;
+    }
+  }
   std::vector<Job> queue;
   for (std::size_t m = 0; m < modes.size(); ++m) {
     for (int k = 0; k < seeds; ++k) {
