@@ -1,6 +1,7 @@
-// Checkpoints in the safetensors layout: everything an agent (and, optionally, its training loop)
-// needs to continue exactly. Tensors are named like a PyTorch state dict ("policy.l0.weight" is
-// [out, in]); the metadata holds the format version, the sizes, the options and a checksum.
+// Checkpoints in the safetensors layout: everything an agent (SAC's Agent, or Td3Agent for TD3 and
+// DDPG) and, optionally, its training loop need to continue exactly. Tensors are named like a
+// PyTorch state dict ("policy.l0.weight" is [out, in]); the metadata holds the format version, the
+// kind of agent, the sizes, the options and a checksum.
 // Loading checks every name, dtype and shape before it changes anything: a failed load leaves the
 // agent and the trainer as they were.
 module;
@@ -28,12 +29,14 @@ import :environment;
 import :options;
 import :replay_buffer;
 import :agent;
+import :td3;
 import :train;
 
 export namespace sac::rl {
 
-/// The checkpoint format version this build writes and reads.
-inline constexpr int checkpoint_version = 1;
+/// The checkpoint format version this build writes. It reads it and version 1, which held SAC
+/// agents only and named no agent kind.
+inline constexpr int checkpoint_version = 2;
 
 namespace detail {
 template <class H>
@@ -46,6 +49,22 @@ struct HiddenText<nn::Hidden<H...>> {
     return s;
   }
 };
+
+// Whether an agent type is a float32 Td3Agent (TD3 or DDPG), or SAC's float32 Agent: the two kinds
+// a checkpoint holds.
+template <class T>
+inline constexpr bool is_td3_agent = false;
+template <int S, int A, class H>
+inline constexpr bool is_td3_agent<Td3Agent<S, A, H>> = true;
+template <class T>
+inline constexpr bool is_sac_agent = false;
+template <int S, int A, class H>
+inline constexpr bool is_sac_agent<Agent<S, A, H>> = true;
+// The "agent" metadata entry of an agent type's checkpoints.
+template <class AgentT>
+constexpr const char* agent_kind() {
+  return is_td3_agent<std::remove_const_t<AgentT>> ? "td3" : "sac";
+}
 
 template <class T>
 constexpr Dtype dtype_of() {
@@ -67,13 +86,20 @@ void for_each_layer(const std::string& prefix, Params params, F&& f) {
   }
 }
 
-// Every tensor of an agent, for saving (const agent) and loading (mutable agent) alike.
+// Every tensor of an agent, for saving (const agent) and loading (mutable agent) alike: SAC's
+// policy, or TD3's actor and target actor; the critics and their targets (Q2 too in single-Q
+// mode, where it stays as initialised); the optimisers' moments.
 template <class AgentT, class F>
 void for_each_agent_tensor(AgentT& agent, F&& f) {
-  using PolicyNet = typename std::remove_const_t<AgentT>::Policy::Network;
   using QNet = typename std::remove_const_t<AgentT>::Critic::Network;
   const auto vec = [](std::size_t n) { return std::vector<std::int64_t>{std::int64_t(n)}; };
-  for_each_layer<PolicyNet>("policy", agent.policy().network().parameters(), f);
+  if constexpr (is_td3_agent<std::remove_const_t<AgentT>>) {
+    using ActorNet = typename std::remove_const_t<AgentT>::Actor;
+    for_each_layer<ActorNet>("actor", agent.actor().parameters(), f);
+    for_each_layer<ActorNet>("target.actor", agent.target_actor().parameters(), f);
+  } else {
+    for_each_layer<typename std::remove_const_t<AgentT>::Policy::Network>("policy", agent.policy().network().parameters(), f);
+  }
   for_each_layer<QNet>("critic.q1", agent.critic().q1_network().parameters(), f);
   for_each_layer<QNet>("critic.q2", agent.critic().q2_network().parameters(), f);
   for_each_layer<QNet>("target.q1", agent.target_critic().q1_network().parameters(), f);
@@ -82,16 +108,21 @@ void for_each_agent_tensor(AgentT& agent, F&& f) {
   f("optim.actor.exp_avg_sq", vec(agent.actor_optimizer().size()), agent.actor_optimizer().second_moments());
   f("optim.critic.exp_avg", vec(agent.critic_optimizer().size()), agent.critic_optimizer().first_moments());
   f("optim.critic.exp_avg_sq", vec(agent.critic_optimizer().size()), agent.critic_optimizer().second_moments());
-  f("optim.alpha.exp_avg", vec(1), agent.alpha_optimizer().first_moments());
-  f("optim.alpha.exp_avg_sq", vec(1), agent.alpha_optimizer().second_moments());
+  if constexpr (!is_td3_agent<std::remove_const_t<AgentT>>) {
+    f("optim.alpha.exp_avg", vec(1), agent.alpha_optimizer().first_moments());
+    f("optim.alpha.exp_avg_sq", vec(1), agent.alpha_optimizer().second_moments());
+  }
+}
+
+// A double as %.17g (it reads back to the same bits).
+inline std::string g17(double x) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return std::string(buf);
 }
 
 inline std::string options_text(const SacOptions& o) {
-  auto d = [](double x) {
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%.17g", x);
-    return std::string(buf);
-  };
+  const auto d = g17;
   return "actor_lr=" + d(o.actor_lr) + " critic_lr=" + d(o.critic_lr) + " alpha_lr=" + d(o.alpha_lr) + " gamma=" + d(o.gamma) +
          " tau=" + d(o.tau) + " batch_size=" + std::to_string(o.batch_size) +
          " alpha_mode=" + (o.alpha_mode == AlphaMode::automatic ? "automatic" : "fixed") + " alpha=" + d(o.alpha) +
@@ -100,6 +131,16 @@ inline std::string options_text(const SacOptions& o) {
          " twin_critics=" + (o.twin_critics ? "true" : "false") + " log_std_min=" + d(o.policy.log_std_min) +
          " log_std_max=" + d(o.policy.log_std_max) +
          " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact") +
+         " products=" + std::string(nn::products_name(o.products));
+}
+
+inline std::string options_text(const Td3Options& o) {
+  const auto d = g17;
+  return "actor_lr=" + d(o.actor_lr) + " critic_lr=" + d(o.critic_lr) + " gamma=" + d(o.gamma) + " tau=" + d(o.tau) +
+         " batch_size=" + std::to_string(o.batch_size) + " policy_delay=" + std::to_string(o.policy_delay) +
+         " target_noise=" + d(o.target_noise) + " target_noise_clip=" + d(o.target_noise_clip) +
+         " exploration_noise=" + d(o.exploration_noise) + " twin_critics=" + (o.twin_critics ? "true" : "false") +
+         " adam_beta1=" + d(o.adam_beta1) + " adam_beta2=" + d(o.adam_beta2) + " adam_eps=" + d(o.adam_eps) +
          " products=" + std::string(nn::products_name(o.products));
 }
 
@@ -120,50 +161,89 @@ inline const char* holds_what(const std::string& name) {
   return is_second_moment(name) ? " holds NaN, Inf or a negative value" : " holds NaN or Inf";
 }
 
+// The agent's one float besides its tensors: SAC's log_alpha, TD3's last actor loss.
+template <class AgentT>
+float agent_scalar(const AgentT& agent) {
+  if constexpr (is_td3_agent<AgentT>) {
+    return agent.last_actor_loss();
+  } else {
+    return agent.log_alpha();
+  }
+}
+template <class AgentT>
+constexpr const char* agent_scalar_name() {
+  return is_td3_agent<AgentT> ? "td3.last_actor_loss" : "log_alpha";
+}
+
 // The first agent tensor that holds NaN or Inf (or a negative second moment), as "the agent's
 // <name> ..."; nullopt when the agent can be saved. A trained agent never holds one: one that
 // does has diverged, and a file of it could not be loaded.
-template <int S, int A, class H>
-std::optional<std::string> unsavable_tensor(const Agent<S, A, H>& agent) {
+template <class AgentT>
+std::optional<std::string> unsavable_tensor(const AgentT& agent) {
   std::optional<std::string> bad;
   for_each_agent_tensor(agent, [&](const std::string& name, const std::vector<std::int64_t>&, auto span) {
     if (!bad && !all_finite_floats(std::as_bytes(span), is_second_moment(name))) bad = "the agent's " + name + holds_what(name);
   });
-  if (!bad && !std::isfinite(agent.log_alpha())) bad = "the agent's log_alpha is not finite";
+  if (!bad && !std::isfinite(agent_scalar(agent))) bad = std::string("the agent's ") + agent_scalar_name<AgentT>() + " is not finite";
   return bad;
 }
 
 // Writes the agent's metadata and tensors into `w`, or, for an agent holding NaN or Inf, nothing
 // and a non_finite Error.
-template <int S, int A, class H>
-Expected<void> write_agent(TensorWriter& w, const Agent<S, A, H>& agent) {
+template <class AgentT>
+Expected<void> write_agent(TensorWriter& w, const AgentT& agent) {
+  static_assert(is_sac_agent<AgentT> || is_td3_agent<AgentT>, "SAC_CHECKPOINT_AGENT: checkpoints hold a float32 Agent or Td3Agent");
   if (std::optional<std::string> bad = unsavable_tensor(agent)) return fail(ErrorCode::non_finite, *bad + ": nothing written");
   w.metadata("format", "sac.checkpoint");
   w.metadata("format_version", std::to_string(checkpoint_version));
-  w.metadata("state_size", std::to_string(S));
-  w.metadata("action_size", std::to_string(A));
-  w.metadata("hidden", HiddenText<H>::text());
+  w.metadata("agent", agent_kind<AgentT>());
+  w.metadata("critics", agent.critic().twin() ? "2" : "1");
+  w.metadata("state_size", std::to_string(AgentT::state_size));
+  w.metadata("action_size", std::to_string(AgentT::action_size));
+  w.metadata("hidden", HiddenText<typename AgentT::HiddenLayers>::text());
   w.metadata("scalar", "F32");
   w.metadata("options", options_text(agent.options()));
   for_each_agent_tensor(agent, [&](const std::string& name, std::vector<std::int64_t> shape, auto span) {
     w.add(name, dtype_of<typename decltype(span)::element_type>(), std::move(shape),
           std::span<const typename decltype(span)::element_type>(span));
   });
-  const float log_alpha[1] = {agent.log_alpha()};
-  w.add("log_alpha", Dtype::f32, {1}, std::span<const float>(log_alpha));
-  const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
-  w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
+  const float scalar[1] = {agent_scalar(agent)};
+  w.add(agent_scalar_name<AgentT>(), Dtype::f32, {1}, std::span<const float>(scalar));
+  if constexpr (is_td3_agent<AgentT>) {
+    const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.updates()};
+    w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));  // the last: updates, policy_delay's count
+  } else {
+    const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
+    w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
+  }
   w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
   return ok();
 }
 
-inline Expected<void> check_header(const TensorFile& f, int s, int a, const std::string& hidden) {
+// Checks the format, version, kind of agent, critic count and sizes of a file against an agent's.
+template <class AgentT>
+Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
+  static_assert(is_sac_agent<AgentT> || is_td3_agent<AgentT>, "SAC_CHECKPOINT_AGENT: checkpoints hold a float32 Agent or Td3Agent");
+  const int s = AgentT::state_size, a = AgentT::action_size;
+  const std::string hidden = HiddenText<typename AgentT::HiddenLayers>::text();
   const std::string* format = f.metadata("format");
   if (format == nullptr || *format != "sac.checkpoint") return fail(ErrorCode::mismatch, "not a sac checkpoint");
   const std::string* version = f.metadata("format_version");
-  if (version == nullptr || *version != std::to_string(checkpoint_version)) {
+  if (version == nullptr || (*version != std::to_string(checkpoint_version) && *version != "1")) {
     return fail(ErrorCode::unsupported, "checkpoint format version " + (version ? *version : std::string("?")) +
-                                            " is not supported (this build reads version " + std::to_string(checkpoint_version) + ")");
+                                            " is not supported (this build reads versions 1 and " + std::to_string(checkpoint_version) + ")");
+  }
+  // Version 1 held SAC agents and said nothing of the kind or the critics; version 2 names both.
+  const std::string* kind = f.metadata("agent");
+  const std::string* critics = f.metadata("critics");
+  if (*version != "1" && (kind == nullptr || critics == nullptr)) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the agent or critics entry");
+  const std::string held = kind != nullptr ? *kind : std::string("sac");
+  if (held != agent_kind<AgentT>()) {
+    return fail(ErrorCode::mismatch, "checkpoint holds a " + held + " agent, this agent is " + agent_kind<AgentT>());
+  }
+  const std::string wanted = agent.critic().twin() ? "2" : "1";
+  if (critics != nullptr && *critics != wanted) {
+    return fail(ErrorCode::mismatch, "checkpoint's agent has " + *critics + " critic(s), this agent " + wanted + " (twin_critics differs)");
   }
   const std::string *fs = f.metadata("state_size"), *fa = f.metadata("action_size"), *fh = f.metadata("hidden");
   const std::string* scalar = f.metadata("scalar");
@@ -182,9 +262,9 @@ struct Copy {
   std::span<std::byte> to;
 };
 
-template <int S, int A, class H>
-Expected<void> stage_agent(const TensorFile& f, Agent<S, A, H>& agent, std::vector<Copy>& copies) {
-  if (Expected<void> h = check_header(f, S, A, HiddenText<H>::text()); !h) return h;
+template <class AgentT>
+Expected<void> stage_agent(const TensorFile& f, AgentT& agent, std::vector<Copy>& copies) {
+  if (Expected<void> h = check_header(f, agent); !h) return h;
   Expected<void> result = ok();
   for_each_agent_tensor(agent, [&](const std::string& name, const std::vector<std::int64_t>& shape, auto span) {
     if (!result) return;
@@ -230,42 +310,72 @@ Expected<void> save_agent(const std::filesystem::path& path, const Agent<S, A, H
   return w.write_atomic(path);
 }
 
+/// Saves a TD3 (or DDPG) agent: actor, target actor, critics and their targets, Adam moments and
+/// step counts, the update count (policy_delay's phase), the last actor loss and the noise
+/// generator's state. As the SAC overload: atomic, and nothing written for an agent holding NaN or Inf.
+template <int S, int A, class H>
+Expected<void> save_agent(const std::filesystem::path& path, const Td3Agent<S, A, H>& agent) {
+  TensorWriter w;
+  if (Expected<void> written = detail::write_agent(w, agent); !written) return written;
+  return w.write_atomic(path);
+}
+
 namespace detail {
 // Checks every agent tensor of an already-read file, then applies them all (or nothing).
-template <int S, int A, class H>
-Expected<void> load_agent_from(const TensorFile& f, Agent<S, A, H>& agent) {
+template <class AgentT>
+Expected<void> load_agent_from(const TensorFile& f, AgentT& agent) {
   std::vector<Copy> copies;
   if (Expected<void> s = stage_agent(f, agent, copies); !s) return s;
-  Expected<std::array<float, 1>> log_alpha = read_array<float, 1>(f, "log_alpha");
+  Expected<std::array<float, 1>> scalar = read_array<float, 1>(f, agent_scalar_name<AgentT>());
   Expected<std::array<std::int64_t, 3>> steps = read_array<std::int64_t, 3>(f, "optim.steps");
   Expected<std::array<std::uint64_t, 4>> rng = read_array<std::uint64_t, 4>(f, "rng.agent");
-  if (!log_alpha) return Unexpected<Error>(log_alpha.error());
+  if (!scalar) return Unexpected<Error>(scalar.error());
   if (!steps) return Unexpected<Error>(steps.error());
   if (!rng) return Unexpected<Error>(rng.error());
   if ((*steps)[0] < 0 || (*steps)[1] < 0 || (*steps)[2] < 0) return fail(ErrorCode::corrupt_data, "negative optimiser step count");
   if (all_zero(*rng)) return fail(ErrorCode::corrupt_data, "all-zero random state");
-  if (!std::isfinite((*log_alpha)[0])) return fail(ErrorCode::corrupt_data, "log_alpha is not finite");
+  if (!std::isfinite((*scalar)[0])) return fail(ErrorCode::corrupt_data, std::string(agent_scalar_name<AgentT>()) + " is not finite");
   apply(copies);
-  agent.set_log_alpha((*log_alpha)[0]);
   agent.actor_optimizer().set_steps((*steps)[0]);
   agent.critic_optimizer().set_steps((*steps)[1]);
-  agent.alpha_optimizer().set_steps((*steps)[2]);
+  if constexpr (is_td3_agent<AgentT>) {
+    agent.set_update_state((*steps)[2], (*scalar)[0]);
+  } else {
+    agent.set_log_alpha((*scalar)[0]);
+    agent.alpha_optimizer().set_steps((*steps)[2]);
+  }
   agent.rng().set_state(*rng);
   return ok();
 }
 }  // namespace detail
 
 /// Loads what save_agent (or save_checkpoint) wrote, read into `f`, into `agent`; on any error
-/// (wrong sizes, dtype, unknown version) the agent is left unchanged.
+/// (another kind of agent, wrong sizes, dtype, unknown version) the agent is left unchanged.
 template <int S, int A, class H>
 Expected<void> load_agent(const TensorFile& f, Agent<S, A, H>& agent) {
   return detail::load_agent_from(f, agent);
 }
 
-/// Loads what save_agent (or save_checkpoint) wrote into `agent`; on any error (wrong sizes,
-/// dtype, truncated file, bad checksum, unknown version) the agent is left unchanged.
+/// Loads what save_agent (or save_checkpoint) wrote for a TD3 or DDPG agent, read into `f`, into
+/// `agent`; on any error (a SAC file, another critic count, wrong sizes, ...) the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const TensorFile& f, Td3Agent<S, A, H>& agent) {
+  return detail::load_agent_from(f, agent);
+}
+
+/// Loads what save_agent (or save_checkpoint) wrote into `agent`; on any error (another kind of
+/// agent, wrong sizes, dtype, truncated file, bad checksum, unknown version) the agent is left unchanged.
 template <int S, int A, class H>
 Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& agent) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  return load_agent(*f, agent);
+}
+
+/// Loads what save_agent (or save_checkpoint) wrote for a TD3 or DDPG agent into `agent`; on any
+/// error the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const std::filesystem::path& path, Td3Agent<S, A, H>& agent) {
   Expected<TensorFile> f = TensorFile::read(path);
   if (!f) return Unexpected<Error>(f.error());
   return load_agent(*f, agent);
@@ -276,13 +386,13 @@ Expected<void> load_agent(const std::filesystem::path& path, Agent<S, A, H>& age
 /// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
 /// `extra` adds metadata entries (the command line records the task's name). An agent holding NaN
 /// or Inf (it diverged) is a non_finite Error and the file is left as it was.
-template <Environment E, int S, int A, class H>
-Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer, bool with_buffer = true,
+template <Environment E, int S, int A, class H, class AgentT>
+Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H, AgentT>& trainer, bool with_buffer = true,
                                const std::map<std::string, std::string>& extra = {}) {
   TensorWriter w;
   for (const auto& [k, v] : extra) w.metadata(k, v);
-  if (Expected<void> written = detail::write_agent(w, trainer.agent()); !written) return written;
-  using Loop = typename Trainer<E, S, A, H>::LoopState;
+  if (Expected<void> written = detail::write_agent(w, std::as_const(trainer.agent())); !written) return written;
+  using Loop = typename Trainer<E, S, A, H, AgentT>::LoopState;
   const Loop loop = trainer.loop_state();
   const std::int64_t counters[4] = {loop.step, loop.updates, loop.episodes, loop.started ? 1 : 0};
   w.add("loop.counters", Dtype::i64, {4}, std::span<const std::int64_t>(counters));
@@ -317,9 +427,9 @@ Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
 /// Loads a save_checkpoint file, read into `f`, into `trainer` (and its agent and task). Checks
 /// everything first; on error nothing changes. A file without the replay buffer empties the
 /// trainer's buffer.
-template <Environment E, int S, int A, class H>
-Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer) {
-  if (Expected<void> h = detail::check_header(f, S, A, detail::HiddenText<H>::text()); !h) return h;
+template <Environment E, int S, int A, class H, class AgentT>
+Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>& trainer) {
+  if (Expected<void> h = detail::check_header(f, trainer.agent()); !h) return h;
   auto counters = detail::read_array<std::int64_t, 4>(f, "loop.counters");
   auto resets = detail::read_array<std::uint64_t, 4>(f, "rng.resets");
   auto actions = detail::read_array<std::uint64_t, 4>(f, "rng.random_actions");
@@ -414,7 +524,7 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer
   } else {
     trainer.buffer().clear();  // what the trainer held belongs to another run
   }
-  typename Trainer<E, S, A, H>::LoopState loop;
+  typename Trainer<E, S, A, H, AgentT>::LoopState loop;
   loop.step = (*counters)[0];
   loop.updates = (*counters)[1];
   loop.episodes = (*counters)[2];
@@ -444,8 +554,8 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H>& trainer
 
 /// Reads `path` and loads it with load_checkpoint(const TensorFile&, ...) above; a file that cannot
 /// be read or fails its checks changes nothing.
-template <Environment E, int S, int A, class H>
-Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H>& trainer) {
+template <Environment E, int S, int A, class H, class AgentT>
+Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H, AgentT>& trainer) {
   Expected<TensorFile> f = TensorFile::read(path);
   if (!f) return Unexpected<Error>(f.error());
   return load_checkpoint(*f, trainer);

@@ -238,15 +238,38 @@ class Td3Agent {
   /// f (mu = tanh(f)).
   [[nodiscard]] const Actor& actor() const noexcept { return actor_; }
   /// f' of the target actor.
+  [[nodiscard]] Actor& target_actor() noexcept { return target_actor_; }
+  /// f' of the target actor.
   [[nodiscard]] const Actor& target_actor() const noexcept { return target_actor_; }
   /// Q1, Q2.
   [[nodiscard]] Critic& critic() noexcept { return critic_; }
   /// Q1, Q2.
   [[nodiscard]] const Critic& critic() const noexcept { return critic_; }
   /// Q1', Q2'.
+  [[nodiscard]] Critic& target_critic() noexcept { return target_; }
+  /// Q1', Q2'.
   [[nodiscard]] const Critic& target_critic() const noexcept { return target_; }
+  /// The actor's optimiser.
+  [[nodiscard]] nn::Adam<Scalar>& actor_optimizer() noexcept { return actor_adam_; }
+  /// The actor's optimiser.
+  [[nodiscard]] const nn::Adam<Scalar>& actor_optimizer() const noexcept { return actor_adam_; }
+  /// The critics' optimiser.
+  [[nodiscard]] nn::Adam<Scalar>& critic_optimizer() noexcept { return critic_adam_; }
+  /// The critics' optimiser.
+  [[nodiscard]] const nn::Adam<Scalar>& critic_optimizer() const noexcept { return critic_adam_; }
+  /// The last computed L_mu (what update() reports between the actor's steps).
+  [[nodiscard]] Scalar last_actor_loss() const noexcept { return actor_loss_; }
+  /// Sets the update count and the last L_mu, when loading a checkpoint: the next update's
+  /// policy_delay phase and its reported actor_loss continue from them.
+  void set_update_state(long long updates, Scalar last_actor_loss) {
+    expects(updates >= 0, "Td3Agent::set_update_state: the update count cannot be negative");
+    updates_ = updates;
+    actor_loss_ = last_actor_loss;
+  }
   /// The generator behind every noise draw (act and update).
   [[nodiscard]] Rng& rng() noexcept { return rng_; }
+  /// The generator behind every noise draw.
+  [[nodiscard]] const Rng& rng() const noexcept { return rng_; }
   /// a' of the last compute_target(), A x B, in [-1, 1].
   [[nodiscard]] nn::ConstBatchMap<A, Scalar> next_actions() const {
     return nn::batch_map<A>(next_action_.data(), nn::Index(options_.batch_size));

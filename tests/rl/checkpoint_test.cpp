@@ -24,6 +24,8 @@ namespace fs = std::filesystem;
 using sac::nn::Hidden;
 using SmallAgent = sac::rl::Agent<3, 1, Hidden<16, 16>>;
 using SmallTrainer = sac::rl::Trainer<sac::envs::Pendulum, 3, 1, Hidden<16, 16>>;
+using SmallTd3 = sac::rl::Td3Agent<3, 1, Hidden<16, 16>>;
+using SmallTd3Trainer = sac::rl::Trainer<sac::envs::Pendulum, 3, 1, Hidden<16, 16>, SmallTd3>;
 
 fs::path temp_dir() {
   const fs::path d = fs::temp_directory_path() / ("sac-ckpt-test-" + std::to_string(::getpid()));
@@ -59,6 +61,41 @@ std::uint64_t agent_hash(const SmallAgent& a) {
   h = sac::nn::hash_bits(std::vector<float>{a.log_alpha()}, h);
   for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
   return h + std::uint64_t(a.actor_optimizer().steps());
+}
+
+// A fingerprint of everything a TD3 agent holds.
+std::uint64_t agent_hash(const SmallTd3& a) {
+  std::uint64_t h = sac::nn::hash_bits(a.actor().parameters());
+  h = sac::nn::hash_bits(a.target_actor().parameters(), h);
+  h = sac::nn::hash_bits(a.critic().q1_network().parameters(), h);
+  h = sac::nn::hash_bits(a.critic().q2_network().parameters(), h);
+  h = sac::nn::hash_bits(a.target_critic().q1_network().parameters(), h);
+  h = sac::nn::hash_bits(a.target_critic().q2_network().parameters(), h);
+  h = sac::nn::hash_bits(a.actor_optimizer().first_moments(), h);
+  h = sac::nn::hash_bits(a.actor_optimizer().second_moments(), h);
+  h = sac::nn::hash_bits(a.critic_optimizer().first_moments(), h);
+  h = sac::nn::hash_bits(a.critic_optimizer().second_moments(), h);
+  h = sac::nn::hash_bits(std::vector<float>{a.last_actor_loss()}, h);
+  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
+  return h + std::uint64_t(a.actor_optimizer().steps()) * 7 + std::uint64_t(a.critic_optimizer().steps()) * 3 + std::uint64_t(a.updates());
+}
+
+sac::rl::Td3Options small_td3_options(bool ddpg = false) {
+  sac::rl::Td3Options o = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};
+  o.batch_size = 16;
+  return o;
+}
+
+// TD3 (or DDPG) after 174 steps: 74 updates, an even count, so TD3's next update (the 75th) is a
+// critic-only one that reports the last actor loss.
+SmallTd3 trained_td3(std::uint64_t seed, bool ddpg = false) {
+  auto agent = SmallTd3::create(small_td3_options(ddpg), seed).value();
+  sac::envs::Pendulum env, eval;
+  auto t = small_train();
+  t.total_steps = 174;
+  REQUIRE(sac::rl::train(agent, env, eval, t).has_value());
+  REQUIRE(agent.updates() == 74);
+  return agent;
 }
 
 SmallAgent trained_agent(std::uint64_t seed) {
@@ -170,6 +207,118 @@ TEST_CASE("an agent round-trips through a checkpoint bit for bit") {
   fs::remove_all(dir);
 }
 
+TEST_CASE("a TD3 or DDPG agent round-trips through a checkpoint bit for bit, and its next updates are the same") {
+  const fs::path dir = temp_dir();
+  for (bool ddpg : {false, true}) {
+    CAPTURE(ddpg);
+    SmallTd3 a = trained_td3(1, ddpg);
+    REQUIRE(sac::rl::save_agent(dir / "td3.safetensors", a).has_value());
+    SmallTd3 b = SmallTd3::create(small_td3_options(ddpg), 99).value();
+    CHECK(agent_hash(a) != agent_hash(b));
+    REQUIRE(sac::rl::load_agent(dir / "td3.safetensors", b).has_value());
+    CHECK(agent_hash(a) == agent_hash(b));
+    CHECK(b.updates() == 74);
+    CHECK(b.last_actor_loss() == a.last_actor_loss());
+    // The same batch into both: the same stats (the policy_delay phase, the reported actor loss)
+    // and the same parameters after, for a critic-only update and the actor update after it.
+    sac::rl::ReplayBuffer<3, 1> buffer(64);
+    sac::Rng rng(5);
+    auto uniform3 = [&] { return sac::rl::Observation<3>(rng.uniform(-1.0f, 1.0f), rng.uniform(-1.0f, 1.0f), rng.uniform(-8.0f, 8.0f)); };
+    for (int i = 0; i < 64; ++i) {
+      const sac::rl::Observation<3> s0 = uniform3(), s1 = uniform3();
+      buffer.add(s0, sac::rl::Action<1>(rng.uniform(-1.0f, 1.0f)), rng.uniform(-16.0f, 0.0f), s1, i % 9 == 0);
+    }
+    SmallTd3::Batch batch(16);
+    for (int k = 0; k < 2; ++k) {
+      buffer.sample(rng, batch);
+      const sac::rl::UpdateStats sa = a.update(batch), sb = b.update(batch);
+      CHECK(sa.critic_loss == sb.critic_loss);
+      CHECK(sa.actor_loss == sb.actor_loss);
+      CHECK(agent_hash(a) == agent_hash(b));
+    }
+    CHECK(a.act(sac::rl::Observation<3>::Ones(), sac::rl::ActMode::stochastic) == b.act(sac::rl::Observation<3>::Ones(), sac::rl::ActMode::stochastic));
+    std::uint64_t n = 0;
+    const std::vector<char> bytes = read_bytes(dir / "td3.safetensors");
+    std::memcpy(&n, bytes.data(), 8);
+    const std::string header(bytes.data() + 8, n);
+    CHECK(header.find("\"agent\":\"td3\"") != std::string::npos);
+    CHECK(header.find(ddpg ? "\"critics\":\"1\"" : "\"critics\":\"2\"") != std::string::npos);
+    CHECK(header.find("\"target.actor.l0.weight\":{\"dtype\":\"F32\",\"shape\":[16,3]") != std::string::npos);
+    CHECK(header.find("policy_delay=" + std::to_string(ddpg ? 1 : 2)) != std::string::npos);
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a checkpoint of another kind of agent, or another critic count, is a mismatch and changes nothing") {
+  const fs::path dir = temp_dir();
+  REQUIRE(sac::rl::save_agent(dir / "sac.safetensors", trained_agent(2)).has_value());
+  REQUIRE(sac::rl::save_agent(dir / "td3.safetensors", trained_td3(2)).has_value());
+  REQUIRE(sac::rl::save_agent(dir / "ddpg.safetensors", trained_td3(2, true)).has_value());
+  auto refused = [](const sac::Expected<void>& r, const std::string& message) {
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().message() == message);
+  };
+  SmallAgent sac_agent = SmallAgent::create(small_options(), 7).value();
+  const std::uint64_t sac_before = agent_hash(sac_agent);
+  refused(sac::rl::load_agent(dir / "td3.safetensors", sac_agent), "mismatch: checkpoint holds a td3 agent, this agent is sac");
+  CHECK(agent_hash(sac_agent) == sac_before);
+  SmallTd3 td3 = SmallTd3::create(small_td3_options(), 7).value();
+  const std::uint64_t td3_before = agent_hash(td3);
+  refused(sac::rl::load_agent(dir / "sac.safetensors", td3), "mismatch: checkpoint holds a sac agent, this agent is td3");
+  refused(sac::rl::load_agent(dir / "ddpg.safetensors", td3),
+          "mismatch: checkpoint's agent has 1 critic(s), this agent 2 (twin_critics differs)");
+  CHECK(agent_hash(td3) == td3_before);
+  sac::rl::SacOptions single = small_options();
+  single.twin_critics = false;
+  SmallAgent single_q = SmallAgent::create(single, 7).value();
+  refused(sac::rl::load_agent(dir / "sac.safetensors", single_q),
+          "mismatch: checkpoint's agent has 2 critic(s), this agent 1 (twin_critics differs)");
+  // A trainer's checkpoint of one kind into a trainer of the other.
+  {
+    auto agent = SmallTd3::create(small_td3_options(), 11).value();
+    sac::envs::Pendulum env, eval;
+    SmallTd3Trainer trainer(agent, env, eval, small_train());
+    REQUIRE(trainer.run(120).has_value());
+    REQUIRE(sac::rl::save_checkpoint(dir / "td3-run.safetensors", trainer).has_value());
+  }
+  auto agent = SmallAgent::create(small_options(), 5).value();
+  sac::envs::Pendulum env, eval;
+  SmallTrainer trainer(agent, env, eval, small_train());
+  const std::uint64_t before = agent_hash(agent);
+  refused(sac::rl::load_checkpoint(dir / "td3-run.safetensors", trainer), "mismatch: checkpoint holds a td3 agent, this agent is sac");
+  CHECK(agent_hash(agent) == before);
+  CHECK(trainer.steps() == 0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a version 1 file (SAC only, before the agent and critics entries) still loads; a version 2 file without them is corrupt") {
+  const fs::path dir = temp_dir();
+  SmallAgent a = trained_agent(6);
+  REQUIRE(sac::rl::save_agent(dir / "v2.safetensors", a).has_value());
+  const std::vector<char> v2 = read_bytes(dir / "v2.safetensors");
+  // Header text of the same length, so the offsets stand; the checksum covers the data only.
+  auto replaced = [](std::vector<char> bytes, const std::string& from, const std::string& to) {
+    REQUIRE(from.size() == to.size());
+    const auto at = std::search(bytes.begin(), bytes.end(), from.begin(), from.end());
+    REQUIRE(at != bytes.end());
+    std::copy(to.begin(), to.end(), at);
+    return bytes;
+  };
+  const std::vector<char> unnamed = replaced(replaced(v2, "\"agent\":\"sac\"", "\"xgent\":\"sac\""), "\"critics\":", "\"xritics\":");
+  write_bytes(dir / "v1.safetensors", replaced(unnamed, "\"format_version\":\"2\"", "\"format_version\":\"1\""));
+  SmallAgent b = SmallAgent::create(small_options(), 8).value();
+  REQUIRE(sac::rl::load_agent(dir / "v1.safetensors", b).has_value());
+  CHECK(agent_hash(a) == agent_hash(b));
+  write_bytes(dir / "unnamed.safetensors", unnamed);
+  SmallAgent c = SmallAgent::create(small_options(), 8).value();
+  const std::uint64_t before = agent_hash(c);
+  const auto r = sac::rl::load_agent(dir / "unnamed.safetensors", c);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().message() == "corrupt_data: checkpoint metadata lacks the agent or critics entry");
+  CHECK(agent_hash(c) == before);
+  fs::remove_all(dir);
+}
+
 TEST_CASE("the file is safetensors: header length, JSON header, PyTorch-layout tensors") {
   const fs::path dir = temp_dir();
   SmallAgent a = trained_agent(2);
@@ -180,7 +329,9 @@ TEST_CASE("the file is safetensors: header length, JSON header, PyTorch-layout t
   REQUIRE(n % 8 == 0);
   const std::string header(bytes.data() + 8, n);
   CHECK(header.find("\"policy.l0.weight\":{\"dtype\":\"F32\",\"shape\":[16,3]") != std::string::npos);
-  CHECK(header.find("\"format_version\":\"1\"") != std::string::npos);
+  CHECK(header.find("\"format_version\":\"2\"") != std::string::npos);
+  CHECK(header.find("\"agent\":\"sac\"") != std::string::npos);
+  CHECK(header.find("\"critics\":\"2\"") != std::string::npos);
   auto f = sac::TensorFile::read(dir / "a.safetensors").value();
   auto w = f.tensor("policy.l0.weight", sac::Dtype::f32, {16, 3}).value();
   float first = 0;
@@ -374,6 +525,18 @@ TEST_CASE("an agent holding NaN or Inf (it diverged) is not saved, and the last 
   v = kept_v;
   CHECK(sac::rl::save_agent(agent_file, agent).has_value());  // finite again, so saved
   CHECK(read_bytes(agent_file) == agent_bytes);
+  // TD3's the same way.
+  SmallTd3 td3 = trained_td3(3);
+  REQUIRE(sac::rl::save_agent(agent_file, td3).has_value());
+  const std::vector<char> td3_bytes = read_bytes(agent_file);
+  float& t = td3.target_actor().parameters()[2];
+  const float kept_t = t;
+  t = std::numeric_limits<float>::infinity();
+  const auto r = sac::rl::save_agent(agent_file, td3);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().message() == "non_finite: the agent's target.actor.l0.weight holds NaN or Inf: nothing written");
+  CHECK(read_bytes(agent_file) == td3_bytes);
+  t = kept_t;
   fs::remove_all(dir);
 }
 
@@ -447,6 +610,50 @@ TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a
     REQUIRE(at != renamed.end());
     std::copy(to.begin(), to.end(), at);
     refused(renamed, "checkpoint holds replay.states but no replay.info");
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("TD3 and DDPG resume is exact: N steps, save, load into fresh objects, M more == N + M without stopping") {
+  const fs::path dir = temp_dir();
+  for (bool ddpg : {false, true}) {
+    CAPTURE(ddpg);
+    auto agent_a = SmallTd3::create(small_td3_options(ddpg), 11).value();
+    sac::envs::Pendulum env_a, eval_a;
+    sac::rl::TrainOptions every_update = small_train();
+    every_update.log_interval = 1;
+    SmallTd3Trainer ta(agent_a, env_a, eval_a, every_update);
+    std::vector<double> returns_a, losses_a;
+    sac::rl::TrainCallbacks rec_a;
+    rec_a.on_episode = [&](const sac::rl::EpisodeRecord& e) { returns_a.push_back(e.episode_return); };
+    rec_a.on_update = [&](long long, const sac::rl::UpdateStats& s) { losses_a.push_back(s.actor_loss); };
+    REQUIRE(ta.run(700, rec_a).has_value());
+
+    // Stopped at step 350: 250 updates, even, so TD3's first update after the resume (the 251st)
+    // is critic-only and reports the actor loss saved in the file.
+    std::vector<double> returns_b, losses_b;
+    sac::rl::TrainCallbacks rec_b;
+    rec_b.on_episode = [&](const sac::rl::EpisodeRecord& e) { returns_b.push_back(e.episode_return); };
+    rec_b.on_update = [&](long long, const sac::rl::UpdateStats& s) { losses_b.push_back(s.actor_loss); };
+    {
+      auto agent_b = SmallTd3::create(small_td3_options(ddpg), 11).value();
+      sac::envs::Pendulum env_b, eval_b;
+      SmallTd3Trainer tb(agent_b, env_b, eval_b, every_update);
+      REQUIRE(tb.run(350, rec_b).has_value());
+      REQUIRE(agent_b.updates() == 250);
+      REQUIRE(sac::rl::save_checkpoint(dir / "mid.safetensors", tb).has_value());
+    }
+    auto agent_c = SmallTd3::create(small_td3_options(ddpg), 12345).value();
+    sac::envs::Pendulum env_c, eval_c;
+    SmallTd3Trainer tc(agent_c, env_c, eval_c, every_update);
+    REQUIRE(sac::rl::load_checkpoint(dir / "mid.safetensors", tc).has_value());
+    CHECK(tc.steps() == 350);
+    REQUIRE(tc.run(700, rec_b).has_value());
+    CHECK(agent_hash(agent_a) == agent_hash(agent_c));
+    CHECK(sac::nn::bitwise_equal(ta.buffer().raw_states(), tc.buffer().raw_states()));
+    CHECK(returns_a == returns_b);
+    CHECK(losses_a == losses_b);
+    CHECK(ta.updates() == tc.updates());
   }
   fs::remove_all(dir);
 }
