@@ -1,5 +1,5 @@
-// Checkpoints in the safetensors layout: everything an agent (SAC's Agent, or Td3Agent for TD3 and
-// DDPG) and, optionally, its training loop need to continue exactly. Tensors are named like a
+// Checkpoints in the safetensors layout: everything an agent (SAC's Agent, Td3Agent for TD3 and
+// DDPG, PpoAgent) and, optionally, the off-policy training loop need to continue exactly. Tensors are named like a
 // PyTorch state dict ("policy.l0.weight" is [out, in]); the metadata holds the format version, the
 // kind of agent, the sizes, the options and a checksum.
 // Loading checks every name, dtype and shape before it changes anything: a failed load leaves the
@@ -15,6 +15,7 @@ module;
 #include <type_traits>
 #include <utility>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <optional>
 #include <span>
@@ -30,6 +31,7 @@ import :options;
 import :replay_buffer;
 import :agent;
 import :td3;
+import :ppo;
 import :train;
 
 export namespace sac::rl {
@@ -50,20 +52,35 @@ struct HiddenText<nn::Hidden<H...>> {
   }
 };
 
-// Whether an agent type is a float32 Td3Agent (TD3 or DDPG), or SAC's float32 Agent: the two kinds
-// a checkpoint holds.
+// Whether an agent type is SAC's float32 Agent, a float32 Td3Agent (TD3 or DDPG) or a float32
+// PpoAgent: the three kinds a checkpoint holds.
+template <class T>
+inline constexpr bool is_sac_agent = false;
+template <int S, int A, class H>
+inline constexpr bool is_sac_agent<Agent<S, A, H>> = true;
 template <class T>
 inline constexpr bool is_td3_agent = false;
 template <int S, int A, class H>
 inline constexpr bool is_td3_agent<Td3Agent<S, A, H>> = true;
 template <class T>
-inline constexpr bool is_sac_agent = false;
+inline constexpr bool is_ppo_agent = false;
 template <int S, int A, class H>
-inline constexpr bool is_sac_agent<Agent<S, A, H>> = true;
+inline constexpr bool is_ppo_agent<PpoAgent<S, A, H>> = true;
+template <class T>
+concept CheckpointAgent = is_sac_agent<T> || is_td3_agent<T> || is_ppo_agent<T>;
 // The "agent" metadata entry of an agent type's checkpoints.
 template <class AgentT>
 constexpr const char* agent_kind() {
-  return is_td3_agent<std::remove_const_t<AgentT>> ? "td3" : "sac";
+  return is_td3_agent<AgentT> ? "td3" : (is_ppo_agent<AgentT> ? "ppo" : "sac");
+}
+// The "critics" metadata entry: Q networks in use (SAC, TD3), or PPO's one value function.
+template <class AgentT>
+std::string critic_count(const AgentT& agent) {
+  if constexpr (is_ppo_agent<AgentT>) {
+    return "1";
+  } else {
+    return agent.critic().twin() ? "2" : "1";
+  }
 }
 
 template <class T>
@@ -86,31 +103,41 @@ void for_each_layer(const std::string& prefix, Params params, F&& f) {
   }
 }
 
-// Every tensor of an agent, for saving (const agent) and loading (mutable agent) alike: SAC's
-// policy, or TD3's actor and target actor; the critics and their targets (Q2 too in single-Q
-// mode, where it stays as initialised); the optimisers' moments.
+// Every float tensor of an agent, for saving (const agent) and loading (mutable agent) alike:
+// SAC's policy, or TD3's actor and target actor; the critics and their targets (Q2 too in
+// single-Q mode, where it stays as initialised); the optimisers' moments. PPO's: mu, log sigma,
+// V and the one optimiser's moments.
 template <class AgentT, class F>
 void for_each_agent_tensor(AgentT& agent, F&& f) {
-  using QNet = typename std::remove_const_t<AgentT>::Critic::Network;
   const auto vec = [](std::size_t n) { return std::vector<std::int64_t>{std::int64_t(n)}; };
-  if constexpr (is_td3_agent<std::remove_const_t<AgentT>>) {
-    using ActorNet = typename std::remove_const_t<AgentT>::Actor;
-    for_each_layer<ActorNet>("actor", agent.actor().parameters(), f);
-    for_each_layer<ActorNet>("target.actor", agent.target_actor().parameters(), f);
+  if constexpr (is_ppo_agent<std::remove_const_t<AgentT>>) {
+    using Ppo = std::remove_const_t<AgentT>;
+    for_each_layer<typename Ppo::Actor>("actor", agent.actor().parameters(), f);
+    f("log_std", vec(std::size_t(Ppo::action_size)), agent.log_std());
+    for_each_layer<typename Ppo::Critic>("critic", agent.critic().parameters(), f);
+    f("optim.exp_avg", vec(agent.optimizer().size()), agent.optimizer().first_moments());
+    f("optim.exp_avg_sq", vec(agent.optimizer().size()), agent.optimizer().second_moments());
   } else {
-    for_each_layer<typename std::remove_const_t<AgentT>::Policy::Network>("policy", agent.policy().network().parameters(), f);
-  }
-  for_each_layer<QNet>("critic.q1", agent.critic().q1_network().parameters(), f);
-  for_each_layer<QNet>("critic.q2", agent.critic().q2_network().parameters(), f);
-  for_each_layer<QNet>("target.q1", agent.target_critic().q1_network().parameters(), f);
-  for_each_layer<QNet>("target.q2", agent.target_critic().q2_network().parameters(), f);
-  f("optim.actor.exp_avg", vec(agent.actor_optimizer().size()), agent.actor_optimizer().first_moments());
-  f("optim.actor.exp_avg_sq", vec(agent.actor_optimizer().size()), agent.actor_optimizer().second_moments());
-  f("optim.critic.exp_avg", vec(agent.critic_optimizer().size()), agent.critic_optimizer().first_moments());
-  f("optim.critic.exp_avg_sq", vec(agent.critic_optimizer().size()), agent.critic_optimizer().second_moments());
-  if constexpr (!is_td3_agent<std::remove_const_t<AgentT>>) {
-    f("optim.alpha.exp_avg", vec(1), agent.alpha_optimizer().first_moments());
-    f("optim.alpha.exp_avg_sq", vec(1), agent.alpha_optimizer().second_moments());
+    using QNet = typename std::remove_const_t<AgentT>::Critic::Network;
+    if constexpr (is_td3_agent<std::remove_const_t<AgentT>>) {
+      using ActorNet = typename std::remove_const_t<AgentT>::Actor;
+      for_each_layer<ActorNet>("actor", agent.actor().parameters(), f);
+      for_each_layer<ActorNet>("target.actor", agent.target_actor().parameters(), f);
+    } else {
+      for_each_layer<typename std::remove_const_t<AgentT>::Policy::Network>("policy", agent.policy().network().parameters(), f);
+    }
+    for_each_layer<QNet>("critic.q1", agent.critic().q1_network().parameters(), f);
+    for_each_layer<QNet>("critic.q2", agent.critic().q2_network().parameters(), f);
+    for_each_layer<QNet>("target.q1", agent.target_critic().q1_network().parameters(), f);
+    for_each_layer<QNet>("target.q2", agent.target_critic().q2_network().parameters(), f);
+    f("optim.actor.exp_avg", vec(agent.actor_optimizer().size()), agent.actor_optimizer().first_moments());
+    f("optim.actor.exp_avg_sq", vec(agent.actor_optimizer().size()), agent.actor_optimizer().second_moments());
+    f("optim.critic.exp_avg", vec(agent.critic_optimizer().size()), agent.critic_optimizer().first_moments());
+    f("optim.critic.exp_avg_sq", vec(agent.critic_optimizer().size()), agent.critic_optimizer().second_moments());
+    if constexpr (!is_td3_agent<std::remove_const_t<AgentT>>) {
+      f("optim.alpha.exp_avg", vec(1), agent.alpha_optimizer().first_moments());
+      f("optim.alpha.exp_avg_sq", vec(1), agent.alpha_optimizer().second_moments());
+    }
   }
 }
 
@@ -132,6 +159,20 @@ inline std::string options_text(const SacOptions& o) {
          " log_std_max=" + d(o.policy.log_std_max) +
          " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact") +
          " products=" + std::string(nn::products_name(o.products));
+}
+
+inline std::string options_text(const PpoOptions& o) {
+  const auto d = g17;
+  const auto b = [](bool x) { return std::string(x ? "true" : "false"); };
+  return "lr=" + d(o.lr) + " anneal_lr=" + b(o.anneal_lr) + " gamma=" + d(o.gamma) + " gae_lambda=" + d(o.gae_lambda) +
+         " rollout_steps=" + std::to_string(o.rollout_steps) + " minibatch_size=" + std::to_string(o.minibatch_size) +
+         " epochs=" + std::to_string(o.epochs) + " clip_coef=" + d(o.clip_coef) + " clip_value_loss=" + b(o.clip_value_loss) +
+         " ent_coef=" + d(o.ent_coef) + " vf_coef=" + d(o.vf_coef) + " max_grad_norm=" + d(o.max_grad_norm) +
+         " target_kl=" + d(o.target_kl) + " normalize_advantages=" + b(o.normalize_advantages) +
+         " initial_log_std=" + d(o.initial_log_std) + " normalize_observations=" + b(o.normalize_observations) +
+         " normalize_rewards=" + b(o.normalize_rewards) + " observation_clip=" + d(o.observation_clip) +
+         " reward_clip=" + d(o.reward_clip) + " adam_beta1=" + d(o.adam_beta1) + " adam_beta2=" + d(o.adam_beta2) +
+         " adam_eps=" + d(o.adam_eps);
 }
 
 inline std::string options_text(const Td3Options& o) {
@@ -161,7 +202,7 @@ inline const char* holds_what(const std::string& name) {
   return is_second_moment(name) ? " holds NaN, Inf or a negative value" : " holds NaN or Inf";
 }
 
-// The agent's one float besides its tensors: SAC's log_alpha, TD3's last actor loss.
+// The agent's one float besides its tensors: SAC's log_alpha, TD3's last actor loss (PPO has none).
 template <class AgentT>
 float agent_scalar(const AgentT& agent) {
   if constexpr (is_td3_agent<AgentT>) {
@@ -184,20 +225,45 @@ std::optional<std::string> unsavable_tensor(const AgentT& agent) {
   for_each_agent_tensor(agent, [&](const std::string& name, const std::vector<std::int64_t>&, auto span) {
     if (!bad && !all_finite_floats(std::as_bytes(span), is_second_moment(name))) bad = "the agent's " + name + holds_what(name);
   });
-  if (!bad && !std::isfinite(agent_scalar(agent))) bad = std::string("the agent's ") + agent_scalar_name<AgentT>() + " is not finite";
+  if constexpr (is_ppo_agent<AgentT>) {
+    const auto& o = agent.observation_statistics();
+    if (!bad && !o.valid_state(o.mean(), o.variance(), o.count())) bad = "the agent's observation statistics are not finite";
+  } else {
+    if (!bad && !std::isfinite(agent_scalar(agent))) bad = std::string("the agent's ") + agent_scalar_name<AgentT>() + " is not finite";
+  }
   return bad;
+}
+
+// PPO's state besides its float tensors: the optimiser's step count and (annealed) learning rate,
+// the action-noise and shuffle generators, the last epoch's order, the observation statistics.
+template <int S, int A, class H>
+void write_ppo_state(TensorWriter& w, const PpoAgent<S, A, H>& agent) {
+  const std::int64_t steps[1] = {agent.optimizer().steps()};
+  w.add("optim.steps", Dtype::i64, {1}, std::span<const std::int64_t>(steps));
+  const double lr[1] = {agent.optimizer().options().lr};
+  w.add("optim.lr", Dtype::f64, {1}, std::span<const double>(lr));
+  w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
+  w.add("rng.shuffle", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.shuffle_rng().state()));
+  const std::span<const std::uint32_t> order = agent.epoch_order();
+  const std::vector<std::uint64_t> order64(order.begin(), order.end());
+  w.add("ppo.epoch_order", Dtype::u64, {std::int64_t(order64.size())}, std::span<const std::uint64_t>(order64));
+  const auto& o = agent.observation_statistics();
+  w.add("obs_norm.mean", Dtype::f64, {S}, std::span<const double>(o.mean().data(), S));
+  w.add("obs_norm.var", Dtype::f64, {S}, std::span<const double>(o.variance().data(), S));
+  const double count[1] = {o.count()};
+  w.add("obs_norm.count", Dtype::f64, {1}, std::span<const double>(count));
+  w.metadata("normalize_observations", agent.options().normalize_observations ? "true" : "false");
 }
 
 // Writes the agent's metadata and tensors into `w`, or, for an agent holding NaN or Inf, nothing
 // and a non_finite Error.
-template <class AgentT>
+template <CheckpointAgent AgentT>
 Expected<void> write_agent(TensorWriter& w, const AgentT& agent) {
-  static_assert(is_sac_agent<AgentT> || is_td3_agent<AgentT>, "SAC_CHECKPOINT_AGENT: checkpoints hold a float32 Agent or Td3Agent");
   if (std::optional<std::string> bad = unsavable_tensor(agent)) return fail(ErrorCode::non_finite, *bad + ": nothing written");
   w.metadata("format", "sac.checkpoint");
   w.metadata("format_version", std::to_string(checkpoint_version));
   w.metadata("agent", agent_kind<AgentT>());
-  w.metadata("critics", agent.critic().twin() ? "2" : "1");
+  w.metadata("critics", critic_count(agent));
   w.metadata("state_size", std::to_string(AgentT::state_size));
   w.metadata("action_size", std::to_string(AgentT::action_size));
   w.metadata("hidden", HiddenText<typename AgentT::HiddenLayers>::text());
@@ -207,23 +273,26 @@ Expected<void> write_agent(TensorWriter& w, const AgentT& agent) {
     w.add(name, dtype_of<typename decltype(span)::element_type>(), std::move(shape),
           std::span<const typename decltype(span)::element_type>(span));
   });
-  const float scalar[1] = {agent_scalar(agent)};
-  w.add(agent_scalar_name<AgentT>(), Dtype::f32, {1}, std::span<const float>(scalar));
-  if constexpr (is_td3_agent<AgentT>) {
-    const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.updates()};
-    w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));  // the last: updates, policy_delay's count
+  if constexpr (is_ppo_agent<AgentT>) {
+    write_ppo_state(w, agent);
   } else {
-    const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
-    w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
+    const float scalar[1] = {agent_scalar(agent)};
+    w.add(agent_scalar_name<AgentT>(), Dtype::f32, {1}, std::span<const float>(scalar));
+    if constexpr (is_td3_agent<AgentT>) {
+      const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.updates()};
+      w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));  // the last: updates, policy_delay's count
+    } else {
+      const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
+      w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
+    }
+    w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
   }
-  w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
   return ok();
 }
 
 // Checks the format, version, kind of agent, critic count and sizes of a file against an agent's.
-template <class AgentT>
+template <CheckpointAgent AgentT>
 Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
-  static_assert(is_sac_agent<AgentT> || is_td3_agent<AgentT>, "SAC_CHECKPOINT_AGENT: checkpoints hold a float32 Agent or Td3Agent");
   const int s = AgentT::state_size, a = AgentT::action_size;
   const std::string hidden = HiddenText<typename AgentT::HiddenLayers>::text();
   const std::string* format = f.metadata("format");
@@ -241,9 +310,19 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
   if (held != agent_kind<AgentT>()) {
     return fail(ErrorCode::mismatch, "checkpoint holds a " + held + " agent, this agent is " + agent_kind<AgentT>());
   }
-  const std::string wanted = agent.critic().twin() ? "2" : "1";
+  const std::string wanted = critic_count(agent);
   if (critics != nullptr && *critics != wanted) {
     return fail(ErrorCode::mismatch, "checkpoint's agent has " + *critics + " critic(s), this agent " + wanted + " (twin_critics differs)");
+  }
+  if constexpr (is_ppo_agent<AgentT>) {
+    // Statistics loaded into an agent that does not normalise (or none into one that does) would
+    // change every action unsaid.
+    const std::string* normalizes = f.metadata("normalize_observations");
+    const std::string mine = agent.options().normalize_observations ? "true" : "false";
+    if (normalizes == nullptr) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the normalize_observations entry");
+    if (*normalizes != mine) {
+      return fail(ErrorCode::mismatch, "checkpoint's agent has normalize_observations " + *normalizes + ", this agent " + mine);
+    }
   }
   const std::string *fs = f.metadata("state_size"), *fa = f.metadata("action_size"), *fh = f.metadata("hidden");
   const std::string* scalar = f.metadata("scalar");
@@ -321,11 +400,9 @@ Expected<void> save_agent(const std::filesystem::path& path, const Td3Agent<S, A
 }
 
 namespace detail {
-// Checks every agent tensor of an already-read file, then applies them all (or nothing).
+// Checks the state a SAC or TD3 agent holds besides its float tensors; returns what sets it.
 template <class AgentT>
-Expected<void> load_agent_from(const TensorFile& f, AgentT& agent) {
-  std::vector<Copy> copies;
-  if (Expected<void> s = stage_agent(f, agent, copies); !s) return s;
+Expected<std::function<void()>> stage_scalars(const TensorFile& f, AgentT& agent) {
   Expected<std::array<float, 1>> scalar = read_array<float, 1>(f, agent_scalar_name<AgentT>());
   Expected<std::array<std::int64_t, 3>> steps = read_array<std::int64_t, 3>(f, "optim.steps");
   Expected<std::array<std::uint64_t, 4>> rng = read_array<std::uint64_t, 4>(f, "rng.agent");
@@ -335,19 +412,97 @@ Expected<void> load_agent_from(const TensorFile& f, AgentT& agent) {
   if ((*steps)[0] < 0 || (*steps)[1] < 0 || (*steps)[2] < 0) return fail(ErrorCode::corrupt_data, "negative optimiser step count");
   if (all_zero(*rng)) return fail(ErrorCode::corrupt_data, "all-zero random state");
   if (!std::isfinite((*scalar)[0])) return fail(ErrorCode::corrupt_data, std::string(agent_scalar_name<AgentT>()) + " is not finite");
-  apply(copies);
-  agent.actor_optimizer().set_steps((*steps)[0]);
-  agent.critic_optimizer().set_steps((*steps)[1]);
-  if constexpr (is_td3_agent<AgentT>) {
-    agent.set_update_state((*steps)[2], (*scalar)[0]);
-  } else {
-    agent.set_log_alpha((*scalar)[0]);
-    agent.alpha_optimizer().set_steps((*steps)[2]);
+  return std::function<void()>([&agent, scalar = (*scalar)[0], steps = *steps, rng = *rng] {
+    agent.actor_optimizer().set_steps(steps[0]);
+    agent.critic_optimizer().set_steps(steps[1]);
+    if constexpr (is_td3_agent<AgentT>) {
+      agent.set_update_state(steps[2], scalar);
+    } else {
+      agent.set_log_alpha(scalar);
+      agent.alpha_optimizer().set_steps(steps[2]);
+    }
+    agent.rng().set_state(rng);
+  });
+}
+
+// Checks what write_ppo_state wrote; returns what sets it.
+template <int S, int A, class H>
+Expected<std::function<void()>> stage_scalars(const TensorFile& f, PpoAgent<S, A, H>& agent) {
+  Expected<std::array<std::int64_t, 1>> steps = read_array<std::int64_t, 1>(f, "optim.steps");
+  Expected<std::array<double, 1>> lr = read_array<double, 1>(f, "optim.lr");
+  Expected<std::array<std::uint64_t, 4>> rng = read_array<std::uint64_t, 4>(f, "rng.agent");
+  Expected<std::array<std::uint64_t, 4>> shuffle = read_array<std::uint64_t, 4>(f, "rng.shuffle");
+  Expected<std::array<double, std::size_t(S)>> mean = read_array<double, std::size_t(S)>(f, "obs_norm.mean");
+  Expected<std::array<double, std::size_t(S)>> var = read_array<double, std::size_t(S)>(f, "obs_norm.var");
+  Expected<std::array<double, 1>> count = read_array<double, 1>(f, "obs_norm.count");
+  for (const Error* e : {steps ? nullptr : &steps.error(), lr ? nullptr : &lr.error(), rng ? nullptr : &rng.error(),
+                         shuffle ? nullptr : &shuffle.error(), mean ? nullptr : &mean.error(), var ? nullptr : &var.error(),
+                         count ? nullptr : &count.error()}) {
+    if (e != nullptr) return Unexpected<Error>(*e);
   }
-  agent.rng().set_state(*rng);
+  const std::size_t rollout_steps = agent.epoch_order().size();
+  const std::optional<std::vector<std::int64_t>> order_shape = f.shape("ppo.epoch_order");
+  if (order_shape && order_shape->size() == 1 && (*order_shape)[0] != std::int64_t(rollout_steps)) {
+    return fail(ErrorCode::mismatch, "checkpoint's agent has rollout_steps " + std::to_string((*order_shape)[0]) + ", this agent " +
+                                         std::to_string(rollout_steps));
+  }
+  Expected<std::span<const std::byte>> order_bytes = f.tensor("ppo.epoch_order", Dtype::u64, {std::int64_t(rollout_steps)});
+  if (!order_bytes) return Unexpected<Error>(order_bytes.error());
+  std::vector<std::uint32_t> order(rollout_steps);
+  for (std::size_t i = 0; i < rollout_steps; ++i) {
+    std::uint64_t v;
+    std::memcpy(&v, order_bytes->data() + i * sizeof v, sizeof v);
+    order[i] = v <= 0xFFFFFFFFu ? std::uint32_t(v) : 0xFFFFFFFFu;  // out of range either way: refused below
+  }
+  if (!agent.is_permutation_of_steps(order)) return fail(ErrorCode::corrupt_data, "checkpoint's ppo.epoch_order is not a permutation of the rollout's steps");
+  if ((*steps)[0] < 0) return fail(ErrorCode::corrupt_data, "negative optimiser step count");
+  if (!((*lr)[0] > 0.0 && std::isfinite((*lr)[0]))) return fail(ErrorCode::corrupt_data, "checkpoint's optim.lr is not a positive finite rate");
+  if (all_zero(*rng) || all_zero(*shuffle)) return fail(ErrorCode::corrupt_data, "all-zero random state");
+  using Stats = RunningMeanStd<S>;
+  typename Stats::Vector m, v;
+  for (int j = 0; j < S; ++j) {
+    m[j] = (*mean)[std::size_t(j)];
+    v[j] = (*var)[std::size_t(j)];
+  }
+  if (!Stats::valid_state(m, v, (*count)[0])) {
+    return fail(ErrorCode::corrupt_data, "checkpoint's observation statistics are not finite, or a variance is negative, or the count not positive");
+  }
+  return std::function<void()>([&agent, steps = (*steps)[0], lr = (*lr)[0], rng = *rng, shuffle = *shuffle, order = std::move(order), m, v,
+                                count = (*count)[0]] {
+    agent.optimizer().set_steps(steps);
+    agent.optimizer().set_learning_rate(lr);
+    agent.rng().set_state(rng);
+    agent.shuffle_rng().set_state(shuffle);
+    agent.set_epoch_order(order);
+    agent.observation_statistics().set_state(m, v, count);
+  });
+}
+
+// Checks every agent tensor and the rest of an agent's state in an already-read file, then applies
+// them all (or nothing).
+template <class AgentT>
+Expected<void> load_agent_from(const TensorFile& f, AgentT& agent) {
+  std::vector<Copy> copies;
+  if (Expected<void> s = stage_agent(f, agent, copies); !s) return s;
+  Expected<std::function<void()>> rest = stage_scalars(f, agent);
+  if (!rest) return Unexpected<Error>(rest.error());
+  apply(copies);
+  (*rest)();
   return ok();
 }
 }  // namespace detail
+
+/// Saves a PPO agent: mu, log sigma, V, the optimiser's moments, step count and (annealed)
+/// learning rate, both generators, the last epoch's order and the observation statistics, so that
+/// a loaded agent acts, evaluates and updates in the same bits. train_ppo's loop itself (the
+/// rollout in progress, the reward scaler) is not saved: a new train_ppo call starts a new one.
+/// Atomic, and nothing written for an agent holding NaN or Inf.
+template <int S, int A, class H>
+Expected<void> save_agent(const std::filesystem::path& path, const PpoAgent<S, A, H>& agent) {
+  TensorWriter w;
+  if (Expected<void> written = detail::write_agent(w, agent); !written) return written;
+  return w.write_atomic(path);
+}
 
 /// Loads what save_agent (or save_checkpoint) wrote, read into `f`, into `agent`; on any error
 /// (another kind of agent, wrong sizes, dtype, unknown version) the agent is left unchanged.
@@ -360,6 +515,13 @@ Expected<void> load_agent(const TensorFile& f, Agent<S, A, H>& agent) {
 /// `agent`; on any error (a SAC file, another critic count, wrong sizes, ...) the agent is left unchanged.
 template <int S, int A, class H>
 Expected<void> load_agent(const TensorFile& f, Td3Agent<S, A, H>& agent) {
+  return detail::load_agent_from(f, agent);
+}
+
+/// Loads what save_agent wrote for a PPO agent, read into `f`, into `agent`; on any error (another
+/// kind of agent, rollout_steps or normalize_observations, wrong sizes, ...) the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const TensorFile& f, PpoAgent<S, A, H>& agent) {
   return detail::load_agent_from(f, agent);
 }
 
@@ -559,6 +721,14 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   Expected<TensorFile> f = TensorFile::read(path);
   if (!f) return Unexpected<Error>(f.error());
   return load_checkpoint(*f, trainer);
+}
+
+/// Loads what save_agent wrote for a PPO agent into `agent`; on any error the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const std::filesystem::path& path, PpoAgent<S, A, H>& agent) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  return load_agent(*f, agent);
 }
 
 }  // namespace sac::rl

@@ -36,6 +36,17 @@ class RunningMeanStd {
   [[nodiscard]] const Vector& variance() const noexcept { return var_; }
   /// The number of samples seen plus the initial 1e-4.
   [[nodiscard]] double count() const noexcept { return count_; }
+  /// Whether (mean, variance, count) could be statistics: finite, variance >= 0, count > 0.
+  [[nodiscard]] static bool valid_state(const Vector& mean, const Vector& variance, double count) {
+    return mean.allFinite() && variance.allFinite() && (variance.array() >= 0.0).all() && std::isfinite(count) && count > 0.0;
+  }
+  /// Sets the statistics (restoring a checkpoint); precondition: valid_state(mean, variance, count).
+  void set_state(const Vector& mean, const Vector& variance, double count) {
+    expects(valid_state(mean, variance, count), "RunningMeanStd::set_state: the statistics must be finite, the variance >= 0, the count > 0");
+    mean_ = mean;
+    var_ = variance;
+    count_ = count;
+  }
 
  private:
   Vector mean_ = Vector::Zero();

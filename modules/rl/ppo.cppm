@@ -292,6 +292,8 @@ class PpoAgent {
   }
   /// The running statistics of the observations.
   [[nodiscard]] const RunningMeanStd<S>& observation_statistics() const noexcept { return observations_; }
+  /// The running statistics of the observations (restoring a checkpoint).
+  [[nodiscard]] RunningMeanStd<S>& observation_statistics() noexcept { return observations_; }
 
   // --- Acting. ------------------------------------------------------------------------------
 
@@ -506,8 +508,35 @@ class PpoAgent {
   [[nodiscard]] std::span<const Scalar> gradients() const noexcept { return grads_.span(); }
   /// The optimiser.
   [[nodiscard]] const nn::Adam<Scalar>& optimizer() const noexcept { return adam_; }
+  /// The optimiser.
+  [[nodiscard]] nn::Adam<Scalar>& optimizer() noexcept { return adam_; }
   /// The generator behind the action noise.
   [[nodiscard]] Rng& rng() noexcept { return rng_; }
+  /// The generator behind the action noise.
+  [[nodiscard]] const Rng& rng() const noexcept { return rng_; }
+  /// The generator behind each epoch's shuffle.
+  [[nodiscard]] Rng& shuffle_rng() noexcept { return shuffle_; }
+  /// The generator behind each epoch's shuffle.
+  [[nodiscard]] const Rng& shuffle_rng() const noexcept { return shuffle_; }
+  /// The last epoch's order of the rollout's steps: each epoch shuffles it in place, so the next
+  /// epoch's order depends on it.
+  [[nodiscard]] std::span<const std::uint32_t> epoch_order() const noexcept { return order_; }
+  /// Sets the epoch order (restoring a checkpoint); precondition: a permutation of 0 ..
+  /// rollout_steps - 1.
+  void set_epoch_order(std::span<const std::uint32_t> order) {
+    expects(is_permutation_of_steps(order), "PpoAgent::set_epoch_order: the order must be a permutation of 0 .. rollout_steps - 1");
+    std::ranges::copy(order, order_.begin());
+  }
+  /// Whether `order` is a permutation of 0 .. rollout_steps - 1 (what set_epoch_order takes).
+  [[nodiscard]] bool is_permutation_of_steps(std::span<const std::uint32_t> order) const {
+    if (order.size() != order_.size()) return false;
+    std::vector<bool> seen(order.size(), false);
+    for (const std::uint32_t i : order) {
+      if (i >= order.size() || seen[i]) return false;
+      seen[i] = true;
+    }
+    return true;
+  }
 
  private:
   static constexpr Scalar log_sqrt_2pi = Scalar(0.91893853320467274178);  // log sqrt(2 pi)

@@ -26,6 +26,7 @@ using SmallAgent = sac::rl::Agent<3, 1, Hidden<16, 16>>;
 using SmallTrainer = sac::rl::Trainer<sac::envs::Pendulum, 3, 1, Hidden<16, 16>>;
 using SmallTd3 = sac::rl::Td3Agent<3, 1, Hidden<16, 16>>;
 using SmallTd3Trainer = sac::rl::Trainer<sac::envs::Pendulum, 3, 1, Hidden<16, 16>, SmallTd3>;
+using SmallPpo = sac::rl::PpoAgent<3, 1, Hidden<16, 16>>;
 
 fs::path temp_dir() {
   const fs::path d = fs::temp_directory_path() / ("sac-ckpt-test-" + std::to_string(::getpid()));
@@ -95,6 +96,45 @@ SmallTd3 trained_td3(std::uint64_t seed, bool ddpg = false) {
   t.total_steps = 174;
   REQUIRE(sac::rl::train(agent, env, eval, t).has_value());
   REQUIRE(agent.updates() == 74);
+  return agent;
+}
+
+// A fingerprint of everything a PPO agent holds.
+std::uint64_t agent_hash(const SmallPpo& a) {
+  std::uint64_t h = sac::nn::hash_bits(a.actor().parameters());
+  h = sac::nn::hash_bits(a.critic().parameters(), h);
+  h = sac::nn::hash_bits(a.log_std(), h);
+  h = sac::nn::hash_bits(a.optimizer().first_moments(), h);
+  h = sac::nn::hash_bits(a.optimizer().second_moments(), h);
+  const auto& o = a.observation_statistics();
+  h = sac::nn::hash_bits(std::vector<double>{o.mean()[0], o.mean()[1], o.mean()[2], o.variance()[0], o.variance()[1], o.variance()[2],
+                                             o.count(), a.optimizer().options().lr},
+                         h);
+  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
+  for (std::uint64_t w : a.shuffle_rng().state()) h = h * 37 + w;
+  for (std::uint32_t i : a.epoch_order()) h = h * 41 + i;
+  return h + std::uint64_t(a.optimizer().steps());
+}
+
+sac::rl::PpoOptions small_ppo_options() {
+  sac::rl::PpoOptions o;
+  o.rollout_steps = 32;
+  o.minibatch_size = 8;
+  o.epochs = 2;
+  return o;
+}
+
+// PPO after train_ppo for 100 steps: three rollouts learnt from, the lr annealed, the observation
+// statistics moved.
+SmallPpo trained_ppo(std::uint64_t seed, const sac::rl::PpoOptions& o = small_ppo_options()) {
+  auto agent = SmallPpo::create(o, seed).value();
+  sac::envs::Pendulum env, eval;
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = 100;
+  t.eval_episodes = 1;
+  t.seed = seed;
+  REQUIRE(sac::rl::train_ppo(agent, env, eval, t).has_value());
+  REQUIRE(agent.optimizer().steps() == 3 * 2 * 4);
   return agent;
 }
 
@@ -246,6 +286,91 @@ TEST_CASE("a TD3 or DDPG agent round-trips through a checkpoint bit for bit, and
     CHECK(header.find("\"target.actor.l0.weight\":{\"dtype\":\"F32\",\"shape\":[16,3]") != std::string::npos);
     CHECK(header.find("policy_delay=" + std::to_string(ddpg ? 1 : 2)) != std::string::npos);
   }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a PPO agent round-trips through a checkpoint bit for bit: it acts, evaluates and trains on in the same bits") {
+  const fs::path dir = temp_dir();
+  SmallPpo a = trained_ppo(1);
+  REQUIRE(sac::rl::save_agent(dir / "ppo.safetensors", a).has_value());
+  SmallPpo b = SmallPpo::create(small_ppo_options(), 99).value();
+  CHECK(agent_hash(a) != agent_hash(b));
+  REQUIRE(sac::rl::load_agent(dir / "ppo.safetensors", b).has_value());
+  CHECK(agent_hash(a) == agent_hash(b));
+  CHECK(b.optimizer().options().lr < small_ppo_options().lr);  // the annealed rate came back
+  CHECK(b.observation_statistics().count() > 100);
+  for (const auto mode : {sac::rl::ActMode::deterministic, sac::rl::ActMode::stochastic}) {
+    const sac::rl::Observation<3> s(0.5f, -0.8f, 2.0f);
+    CHECK(a.act(s, mode) == b.act(s, mode));
+  }
+  // A new train_ppo call from each: the same rollouts, updates and evaluation.
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = 64;
+  t.eval_episodes = 1;
+  t.seed = 8;
+  sac::envs::Pendulum env_a, eval_a, env_b, eval_b;
+  const auto ra = sac::rl::train_ppo(a, env_a, eval_a, t), rb = sac::rl::train_ppo(b, env_b, eval_b, t);
+  REQUIRE(ra.has_value());
+  REQUIRE(rb.has_value());
+  CHECK(ra->final_eval.mean_return == rb->final_eval.mean_return);
+  CHECK(agent_hash(a) == agent_hash(b));
+  std::uint64_t n = 0;
+  const std::vector<char> bytes = read_bytes(dir / "ppo.safetensors");
+  std::memcpy(&n, bytes.data(), 8);
+  const std::string header(bytes.data() + 8, n);
+  CHECK(header.find("\"agent\":\"ppo\"") != std::string::npos);
+  CHECK(header.find("\"critic.l2.weight\":{\"dtype\":\"F32\",\"shape\":[1,16]") != std::string::npos);
+  CHECK(header.find("\"ppo.epoch_order\":{\"dtype\":\"U64\",\"shape\":[32]") != std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a PPO checkpoint whose values are impossible, or whose rollout or normalisation differ, is refused and changes nothing") {
+  const fs::path dir = temp_dir();
+  SmallPpo a = trained_ppo(2);
+  REQUIRE(sac::rl::save_agent(dir / "ppo.safetensors", a).has_value());
+  const std::vector<char> bytes = read_bytes(dir / "ppo.safetensors");
+  SmallPpo target = SmallPpo::create(small_ppo_options(), 7).value();
+  const std::uint64_t before = agent_hash(target);
+  auto refused = [&](const std::vector<char>& file, const std::string& message) {
+    write_bytes(dir / "bad.safetensors", file);
+    const auto r = sac::rl::load_agent(dir / "bad.safetensors", target);
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().message() == message);
+    CHECK(agent_hash(target) == before);
+  };
+  const std::uint64_t order_first = a.epoch_order()[0], duplicate = a.epoch_order()[1];
+  REQUIRE(order_first != duplicate);
+  refused(with_value(bytes, "ppo.epoch_order", duplicate), "corrupt_data: checkpoint's ppo.epoch_order is not a permutation of the rollout's steps");
+  refused(with_value(bytes, "ppo.epoch_order", std::uint64_t(1) << 40), "corrupt_data: checkpoint's ppo.epoch_order is not a permutation of the rollout's steps");
+  refused(with_value(bytes, "obs_norm.var", -1.0),
+          "corrupt_data: checkpoint's observation statistics are not finite, or a variance is negative, or the count not positive");
+  refused(with_value(bytes, "obs_norm.count", 0.0),
+          "corrupt_data: checkpoint's observation statistics are not finite, or a variance is negative, or the count not positive");
+  refused(with_value(bytes, "optim.lr", 0.0), "corrupt_data: checkpoint's optim.lr is not a positive finite rate");
+  refused(with_value(bytes, "log_std", std::numeric_limits<float>::quiet_NaN()), "corrupt_data: checkpoint's log_std holds NaN or Inf");
+  refused(with_value(bytes, "rng.shuffle", std::array<std::uint64_t, 4>{}), "corrupt_data: all-zero random state");
+  sac::rl::PpoOptions longer = small_ppo_options();
+  longer.rollout_steps = 64;
+  SmallPpo other = SmallPpo::create(longer, 7).value();
+  auto r = sac::rl::load_agent(dir / "ppo.safetensors", other);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().message() == "mismatch: checkpoint's agent has rollout_steps 32, this agent 64");
+  sac::rl::PpoOptions raw = small_ppo_options();
+  raw.normalize_observations = false;
+  SmallPpo unnormalised = SmallPpo::create(raw, 7).value();
+  r = sac::rl::load_agent(dir / "ppo.safetensors", unnormalised);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().message() == "mismatch: checkpoint's agent has normalize_observations true, this agent false");
+  SmallAgent sac_agent = SmallAgent::create(small_options(), 7).value();
+  r = sac::rl::load_agent(dir / "ppo.safetensors", sac_agent);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().message() == "mismatch: checkpoint holds a ppo agent, this agent is sac");
+  // A diverged PPO agent is not saved.
+  a.log_std()[0] = std::numeric_limits<float>::infinity();
+  const auto saved = sac::rl::save_agent(dir / "ppo.safetensors", a);
+  REQUIRE_FALSE(saved.has_value());
+  CHECK(saved.error().message() == "non_finite: the agent's log_std holds NaN or Inf: nothing written");
+  CHECK(read_bytes(dir / "ppo.safetensors") == bytes);
   fs::remove_all(dir);
 }
 
