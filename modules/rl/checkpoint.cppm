@@ -31,6 +31,7 @@ import :options;
 import :replay_buffer;
 import :agent;
 import :td3;
+import :wrappers;
 import :ppo;
 import :train;
 
@@ -673,8 +674,27 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>&
       if (d != std::byte{0} && d != std::byte{1}) return fail(ErrorCode::corrupt_data, "checkpoint's replay.terminated holds a flag other than 0 or 1");
     }
   }
-  // Everything else is checked: the agent's tensors are checked and applied last but one.
-  if (Expected<void> a = detail::load_agent_from(f, trainer.agent()); !a) return a;
+  // The agent's tensors and state, checked; applied below with everything else.
+  std::vector<detail::Copy> copies;
+  if (Expected<void> a = detail::stage_agent(f, trainer.agent(), copies); !a) return a;
+  Expected<std::function<void()>> agent_rest = detail::stage_scalars(f, trainer.agent());
+  if (!agent_rest) return Unexpected<Error>(agent_rest.error());
+  // A task whose state is not in the file starts a new episode from the next seed. Its first
+  // observation is checked as the loop checks every reset's: a NaN one would reach the policy.
+  Observation<S> first = Observation<S>::Zero();
+  RngState resets_after = *resets;
+  if constexpr (!StatefulEnvironment<E>) {
+    Rng resets_rng;
+    resets_rng.set_state(*resets);
+    first = trainer.env().reset(resets_rng.next_u64());
+    resets_after = resets_rng.state();
+    if (std::optional<std::string> bad = non_finite_entry<S>(first, "observation")) {
+      return fail(ErrorCode::non_finite, "the task's reset " + *bad + " (the trainer is unchanged; the task was reset)");
+    }
+  }
+  // Everything is checked: now it changes.
+  detail::apply(copies);
+  (*agent_rest)();
   if (has_buffer) {
     auto floats = [](std::span<const std::byte> b) {
       return std::span<const float>(reinterpret_cast<const float*>(b.data()), b.size() / sizeof(float));
@@ -701,11 +721,8 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>&
   if constexpr (StatefulEnvironment<E>) {
     (void)trainer.env().load_state(env_state);  // checked above
   } else {
-    // The task's state is not in the file: start a new episode from the next seed.
-    Rng resets_rng;
-    resets_rng.set_state(loop.reset_seeds);
-    loop.observation = trainer.env().reset(resets_rng.next_u64());
-    loop.reset_seeds = resets_rng.state();
+    loop.observation = first;  // the new episode's, reset above
+    loop.reset_seeds = resets_after;
     loop.episode_return = 0;
     loop.episode_length = 0;
     loop.started = true;

@@ -17,6 +17,8 @@
 
 import sac.envs;
 
+#include "test_envs.hpp"
+
 namespace checkpoint_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
 
 namespace {
@@ -736,6 +738,39 @@ TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a
     std::copy(to.begin(), to.end(), at);
     refused(renamed, "checkpoint holds replay.states but no replay.info");
   }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("resuming on a task whose state is not saved checks the new episode's first observation, and a NaN one changes nothing") {
+  using Task = sac::test::Faulty<sac::test::TargetBandit>;
+  using Bandit = sac::rl::Agent<2, 1, Hidden<16, 16>>;
+  using BanditTrainer = sac::rl::Trainer<Task, 2, 1, Hidden<16, 16>>;
+  const fs::path dir = temp_dir();
+  {
+    auto agent = Bandit::create(small_options(), 1).value();
+    Task env, eval;
+    BanditTrainer trainer(agent, env, eval, small_train());
+    REQUIRE(trainer.run(150).has_value());
+    REQUIRE(sac::rl::save_checkpoint(dir / "bandit.safetensors", trainer).has_value());
+  }
+  auto agent = Bandit::create(small_options(), 2).value();
+  Task env, eval;
+  env.fault = sac::test::Fault::reset;
+  env.at = -1;  // the first reset
+  env.value = std::numeric_limits<double>::quiet_NaN();
+  BanditTrainer trainer(agent, env, eval, small_train());
+  const std::uint64_t before = sac::nn::hash_bits(agent.policy().network().parameters());
+  const auto r = sac::rl::load_checkpoint(dir / "bandit.safetensors", trainer);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().message() == "non_finite: the task's reset observation[0] is NaN (the trainer is unchanged; the task was reset)");
+  CHECK(sac::nn::hash_bits(agent.policy().network().parameters()) == before);
+  CHECK(trainer.steps() == 0);
+  CHECK(trainer.buffer().size() == 0);
+  // The fault fired once: the next load starts the new episode and goes on.
+  REQUIRE(sac::rl::load_checkpoint(dir / "bandit.safetensors", trainer).has_value());
+  CHECK(trainer.steps() == 150);
+  CHECK(trainer.loop_state().observation.allFinite());
+  REQUIRE(trainer.run(200).has_value());
   fs::remove_all(dir);
 }
 
