@@ -1,7 +1,7 @@
 // Checkpoints in the safetensors layout: everything an agent (SAC's Agent, Td3Agent for TD3 and
-// DDPG, PpoAgent) and, optionally, the off-policy training loop need to continue exactly. Tensors are named like a
-// PyTorch state dict ("policy.l0.weight" is [out, in]); the metadata holds the format version, the
-// kind of agent, the sizes, the options and a checksum.
+// DDPG, PpoAgent) and, optionally, the off-policy training loop need to continue exactly. Tensors
+// are named like a PyTorch state dict ("policy.l0.weight" is [out, in]); the metadata holds the
+// format version, the kind of agent, the sizes, the options and a checksum.
 // Loading checks every name, dtype and shape before it changes anything: a failed load leaves the
 // agent and the trainer as they were.
 module;
@@ -306,7 +306,9 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
   // Version 1 held SAC agents and said nothing of the kind or the critics; version 2 names both.
   const std::string* kind = f.metadata("agent");
   const std::string* critics = f.metadata("critics");
-  if (*version != "1" && (kind == nullptr || critics == nullptr)) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the agent or critics entry");
+  if (*version != "1" && (kind == nullptr || critics == nullptr)) {
+    return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the agent or critics entry");
+  }
   const std::string held = kind != nullptr ? *kind : std::string("sac");
   if (held != agent_kind<AgentT>()) {
     return fail(ErrorCode::mismatch, "checkpoint holds a " + held + " agent, this agent is " + agent_kind<AgentT>());
@@ -544,6 +546,14 @@ Expected<void> load_agent(const std::filesystem::path& path, Td3Agent<S, A, H>& 
   return load_agent(*f, agent);
 }
 
+/// Loads what save_agent wrote for a PPO agent into `agent`; on any error the agent is left unchanged.
+template <int S, int A, class H>
+Expected<void> load_agent(const std::filesystem::path& path, PpoAgent<S, A, H>& agent) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  return load_agent(*f, agent);
+}
+
 /// Saves the agent and the training loop: counters, the four seed streams, the episode in
 /// progress, the task's state (when it is a StatefulEnvironment) and, if `with_buffer`, the
 /// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
@@ -738,14 +748,6 @@ Expected<void> load_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
   Expected<TensorFile> f = TensorFile::read(path);
   if (!f) return Unexpected<Error>(f.error());
   return load_checkpoint(*f, trainer);
-}
-
-/// Loads what save_agent wrote for a PPO agent into `agent`; on any error the agent is left unchanged.
-template <int S, int A, class H>
-Expected<void> load_agent(const std::filesystem::path& path, PpoAgent<S, A, H>& agent) {
-  Expected<TensorFile> f = TensorFile::read(path);
-  if (!f) return Unexpected<Error>(f.error());
-  return load_agent(*f, agent);
 }
 
 }  // namespace sac::rl
