@@ -617,6 +617,7 @@ struct PpoTrainOptions {
   long long total_steps = 1'000'000;  ///< environment steps (CleanRL's total_timesteps)
   long long eval_interval = 0;        ///< evaluate every this many steps (0: only at the end)
   int eval_episodes = 10;             ///< episodes per evaluation
+  long long eval_max_episode_steps = default_max_eval_episode_steps;  ///< an evaluation episode longer than this is an Error
   std::uint64_t seed = 0;             ///< seeds the task resets and the evaluations
 
   /// The first invalid field, as an Error naming it.
@@ -625,6 +626,7 @@ struct PpoTrainOptions {
     if (total_steps < 1) return bad("total_steps must be >= 1");
     if (eval_interval < 0) return bad("eval_interval must be >= 0");
     if (eval_episodes < 1) return bad("eval_episodes must be >= 1");
+    if (eval_max_episode_steps < 1) return bad("eval_max_episode_steps must be >= 1");
     return ok();
   }
 };
@@ -713,13 +715,13 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
       if (callbacks.on_update) callbacks.on_update(step + 1, stats);
     }
     if (options.eval_interval > 0 && (step + 1) % options.eval_interval == 0 && step + 1 < options.total_steps) {
-      Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds);
+      Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
       if (!e) return Unexpected<Error>(e.error());
       e->step = step + 1;
       if (callbacks.on_eval) callbacks.on_eval(*e);
     }
   }
-  Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds);
+  Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
   if (!e) return Unexpected<Error>(e.error());
   e->step = options.total_steps;
   if (callbacks.on_eval) callbacks.on_eval(*e);

@@ -46,6 +46,10 @@ concept TrainableAgent = ActingAgent<T> && requires(T agent, const typename T::B
   { agent.options().batch_size } -> std::convertible_to<int>;
 };
 
+/// The longest evaluation episode evaluate() runs by default: a task that never ends an episode
+/// (no TimeLimit) is an Error after this many steps instead of a loop without end.
+inline constexpr long long default_max_eval_episode_steps = 1'000'000;
+
 /// The loop's settings; defaults are the tutorial's train_sac.
 struct TrainOptions {
   long long total_steps = 20000;        ///< environment steps (the tutorial's exercise 1: 20k on Pendulum)
@@ -54,6 +58,7 @@ struct TrainOptions {
   std::size_t buffer_capacity = 1'000'000;  ///< replay capacity (tutorial)
   long long eval_interval = 0;          ///< evaluate every this many steps (0: only at the end)
   int eval_episodes = 10;               ///< episodes per evaluation
+  long long eval_max_episode_steps = default_max_eval_episode_steps;  ///< an evaluation episode longer than this is an Error
   long long log_interval = 1000;        ///< on_update is called every this many updates
   std::uint64_t seed = 0;               ///< seeds the task resets, random actions and sampling
 
@@ -66,6 +71,7 @@ struct TrainOptions {
     if (buffer_capacity < 1) return bad("buffer_capacity must be >= 1");
     if (eval_interval < 0) return bad("eval_interval must be >= 0");
     if (eval_episodes < 1) return bad("eval_episodes must be >= 1");
+    if (eval_max_episode_steps < 1) return bad("eval_max_episode_steps must be >= 1");
     if (log_interval < 1) return bad("log_interval must be >= 1");
     return ok();
   }
@@ -111,25 +117,34 @@ struct TrainSummary {
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`);
 /// fewer than one is an invalid_argument Error (the mean of none is not a number). A task error,
 /// and a NaN or Inf observation, reward or action (non_finite), is an Error naming the episode
-/// and step (a finite reward beyond float's range is summed: evaluation stores nothing).
+/// and step (a finite reward beyond float's range is summed: evaluation stores nothing). An
+/// episode that has not ended after `max_episode_steps` steps is an invalid_argument Error: the
+/// task has no time limit.
 template <Environment E, ActingAgent Ag>
-Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds) {
+Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds, long long max_episode_steps = default_max_eval_episode_steps) {
   constexpr int S = Ag::state_size, A = Ag::action_size;
   require_environment_fits<E, S, A>();
   if (episodes < 1) return fail(ErrorCode::invalid_argument, "evaluate: episodes must be >= 1, not " + std::to_string(episodes));
+  if (max_episode_steps < 1) {
+    return fail(ErrorCode::invalid_argument, "evaluate: max_episode_steps must be >= 1, not " + std::to_string(max_episode_steps));
+  }
   const Action<A> low = env.action_low(), high = env.action_high();
   double sum = 0, sum_sq = 0;
   int successes = 0;
   for (int k = 0; k < episodes; ++k) {
     Observation<S> obs = env.reset(seeds.next_u64());
     double ret = 0;
-    const auto refuse = [&](ErrorCode code, int t, const std::string& what) {
+    const auto refuse = [&](ErrorCode code, long long t, const std::string& what) {
       return fail(code, "evaluation episode " + std::to_string(k) + ", step " + std::to_string(t) + ": " + what);
     };
     if (std::optional<std::string> bad = non_finite_entry<S>(obs, "observation")) {
       return refuse(ErrorCode::non_finite, 0, "the task's reset " + *bad);
     }
-    for (int t = 0;; ++t) {
+    for (long long t = 0;; ++t) {
+      if (t == max_episode_steps) {
+        return fail(ErrorCode::invalid_argument, "evaluation episode " + std::to_string(k) + " did not end within " + std::to_string(t) +
+                                                     " steps: the task has no time limit (wrap it in TimeLimit), or raise the limit");
+      }
       const Action<A> a = agent.act(obs, ActMode::deterministic);
       if (std::optional<std::string> bad = non_finite_entry<A>(a, "action")) {
         return refuse(ErrorCode::non_finite, t, "the policy's " + *bad + " (the agent's parameters are not finite, or overflow)");
@@ -252,7 +267,7 @@ class Trainer {
         }
       }
       if (options_.eval_interval > 0 && (step_ + 1) % options_.eval_interval == 0 && step_ + 1 < options_.total_steps) {
-        Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_);
+        Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_, options_.eval_max_episode_steps);
         if (!e) return Unexpected<Error>(e.error());
         e->step = step_ + 1;
         if (callbacks.on_eval) callbacks.on_eval(*e);
@@ -262,7 +277,7 @@ class Trainer {
   }
   /// Evaluates the deterministic policy now (options().eval_episodes episodes).
   Expected<EvalRecord> evaluate_now() {
-    Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_);
+    Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_, options_.eval_max_episode_steps);
     if (e) e->step = step_;
     return e;
   }

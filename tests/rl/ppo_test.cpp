@@ -90,6 +90,28 @@ TEST_CASE("PPO: every invalid option is refused with an error naming its field")
   t.eval_episodes = 0;
   REQUIRE_FALSE(t.validate().has_value());
   CHECK(t.validate().error().detail.find("eval_episodes") != std::string::npos);
+  t.eval_episodes = 1;
+  t.eval_max_episode_steps = 0;
+  REQUIRE_FALSE(t.validate().has_value());
+  CHECK(t.validate().error().detail == "eval_max_episode_steps must be >= 1");
+}
+
+TEST_CASE("train_ppo's evaluation of a task that never ends an episode is an error after eval_max_episode_steps") {
+  PpoOptions o;
+  o.rollout_steps = 8;
+  o.minibatch_size = 4;
+  o.epochs = 1;
+  auto agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>::create(o, 3).value();
+  sac::test::Endless env, eval_env;
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = 16;
+  t.eval_episodes = 1;
+  t.eval_max_episode_steps = 40;
+  const auto trained = sac::rl::train_ppo(agent, env, eval_env, t);
+  REQUIRE_FALSE(trained.has_value());
+  CHECK(trained.error().message() ==
+        "invalid_argument: evaluation episode 0 did not end within 40 steps: the task has no time limit (wrap it in TimeLimit), or raise the limit");
+  CHECK(eval_env.t == 40);
 }
 
 TEST_CASE("PPO: GAE(lambda) equals its sum form, sum_k (gamma lambda)^k delta_t+k up to the episode's end") {

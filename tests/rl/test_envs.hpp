@@ -37,6 +37,27 @@ struct TargetBandit {
   ObservationType s = ObservationType::Zero();
 };
 
+/// A task that never ends an episode (no TimeLimit): observation (t / 100, 0), reward -a^2.
+struct Endless {
+  static constexpr int observation_size = 2;
+  static constexpr int action_size = 1;
+  using ObservationType = rl::Observation<2>;
+  using ActionType = rl::Action<1>;
+
+  ObservationType reset(std::uint64_t) {
+    t = 0;
+    return ObservationType::Zero();
+  }
+  Expected<rl::Step<2>> step(const ActionType& a) {
+    ++t;
+    rl::Step<2> out{ObservationType(float(t % 100) / 100.0f, 0.0f), -double(a[0]) * double(a[0]), false, false};
+    return out;
+  }
+  [[nodiscard]] ActionType action_low() const { return ActionType::Constant(-1.0f); }
+  [[nodiscard]] ActionType action_high() const { return ActionType::Constant(1.0f); }
+  long long t = 0;
+};
+
 /// What Faulty breaks.
 enum class Fault { none, observation, reward, reset };
 

@@ -134,6 +134,36 @@ TEST_CASE("evaluate() over no episodes is an error, not a NaN mean") {
   CHECK(three->success_rate == 1.0);  // every bandit episode ends terminated after one step
 }
 
+TEST_CASE("evaluate() on a task that never ends an episode is an error after max_episode_steps, not a loop without end") {
+  SmallAgent agent = small_agent(16);
+  sac::test::Endless env;
+  sac::Rng seeds(7);
+  const auto endless = sac::rl::evaluate(agent, env, 2, seeds, 500);
+  REQUIRE_FALSE(endless.has_value());
+  CHECK(endless.error().code == sac::ErrorCode::invalid_argument);
+  CHECK(names(endless.error(), "evaluation episode 0 did not end within 500 steps: the task has no time limit (wrap it in TimeLimit)"));
+  CHECK(env.t == 500);  // 500 steps taken, not one more
+  const auto zero = sac::rl::evaluate(agent, env, 2, seeds, 0);
+  REQUIRE_FALSE(zero.has_value());
+  CHECK(names(zero.error(), "max_episode_steps must be >= 1, not 0"));
+  // Within a time limit the same task evaluates.
+  sac::rl::TimeLimit<sac::test::Endless> limited(sac::test::Endless{}, 500);
+  const auto ended = sac::rl::evaluate(agent, limited, 2, seeds, 500);
+  REQUIRE(ended.has_value());
+  CHECK(ended->success_rate == 0.0);  // truncated, not terminated
+  // The training loop's evaluations take the limit from TrainOptions.
+  sac::test::Endless train_env, eval_env;
+  sac::rl::TrainOptions t = small_train();
+  t.eval_max_episode_steps = 300;
+  const auto trained = sac::rl::train(agent, train_env, eval_env, t);
+  REQUIRE_FALSE(trained.has_value());
+  CHECK(names(trained.error(), "evaluation episode 0 did not end within 300 steps"));
+  t.eval_max_episode_steps = 0;
+  const auto invalid = sac::rl::make_trainer(agent, train_env, eval_env, t);
+  REQUIRE_FALSE(invalid.has_value());
+  CHECK(names(invalid.error(), "eval_max_episode_steps must be >= 1"));
+}
+
 TEST_CASE("the training loop refuses a task's NaN or Inf, and a reward beyond float, naming the step, and stores none of it") {
   const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
   struct Case {
