@@ -617,10 +617,11 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>&
     if (e != nullptr) return Unexpected<Error>(*e);
   }
   if ((*counters)[0] < 0 || (*counters)[1] < 0 || (*counters)[2] < 0) return fail(ErrorCode::corrupt_data, "negative loop counters");
-  // The episode in progress: a finite return and a whole length that fits an int (converting any
-  // other double to int would be undefined behaviour).
+  // The episode in progress: a finite return and a whole length of at most 2^53 steps, where
+  // doubles still count every step (converting a larger double, or NaN, to an integer could be
+  // undefined behaviour).
   const double length = (*episode)[1];
-  if (!std::isfinite((*episode)[0]) || !(length >= 0 && length <= double(std::numeric_limits<int>::max())) || length != std::floor(length)) {
+  if (!std::isfinite((*episode)[0]) || !(length >= 0 && length <= 0x1p53) || length != std::floor(length)) {
     return fail(ErrorCode::corrupt_data, "checkpoint's episode in progress (return, length) is not a finite return and a whole length");
   }
   if (detail::all_zero(*resets) || detail::all_zero(*actions) || detail::all_zero(*sampling) || detail::all_zero(*evaluation)) {
@@ -727,7 +728,7 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>&
   loop.eval_seeds = *evaluation;
   for (int j = 0; j < S; ++j) loop.observation[j] = (*observation)[std::size_t(j)];
   loop.episode_return = (*episode)[0];
-  loop.episode_length = int((*episode)[1]);
+  loop.episode_length = static_cast<long long>((*episode)[1]);
   if constexpr (StatefulEnvironment<E>) {
     (void)trainer.env().load_state(env_state);  // checked above
   } else {

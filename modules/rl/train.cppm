@@ -91,7 +91,7 @@ struct TrainOptions {
 struct EpisodeRecord {
   long long step = 0;          ///< environment steps done when it ended
   double episode_return = 0;   ///< sum of rewards
-  int length = 0;              ///< steps in the episode
+  long long length = 0;        ///< steps in the episode (an episode without end may pass int's range)
 };
 /// One evaluation of the deterministic policy.
 struct EvalRecord {
@@ -305,7 +305,7 @@ class Trainer {
     RngState reset_seeds{}, random_actions{}, sampling{}, eval_seeds{};  ///< the four streams
     Observation<S> observation = Observation<S>::Zero();  ///< the current observation
     double episode_return = 0;  ///< return of the episode in progress
-    int episode_length = 0;     ///< length of the episode in progress
+    long long episode_length = 0;  ///< length of the episode in progress
     bool started = false;       ///< whether the first reset happened
   };
   /// The loop's state, for checkpoints.

@@ -704,6 +704,14 @@ TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a
   struct Episode {
     double episode_return, length;
   };
+  {
+    // An episode of three billion steps (a task without end) is past int's range but possible.
+    write_bytes(dir / "long.safetensors", with_value(bytes, "loop.episode", Episode{-10.0, 3e9}));
+    auto other = SmallAgent::create(small_options(), 6).value();
+    SmallTrainer t(other, env, eval, small_train());
+    REQUIRE(sac::rl::load_checkpoint(dir / "long.safetensors", t).has_value());
+    CHECK(t.loop_state().episode_length == 3'000'000'000LL);
+  }
   refused(with_value(bytes, "loop.episode", Episode{-10.0, 1e300}), "episode in progress");
   refused(with_value(bytes, "loop.episode", Episode{-10.0, 2.5}), "episode in progress");
   refused(with_value(bytes, "loop.episode", Episode{std::nan(""), 3.0}), "episode in progress");
