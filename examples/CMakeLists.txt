@@ -43,6 +43,17 @@ if(SAC_BUILD_TESTS)
   add_test(NAME example_compare_algorithms_bad_products COMMAND compare_algorithms --products fp8)
   set_tests_properties(example_compare_algorithms_bad_products PROPERTIES LABELS example
     PASS_REGULAR_EXPRESSION "--products takes float32 or bfloat16")
+  # An unknown flag is named as one, last on the line or before a value (it read as "missing value
+  # after --bogus" or "bad value for --bogus").
+  foreach(name compare_algorithms train_pendulum)
+    foreach(args "--bogus" "--bogus;abc")
+      string(REPLACE ";" "_" id "${args}")
+      add_test(NAME example_${name}_unknown_flag${id}
+        COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:${name}> "-DARGS=${args}" -DCODE=2 "-DEXPECT=${name}: unknown flag:? --bogus"
+                -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
+      set_tests_properties(example_${name}_unknown_flag${id} PROPERTIES LABELS example)
+    endforeach()
+  endforeach()
   # --help prints the usage on stdout and exits with 0 (it was a bad step count or a missing value).
   foreach(name fit_sine custom_env compare_algorithms train_pendulum)
     add_test(NAME example_${name}_help

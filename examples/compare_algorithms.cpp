@@ -19,6 +19,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <iterator>
 #include <map>
 #include <optional>
 #include <string>
@@ -185,6 +186,9 @@ int main(int argc, char** argv) {
       std::fputs(usage_line, stdout);
       return 0;
     }
+    constexpr std::string_view known[] = {"--env",       "--steps",   "--ppo-steps", "--start-steps", "--seeds",
+                                          "--eval-every", "--threads", "--threshold", "--products",    "--only"};
+    if (std::find(std::begin(known), std::end(known), flag) == std::end(known)) return usage("unknown flag: " + std::string(flag));
     if (i + 1 >= argc) return usage("missing value after " + std::string(flag));
     const char* value = argv[++i];
     if (flag == "--only") {
@@ -232,8 +236,6 @@ int main(int argc, char** argv) {
     } else if (flag == "--threads") {
       if (!parse_whole(value, 1, v) || v > 2) return usage("--threads takes 1 or 2, not " + std::string(value));
       c.threads = static_cast<int>(v);
-    } else {
-      return usage("unknown flag: " + std::string(flag));
     }
   }
   c.train.total_steps = steps;

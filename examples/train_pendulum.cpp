@@ -3,11 +3,13 @@
 // writes metrics.csv (per episode) and eval.csv to --out.
 // Usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]
 #include <Eigen/Core>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -34,6 +36,10 @@ int main(int argc, char** argv) {
       std::fputs(usage_line, stdout);
       return 0;
     }
+    constexpr std::string_view known[] = {"--steps", "--start-steps", "--seed", "--out", "--eval-every"};
+    if (std::find(std::begin(known), std::end(known), flag) == std::end(known)) {
+      return usage(("unknown flag " + std::string(flag)).c_str());
+    }
     if (i + 1 >= argc) return usage(("missing value after " + std::string(flag)).c_str());
     long long v = 0;
     if (flag == "--out") {
@@ -46,10 +52,8 @@ int main(int argc, char** argv) {
       train.start_steps = v;
     } else if (flag == "--seed") {
       train.seed = std::uint64_t(v);
-    } else if (flag == "--eval-every") {
+    } else {  // --eval-every
       train.eval_interval = v;
-    } else {
-      return usage(("unknown flag " + std::string(flag)).c_str());
     }
   }
   auto agent = sac::rl::Agent<3, 1>::create(sac::rl::SacOptions{}, train.seed);
