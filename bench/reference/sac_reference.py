@@ -330,6 +330,8 @@ class CheckpointPolicy:
             s, a, hidden = int(meta["state_size"]), int(meta["action_size"]), [int(h) for h in meta["hidden"].split(",")]
         except (KeyError, ValueError, AttributeError) as e:  # a safetensors file that `sac train` did not write
             raise SystemExit(f"eval-checkpoint: {path} is not a sac checkpoint (its metadata lacks or garbles {e})")
+        if meta.get("agent", "sac") != "sac":  # format version 2 names the agent; version 1 held SAC's only
+            raise SystemExit(f"eval-checkpoint: {path} holds a {meta['agent']} agent, not a SAC policy")
         missing = [n for n in ("policy.l0.weight", "policy.l0.bias", "policy.l1.weight", "policy.l1.bias",
                                "policy.l2.weight", "policy.l2.bias") if n not in tensors]
         if missing:
