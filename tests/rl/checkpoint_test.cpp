@@ -12,7 +12,9 @@
 #include <fstream>
 #include <span>
 #include <string>
+#include <type_traits>
 #include <unistd.h>
+#include <utility>
 #include <vector>
 
 import sac.envs;
@@ -149,6 +151,28 @@ SmallAgent trained_agent(std::uint64_t seed) {
   return agent;
 }
 
+// Trains a new `TrainerT` (its agent from `options` and `seed`, small_train()'s loop on fresh
+// tasks) for `steps` steps and saves its checkpoint at `path`.
+template <class TrainerT, class Options>
+void save_trained_run(const fs::path& path, const Options& options, std::uint64_t seed, long long steps) {
+  using Task = std::remove_reference_t<decltype(std::declval<TrainerT&>().env())>;
+  auto agent = TrainerT::AgentType::create(options, seed).value();
+  Task env, eval;
+  TrainerT trainer(agent, env, eval, small_train());
+  REQUIRE(trainer.run(steps).has_value());
+  REQUIRE(sac::rl::save_checkpoint(path, trainer).has_value());
+}
+
+// Saves `a` at `path` and loads it into `b`, an agent of another seed: b then holds all that a
+// holds (agent_hash), which it did not before.
+template <class AgentT>
+void check_round_trip(const fs::path& path, const AgentT& a, AgentT& b) {
+  REQUIRE(sac::rl::save_agent(path, a).has_value());
+  CHECK(agent_hash(a) != agent_hash(b));
+  REQUIRE(sac::rl::load_agent(path, b).has_value());
+  CHECK(agent_hash(a) == agent_hash(b));
+}
+
 std::vector<char> read_bytes(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
@@ -156,6 +180,16 @@ std::vector<char> read_bytes(const fs::path& p) {
 void write_bytes(const fs::path& p, const std::vector<char>& b) {
   std::ofstream out(p, std::ios::binary | std::ios::trunc);
   out.write(b.data(), std::streamsize(b.size()));
+}
+
+// The JSON header of the safetensors file at `path` (after its 8-byte length).
+std::string header_of(const fs::path& path) {
+  const std::vector<char> bytes = read_bytes(path);
+  std::uint64_t n = 0;
+  REQUIRE(bytes.size() >= 8);
+  std::memcpy(&n, bytes.data(), 8);
+  REQUIRE(n <= bytes.size() - 8);
+  return std::string(bytes.data() + 8, std::size_t(n));
 }
 
 // The safetensors file `bytes` with tensor `name`'s first bytes replaced by `value`'s and the
@@ -239,11 +273,8 @@ void sweep_header(const std::vector<char>& bytes, const fs::path& path, const st
 TEST_CASE("an agent round-trips through a checkpoint bit for bit") {
   const fs::path dir = temp_dir();
   SmallAgent a = trained_agent(1);
-  REQUIRE(sac::rl::save_agent(dir / "agent.safetensors", a).has_value());
   SmallAgent b = SmallAgent::create(small_options(), 99).value();
-  CHECK(agent_hash(a) != agent_hash(b));
-  REQUIRE(sac::rl::load_agent(dir / "agent.safetensors", b).has_value());
-  CHECK(agent_hash(a) == agent_hash(b));
+  check_round_trip(dir / "agent.safetensors", a, b);
   CHECK(sac::nn::bitwise_equal(a.target_critic().q2_network().parameters(), b.target_critic().q2_network().parameters()));
   CHECK(a.critic_optimizer().steps() == b.critic_optimizer().steps());
   fs::remove_all(dir);
@@ -254,11 +285,8 @@ TEST_CASE("a TD3 or DDPG agent round-trips through a checkpoint bit for bit, and
   for (bool ddpg : {false, true}) {
     CAPTURE(ddpg);
     SmallTd3 a = trained_td3(1, ddpg);
-    REQUIRE(sac::rl::save_agent(dir / "td3.safetensors", a).has_value());
     SmallTd3 b = SmallTd3::create(small_td3_options(ddpg), 99).value();
-    CHECK(agent_hash(a) != agent_hash(b));
-    REQUIRE(sac::rl::load_agent(dir / "td3.safetensors", b).has_value());
-    CHECK(agent_hash(a) == agent_hash(b));
+    check_round_trip(dir / "td3.safetensors", a, b);
     CHECK(b.updates() == 74);
     CHECK(b.last_actor_loss() == a.last_actor_loss());
     // The same batch into both: the same stats (the policy_delay phase, the reported actor loss)
@@ -279,10 +307,7 @@ TEST_CASE("a TD3 or DDPG agent round-trips through a checkpoint bit for bit, and
       CHECK(agent_hash(a) == agent_hash(b));
     }
     CHECK(a.act(sac::rl::Observation<3>::Ones(), sac::rl::ActMode::stochastic) == b.act(sac::rl::Observation<3>::Ones(), sac::rl::ActMode::stochastic));
-    std::uint64_t n = 0;
-    const std::vector<char> bytes = read_bytes(dir / "td3.safetensors");
-    std::memcpy(&n, bytes.data(), 8);
-    const std::string header(bytes.data() + 8, n);
+    const std::string header = header_of(dir / "td3.safetensors");
     CHECK(header.find("\"agent\":\"td3\"") != std::string::npos);
     CHECK(header.find(ddpg ? "\"critics\":\"1\"" : "\"critics\":\"2\"") != std::string::npos);
     CHECK(header.find("\"target.actor.l0.weight\":{\"dtype\":\"F32\",\"shape\":[16,3]") != std::string::npos);
@@ -294,11 +319,8 @@ TEST_CASE("a TD3 or DDPG agent round-trips through a checkpoint bit for bit, and
 TEST_CASE("a PPO agent round-trips through a checkpoint bit for bit: it acts, evaluates and trains on in the same bits") {
   const fs::path dir = temp_dir();
   SmallPpo a = trained_ppo(1);
-  REQUIRE(sac::rl::save_agent(dir / "ppo.safetensors", a).has_value());
   SmallPpo b = SmallPpo::create(small_ppo_options(), 99).value();
-  CHECK(agent_hash(a) != agent_hash(b));
-  REQUIRE(sac::rl::load_agent(dir / "ppo.safetensors", b).has_value());
-  CHECK(agent_hash(a) == agent_hash(b));
+  check_round_trip(dir / "ppo.safetensors", a, b);
   CHECK(b.optimizer().options().lr < small_ppo_options().lr);  // the annealed rate came back
   CHECK(b.observation_statistics().count() > 100);
   for (const auto mode : {sac::rl::ActMode::deterministic, sac::rl::ActMode::stochastic}) {
@@ -316,10 +338,7 @@ TEST_CASE("a PPO agent round-trips through a checkpoint bit for bit: it acts, ev
   REQUIRE(rb.has_value());
   CHECK(ra->final_eval.mean_return == rb->final_eval.mean_return);
   CHECK(agent_hash(a) == agent_hash(b));
-  std::uint64_t n = 0;
-  const std::vector<char> bytes = read_bytes(dir / "ppo.safetensors");
-  std::memcpy(&n, bytes.data(), 8);
-  const std::string header(bytes.data() + 8, n);
+  const std::string header = header_of(dir / "ppo.safetensors");
   CHECK(header.find("\"agent\":\"ppo\"") != std::string::npos);
   CHECK(header.find("\"critic.l2.weight\":{\"dtype\":\"F32\",\"shape\":[1,16]") != std::string::npos);
   CHECK(header.find("\"ppo.epoch_order\":{\"dtype\":\"U64\",\"shape\":[32]") != std::string::npos);
@@ -401,13 +420,7 @@ TEST_CASE("a checkpoint of another kind of agent, or another critic count, is a 
   refused(sac::rl::load_agent(dir / "sac.safetensors", single_q),
           "mismatch: checkpoint's agent has 2 critic(s), this agent 1 (twin_critics differs)");
   // A trainer's checkpoint of one kind into a trainer of the other.
-  {
-    auto agent = SmallTd3::create(small_td3_options(), 11).value();
-    sac::envs::Pendulum env, eval;
-    SmallTd3Trainer trainer(agent, env, eval, small_train());
-    REQUIRE(trainer.run(120).has_value());
-    REQUIRE(sac::rl::save_checkpoint(dir / "td3-run.safetensors", trainer).has_value());
-  }
+  save_trained_run<SmallTd3Trainer>(dir / "td3-run.safetensors", small_td3_options(), 11, 120);
   auto agent = SmallAgent::create(small_options(), 5).value();
   sac::envs::Pendulum env, eval;
   SmallTrainer trainer(agent, env, eval, small_train());
@@ -581,13 +594,7 @@ TEST_CASE("each header byte changed, and each cut through the header, is refused
     });
   }
   SUBCASE("load_checkpoint") {
-    {
-      auto agent = SmallAgent::create(small_options(), 11).value();
-      sac::envs::Pendulum env, eval;
-      SmallTrainer trainer(agent, env, eval, small_train());
-      REQUIRE(trainer.run(150).has_value());
-      REQUIRE(sac::rl::save_checkpoint(dir / "good.safetensors", trainer).has_value());
-    }
+    save_trained_run<SmallTrainer>(dir / "good.safetensors", small_options(), 11, 150);
     auto agent = SmallAgent::create(small_options(), 5).value();
     sac::envs::Pendulum env, eval;
     SmallTrainer trainer(agent, env, eval, small_train());
@@ -669,15 +676,8 @@ TEST_CASE("an agent holding NaN or Inf (it diverged) is not saved, and the last 
 
 TEST_CASE("a checkpoint whose values are impossible is corrupt data, even with a good checksum, and changes nothing") {
   const fs::path dir = temp_dir();
-  std::vector<char> bytes;
-  {
-    auto agent = SmallAgent::create(small_options(), 11).value();
-    sac::envs::Pendulum env, eval;
-    SmallTrainer trainer(agent, env, eval, small_train());
-    REQUIRE(trainer.run(250).has_value());
-    REQUIRE(sac::rl::save_checkpoint(dir / "mid.safetensors", trainer).has_value());
-    bytes = read_bytes(dir / "mid.safetensors");
-  }
+  save_trained_run<SmallTrainer>(dir / "mid.safetensors", small_options(), 11, 250);
+  const std::vector<char> bytes = read_bytes(dir / "mid.safetensors");
   auto agent = SmallAgent::create(small_options(), 5).value();
   sac::envs::Pendulum env, eval;
   SmallTrainer trainer(agent, env, eval, small_train());
@@ -754,13 +754,7 @@ TEST_CASE("resuming on a task whose state is not saved checks the new episode's 
   using Bandit = sac::rl::Agent<2, 1, Hidden<16, 16>>;
   using BanditTrainer = sac::rl::Trainer<Task, 2, 1, Hidden<16, 16>>;
   const fs::path dir = temp_dir();
-  {
-    auto agent = Bandit::create(small_options(), 1).value();
-    Task env, eval;
-    BanditTrainer trainer(agent, env, eval, small_train());
-    REQUIRE(trainer.run(150).has_value());
-    REQUIRE(sac::rl::save_checkpoint(dir / "bandit.safetensors", trainer).has_value());
-  }
+  save_trained_run<BanditTrainer>(dir / "bandit.safetensors", small_options(), 1, 150);
   auto agent = Bandit::create(small_options(), 2).value();
   Task env, eval;
   env.fault = sac::test::Fault::reset;
