@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -31,15 +32,18 @@ unsigned usable_cpus() {
   return std::thread::hardware_concurrency();
 }
 
-// The files of a run that `dir` already holds, as "metrics.csv, checkpoint.safetensors" (empty if none).
-std::string run_files_in(const fs::path& dir) {
+// Those of `names` that `dir` already holds, as "metrics.csv, checkpoint.safetensors" (empty if none).
+std::string files_in(const fs::path& dir, std::initializer_list<const char*> names) {
   std::string found;
-  for (const char* name : {"metrics.csv", "eval.csv", "checkpoint.safetensors"}) {
+  for (const char* name : names) {
     std::error_code ec;
     if (fs::exists(fs::symlink_status(dir / name, ec))) found += (found.empty() ? "" : ", ") + std::string(name);
   }
   return found;
 }
+
+// The files of a run that `dir` already holds (empty if none).
+std::string run_files_in(const fs::path& dir) { return files_in(dir, {"metrics.csv", "eval.csv", "checkpoint.safetensors"}); }
 
 // Whether a new run may write in c.out: a fresh folder, a run resumed in its checkpoint's folder
 // (which appends to its logs), or --overwrite. Otherwise says so: a second `sac train` into the
@@ -149,11 +153,7 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   // The table and figure of an earlier ablation in --out are not replaced without --overwrite
   // either: with its run folders gone (moved, or removed to save space), they were, unsaid.
   if (!base.overwrite) {
-    std::string found;
-    for (const char* name : {"ablation.csv", "ablation.dat", "ablation.svg", "ablation.png"}) {
-      std::error_code ec;
-      if (fs::exists(fs::symlink_status(fs::path(base.out) / name, ec))) found += (found.empty() ? "" : ", ") + std::string(name);
-    }
+    const std::string found = files_in(base.out, {"ablation.csv", "ablation.dat", "ablation.svg", "ablation.png"});
     if (!found.empty()) {
       std::fprintf(stderr, "sac ablate: %s already holds an ablation (%s): choose another --out, or pass --overwrite\n",
                    base.out.c_str(), found.c_str());
