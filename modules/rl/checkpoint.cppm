@@ -279,13 +279,16 @@ Expected<void> write_agent(TensorWriter& w, const AgentT& agent) {
   } else {
     const float scalar[1] = {agent_scalar(agent)};
     w.add(agent_scalar_name<AgentT>(), Dtype::f32, {1}, std::span<const float>(scalar));
-    if constexpr (is_td3_agent<AgentT>) {
-      const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.updates()};
-      w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));  // the last: updates, policy_delay's count
-    } else {
-      const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), agent.alpha_optimizer().steps()};
-      w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
-    }
+    // The third count: SAC's alpha optimiser's steps, TD3's updates (policy_delay's count).
+    const std::int64_t third = [&]() -> std::int64_t {
+      if constexpr (is_td3_agent<AgentT>) {
+        return agent.updates();
+      } else {
+        return agent.alpha_optimizer().steps();
+      }
+    }();
+    const std::int64_t steps[3] = {agent.actor_optimizer().steps(), agent.critic_optimizer().steps(), third};
+    w.add("optim.steps", Dtype::i64, {3}, std::span<const std::int64_t>(steps));
     w.add("rng.agent", Dtype::u64, {4}, std::span<const std::uint64_t>(agent.rng().state()));
   }
   return ok();
@@ -405,7 +408,7 @@ Expected<void> save_agent(const std::filesystem::path& path, const Td3Agent<S, A
 namespace detail {
 // Checks the state a SAC or TD3 agent holds besides its float tensors; returns what sets it.
 template <class AgentT>
-Expected<std::function<void()>> stage_scalars(const TensorFile& f, AgentT& agent) {
+Expected<std::function<void()>> stage_state(const TensorFile& f, AgentT& agent) {
   Expected<std::array<float, 1>> scalar = read_array<float, 1>(f, agent_scalar_name<AgentT>());
   Expected<std::array<std::int64_t, 3>> steps = read_array<std::int64_t, 3>(f, "optim.steps");
   Expected<std::array<std::uint64_t, 4>> rng = read_array<std::uint64_t, 4>(f, "rng.agent");
@@ -430,7 +433,7 @@ Expected<std::function<void()>> stage_scalars(const TensorFile& f, AgentT& agent
 
 // Checks what write_ppo_state wrote; returns what sets it.
 template <int S, int A, class H>
-Expected<std::function<void()>> stage_scalars(const TensorFile& f, PpoAgent<S, A, H>& agent) {
+Expected<std::function<void()>> stage_state(const TensorFile& f, PpoAgent<S, A, H>& agent) {
   Expected<std::array<std::int64_t, 1>> steps = read_array<std::int64_t, 1>(f, "optim.steps");
   Expected<std::array<double, 1>> lr = read_array<double, 1>(f, "optim.lr");
   Expected<std::array<std::uint64_t, 4>> rng = read_array<std::uint64_t, 4>(f, "rng.agent");
@@ -481,16 +484,26 @@ Expected<std::function<void()>> stage_scalars(const TensorFile& f, PpoAgent<S, A
   });
 }
 
-// Checks every agent tensor and the rest of an agent's state in an already-read file, then applies
-// them all (or nothing).
+// Checks every agent tensor and the rest of an agent's state in an already-read file; returns what
+// applies them all (while `f` lives: it copies from its bytes), having changed nothing.
+template <class AgentT>
+Expected<std::function<void()>> stage_whole_agent(const TensorFile& f, AgentT& agent) {
+  std::vector<Copy> copies;
+  if (Expected<void> s = stage_agent(f, agent, copies); !s) return Unexpected<Error>(s.error());
+  Expected<std::function<void()>> rest = stage_state(f, agent);
+  if (!rest) return Unexpected<Error>(rest.error());
+  return std::function<void()>([copies = std::move(copies), rest = std::move(*rest)] {
+    apply(copies);
+    rest();
+  });
+}
+
+// stage_whole_agent, then its changes (or, on an Error, none).
 template <class AgentT>
 Expected<void> load_agent_from(const TensorFile& f, AgentT& agent) {
-  std::vector<Copy> copies;
-  if (Expected<void> s = stage_agent(f, agent, copies); !s) return s;
-  Expected<std::function<void()>> rest = stage_scalars(f, agent);
-  if (!rest) return Unexpected<Error>(rest.error());
-  apply(copies);
-  (*rest)();
+  Expected<std::function<void()>> staged = stage_whole_agent(f, agent);
+  if (!staged) return Unexpected<Error>(staged.error());
+  (*staged)();
   return ok();
 }
 }  // namespace detail
@@ -686,10 +699,8 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>&
     }
   }
   // The agent's tensors and state, checked; applied below with everything else.
-  std::vector<detail::Copy> copies;
-  if (Expected<void> a = detail::stage_agent(f, trainer.agent(), copies); !a) return a;
-  Expected<std::function<void()>> agent_rest = detail::stage_scalars(f, trainer.agent());
-  if (!agent_rest) return Unexpected<Error>(agent_rest.error());
+  Expected<std::function<void()>> agent_load = detail::stage_whole_agent(f, trainer.agent());
+  if (!agent_load) return Unexpected<Error>(agent_load.error());
   // A task whose state is not in the file starts a new episode from the next seed. Its first
   // observation is checked as the loop checks every reset's: a NaN one would reach the policy.
   Observation<S> first = Observation<S>::Zero();
@@ -704,8 +715,7 @@ Expected<void> load_checkpoint(const TensorFile& f, Trainer<E, S, A, H, AgentT>&
     }
   }
   // Everything is checked: now it changes.
-  detail::apply(copies);
-  (*agent_rest)();
+  (*agent_load)();
   if (has_buffer) {
     auto floats = [](std::span<const std::byte> b) {
       return std::span<const float>(reinterpret_cast<const float*>(b.data()), b.size() / sizeof(float));
