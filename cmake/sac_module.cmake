@@ -1,8 +1,10 @@
-# sac_module(<name> FILES <module interface units...> [DEPS <targets...>])
+# sac_module(<name> FILES <module interface units...> [SOURCES <module implementation units...>]
+#            [DEPS <targets...>])
 # One library target sac_<name> (exported as sac::<name>) per dependency layer, its module
-# interface units in a CXX_MODULES file set rooted at the source directory.
+# interface units in a CXX_MODULES file set rooted at the source directory. Implementation units
+# are compiled into the library only (consumers never rebuild them).
 function(sac_module name)
-  cmake_parse_arguments(ARG "" "BASE" "FILES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "BASE" "FILES;SOURCES;DEPS" ${ARGN})
   if(NOT ARG_BASE)
     set(ARG_BASE ${PROJECT_SOURCE_DIR})
   endif()
@@ -15,6 +17,9 @@ function(sac_module name)
   endif()
   set_target_properties(${target} PROPERTIES EXPORT_NAME ${name})
   target_sources(${target} PUBLIC FILE_SET CXX_MODULES BASE_DIRS ${ARG_BASE} FILES ${ARG_FILES})
+  if(ARG_SOURCES)
+    target_sources(${target} PRIVATE ${ARG_SOURCES})
+  endif()
   target_link_libraries(${target} PUBLIC sac_options ${ARG_DEPS} PRIVATE $<BUILD_INTERFACE:sac_warnings>)
   set_property(GLOBAL APPEND PROPERTY SAC_MODULE_TARGETS ${target})
 endfunction()

@@ -4,10 +4,10 @@
 // networks start this way in CleanRL and SB3 (gain sqrt(2) on hidden layers, 0.01 on the policy
 // head, 1 on the value head, biases 0).
 module;
-#include <Eigen/Core>
-#include <Eigen/QR>
 #include <cstddef>
 #include <span>
+#include <type_traits>
+#include <vector>
 
 export module sac.nn:orthogonal;
 
@@ -15,29 +15,25 @@ import sac.core;
 
 export namespace sac::nn {
 
+namespace detail {
+/// orthogonal_fill's computation in double precision, defined in orthogonal.cpp, a module
+/// implementation unit: Eigen's QR headers in this interface's global module fragment make
+/// clang 19 drop `scalar * matrix` from an importer's object at -O0 (undefined references at link).
+void orthogonal_fill_double(std::span<double> w, int rows, int cols, double gain, Rng& rng);
+}  // namespace detail
+
 /// Fills `w` (rows x cols, row-major) with gain * Q, Q having orthonormal rows (rows <= cols) or
 /// orthonormal columns (rows >= cols), as torch.nn.init.orthogonal_(w, gain). The normals are drawn
-/// row by row from `rng` (torch's fill order; the numbers are sac's, not torch's).
+/// row by row from `rng` (torch's fill order; the numbers are sac's, not torch's). Q is computed in
+/// double precision and rounded once to Scalar.
 template <class Scalar>
 void orthogonal_fill(std::span<Scalar> w, int rows, int cols, double gain, Rng& rng) {
-  expects(rows >= 1 && cols >= 1 && w.size() == std::size_t(rows) * std::size_t(cols),
-          "orthogonal_fill: w must hold rows x cols entries");
-  using Matrix = Eigen::MatrixXd;
-  Matrix m(rows, cols);
-  for (int i = 0; i < rows; ++i) {
-    for (int j = 0; j < cols; ++j) m(i, j) = rng.normal_double();
-  }
-  const bool wide = rows < cols;
-  const Matrix tall = wide ? Matrix(m.transpose()) : m;  // at least as many rows as columns
-  const Eigen::HouseholderQR<Matrix> qr(tall);
-  const Eigen::Index n = tall.cols();
-  Matrix q = qr.householderQ() * Matrix::Identity(tall.rows(), n);  // the thin Q
-  for (Eigen::Index k = 0; k < n; ++k) {
-    if (qr.matrixQR()(k, k) < 0.0) q.col(k) = -q.col(k);  // q *= sign(diag(R)): a unique Q
-  }
-  const Matrix result = wide ? Matrix(q.transpose()) : q;
-  for (int i = 0; i < rows; ++i) {
-    for (int j = 0; j < cols; ++j) w[std::size_t(i) * std::size_t(cols) + std::size_t(j)] = static_cast<Scalar>(gain * result(i, j));
+  if constexpr (std::is_same_v<Scalar, double>) {
+    detail::orthogonal_fill_double(w, rows, cols, gain, rng);
+  } else {
+    std::vector<double> q(w.size());
+    detail::orthogonal_fill_double(q, rows, cols, gain, rng);
+    for (std::size_t i = 0; i < w.size(); ++i) w[i] = static_cast<Scalar>(q[i]);
   }
 }
 

@@ -1,5 +1,9 @@
-// Uses the installed modules: a small network, one forward and backward, one Adam step.
+// Uses the installed modules as a user's project would, with Eigen included beside them: a small
+// network (orthogonally initialised, as PPO's are), one forward and backward, one Adam step, and
+// Eigen arithmetic of the user's own. check.cmake builds it at -O3 and at -O0: a debug build once
+// failed to link `scalar * matrix` when a module's global module fragment held Eigen's QR headers.
 #include <Eigen/Core>
+#include <cmath>
 #include <cstdio>
 
 import sac.nn;
@@ -7,6 +11,7 @@ import sac.nn;
 int main() {
   sac::Rng rng(1);
   sac::nn::Mlp<3, 1, sac::nn::Hidden<16, 16>> net(rng, 4);
+  sac::nn::orthogonal_initialize(net, rng, std::sqrt(2.0), 1.0);
   sac::nn::Batch<3> x = sac::nn::Batch<3>::Ones(3, 4);
   const float before = net.forward(x)(0, 0);
   sac::nn::Batch<1> dy = sac::nn::Batch<1>::Ones(1, 4);
@@ -14,6 +19,11 @@ int main() {
   sac::nn::Adam<float> adam(net.parameter_count, {.lr = 1e-2});
   adam.step(net.parameters(), net.gradients());
   const float after = net.forward(x)(0, 0);
+  // The user's own Eigen, row-major and column-major, scalar on the left.
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const RowMajor r = 2.0 * RowMajor::Identity(2, 2);
+  const Eigen::MatrixXd c = 3.0 * Eigen::MatrixXd::Identity(2, 2);
   std::printf("consumer: output %.6f -> %.6f after one Adam step\n", double(before), double(after));
-  return after < before ? 0 : 1;  // the step descends dL/dy = 1
+  const bool eigen_ok = r(1, 1) == 2.0 && c(1, 1) == 3.0;
+  return after < before && eigen_ok ? 0 : 1;  // the step descends dL/dy = 1
 }
