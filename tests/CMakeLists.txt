@@ -103,11 +103,17 @@ if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=[^ ]*thread")
 endif()
 
 # Under AddressSanitizer (the asan preset): a probe that reads one past a vector's end. Its report
-# must name the function, file and line; bare addresses mean the symbolizer is missing.
+# must name the function, file and line; bare addresses mean the symbolizer is missing. The same
+# probe reads a misaligned float, which UBSan must report.
 if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=[^ ]*address")
   add_executable(sanitizer_probe support/sanitizer_probe.cpp)
   add_test(NAME sanitizer_report_symbolized COMMAND sanitizer_probe)
   # An exit (code 1) rather than the preset's abort: CTest fails an aborted test whatever it printed.
   set_tests_properties(sanitizer_report_symbolized PROPERTIES LABELS unit ENVIRONMENT "ASAN_OPTIONS=abort_on_error=0"
     PASS_REGULAR_EXPRESSION "heap-buffer-overflow.*in overflow_by_one.*sanitizer_probe\\.cpp:[0-9]+")
+  # UBSan is on beside ASan: a misaligned float read is reported with its file and line.
+  add_test(NAME sanitizer_ubsan_alignment COMMAND sanitizer_probe misaligned)
+  set_tests_properties(sanitizer_ubsan_alignment PROPERTIES LABELS unit
+    ENVIRONMENT "ASAN_OPTIONS=abort_on_error=0;UBSAN_OPTIONS=abort_on_error=0"
+    PASS_REGULAR_EXPRESSION "sanitizer_probe\\.cpp:[0-9]+:[0-9]+: runtime error: load of misaligned address")
 endif()
