@@ -1,8 +1,9 @@
 // Uses the installed modules as a user's project would, with Eigen included beside them: a small
 // network (orthogonally initialised, as PPO's are), one forward and backward, one Adam step, and
-// Eigen arithmetic of the user's own. check.cmake builds it at -O3 and at -O0: a debug build once
-// failed to link `scalar * matrix` when a module's global module fragment held Eigen's QR headers.
-#include <Eigen/Core>
+// Eigen arithmetic of the user's own, a QR among it. check.cmake builds it at -O3 and at -O0: both
+// once failed to link `scalar * matrix` when a module's global module fragment held Eigen's QR
+// headers.
+#include <Eigen/Dense>
 #include <cmath>
 #include <cstdio>
 
@@ -23,7 +24,9 @@ int main() {
   using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   const RowMajor r = 2.0 * RowMajor::Identity(2, 2);
   const Eigen::MatrixXd c = 3.0 * Eigen::MatrixXd::Identity(2, 2);
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(c);
+  const Eigen::VectorXd solved = qr.solve(Eigen::VectorXd::Constant(2, 6.0));  // (2, 2)
   std::printf("consumer: output %.6f -> %.6f after one Adam step\n", double(before), double(after));
-  const bool eigen_ok = r(1, 1) == 2.0 && c(1, 1) == 3.0;
+  const bool eigen_ok = r(1, 1) == 2.0 && c(1, 1) == 3.0 && std::abs(solved(1) - 2.0) < 1e-12;
   return after < before && eigen_ok ? 0 : 1;  // the step descends dL/dy = 1
 }
