@@ -1,7 +1,8 @@
 // orthogonal_fill's QR in double precision. A module implementation unit, so that Eigen's QR
-// headers stay out of sac.nn's interface: in an interface's global module fragment they make
-// clang 19 leave `scalar * matrix` undefined in an importer's object at -O0 (the debug preset
-// failed to link nn_tests, rl_tests, the allocation tests, compare_algorithms and sac_bench).
+// headers stay out of sac.nn's interface: in an interface's global module fragment they made
+// clang 19 leave `scalar * matrix` undefined in importers' objects. The debug preset failed to
+// link six targets (nn_tests, rl_tests, the learning and allocation tests, compare_algorithms,
+// sac_bench), and a user's `2.0 * RowMajor::Identity(2, 2)` failed to link at -O3 too.
 module;
 #include <Eigen/Core>
 #include <Eigen/QR>

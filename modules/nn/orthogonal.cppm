@@ -17,8 +17,9 @@ export namespace sac::nn {
 
 namespace detail {
 /// orthogonal_fill's computation in double precision, defined in orthogonal.cpp, a module
-/// implementation unit: Eigen's QR headers in this interface's global module fragment make
-/// clang 19 drop `scalar * matrix` from an importer's object at -O0 (undefined references at link).
+/// implementation unit: Eigen's QR headers in this interface's global module fragment made
+/// clang 19 leave `scalar * matrix` undefined in importers' objects (link errors at -O0, and at
+/// -O3 for a user's `2.0 * RowMajor::Identity(2, 2)`).
 void orthogonal_fill_double(std::span<double> w, int rows, int cols, double gain, Rng& rng);
 }  // namespace detail
 
