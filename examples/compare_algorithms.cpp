@@ -19,23 +19,24 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <iterator>
+#include <initializer_list>
+#include <limits>
 #include <map>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
 
-#include "whole_number.hpp"
+#include "flags.hpp"
 
 import sac;
 
 namespace {
-constexpr const char* usage_line =
-    "usage: compare_algorithms [--env pendulum|box2d-reacher] [--steps N] [--ppo-steps N] [--start-steps N] [--seeds N] "
-    "[--eval-every N] [--threads 1|2] [--threshold R] [--products float32|bfloat16] [--only sac|td3|ddpg|ppo]\n";
-int usage(const std::string& why) {
-  std::fprintf(stderr, "compare_algorithms: %s\n%s", why.c_str(), usage_line);
+// An agent that the options cannot make (bfloat16 products where the CPU lacks AVX512-BF16): a
+// usage error, exit code 2.
+int cannot_create(const sac::Error& e) {
+  std::fprintf(stderr, "compare_algorithms: %s\n", e.message().c_str());
   return 2;
 }
 bool parse_number(const char* text, double& out) {
@@ -43,8 +44,6 @@ bool parse_number(const char* text, double& out) {
   out = std::strtod(text, &end);
   return end != text && *end == '\0' && std::isfinite(out);
 }
-// A whole decimal number of at least `min` that fits a long long ("1.5", "1e30" and overflow are refused).
-bool parse_whole(const char* text, long long min, long long& out) { return sac_examples::parse_whole(text, out) && out >= min; }
 
 struct Curve {
   std::vector<long long> steps;  // evaluation steps, in order
@@ -118,11 +117,11 @@ int compare(Settings c) {
         o.threads = c.threads;
         o.products = c.products;
         auto agent = sac::rl::Agent<S, A>::create(o, seed);
-        if (!agent) return usage(agent.error().message());
+        if (!agent) return cannot_create(agent.error());
         curve = run_off_policy<Env>(*agent, name, seed, c.train);
       } else if (name == "ppo") {
         auto agent = sac::rl::PpoAgent<S, A>::create(sac::rl::PpoOptions{}, seed);  // CleanRL's
-        if (!agent) return usage(agent.error().message());
+        if (!agent) return cannot_create(agent.error());
         sac::rl::PpoTrainOptions t;
         t.total_steps = c.ppo_steps;
         t.eval_interval = c.train.eval_interval;
@@ -134,7 +133,7 @@ int compare(Settings c) {
         o.threads = c.threads;
         o.products = c.products;
         auto agent = sac::rl::Td3Agent<S, A>::create(o, seed);
-        if (!agent) return usage(agent.error().message());
+        if (!agent) return cannot_create(agent.error());
         curve = run_off_policy<Env>(*agent, name, seed, c.train);
       }
       if (!curve) {
@@ -180,70 +179,57 @@ int main(int argc, char** argv) {
   long long steps = 20000, ppo_steps = 0, start_steps = 5000, eval_every = 2000;
   std::string env = "pendulum";
   bool threshold_given = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string_view flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      std::fputs(usage_line, stdout);
-      return 0;
-    }
-    constexpr std::string_view known[] = {"--env",       "--steps",   "--ppo-steps", "--start-steps", "--seeds",
-                                          "--eval-every", "--threads", "--threshold", "--products",    "--only"};
-    if (std::find(std::begin(known), std::end(known), flag) == std::end(known)) return usage("unknown flag: " + std::string(flag));
-    if (i + 1 >= argc) return usage("missing value after " + std::string(flag));
-    const char* value = argv[++i];
-    if (flag == "--only") {
-      c.only = value;
-      if (c.only != "sac" && c.only != "td3" && c.only != "ddpg" && c.only != "ppo") return usage("--only takes sac, td3, ddpg or ppo");
-      continue;
-    }
-    if (flag == "--products") {
-      const std::optional<sac::nn::Products> p = sac::nn::parse_products(value);
-      if (!p) return usage("--products takes float32 or bfloat16");
-      c.products = *p;
-      continue;
-    }
-    if (flag == "--env") {
-      env = value;
-      if (env != "pendulum" && env != "box2d-reacher") return usage("--env takes pendulum or box2d-reacher");
-      continue;
-    }
-    if (flag == "--threshold") {
-      if (!parse_number(value, c.threshold)) return usage("--threshold takes a finite number, not " + std::string(value));
-      threshold_given = true;
-      continue;
-    }
-    long long v = 0;
-    auto whole = [&](long long min) {
-      if (parse_whole(value, min, v)) return true;
-      usage(std::string(flag) + " takes a whole number of at least " + std::to_string(min) + ", not " + value);
-      return false;
+  constexpr double reacher_threshold = -10;  // 50 steps of -distance - |a|^2
+  using sac_examples::whole_at_least;
+  // Sets `out` to the word when it is one of `names`.
+  const auto one_of = [](std::string& out, std::initializer_list<std::string_view> names) {
+    return [&out, names = std::vector<std::string_view>(names)](std::string_view v) {
+      if (std::find(names.begin(), names.end(), v) == names.end()) return false;
+      out = v;
+      return true;
     };
-    if (flag == "--steps") {
-      if (!whole(1)) return 2;
-      steps = v;
-    } else if (flag == "--ppo-steps") {
-      if (!whole(1)) return 2;
-      ppo_steps = v;
-    } else if (flag == "--start-steps") {
-      if (!whole(0)) return 2;
-      start_steps = v;
-    } else if (flag == "--seeds") {
-      if (!whole(1)) return 2;
-      c.seeds = v;
-    } else if (flag == "--eval-every") {
-      if (!whole(1)) return 2;
-      eval_every = v;
-    } else if (flag == "--threads") {
-      if (!parse_whole(value, 1, v) || v > 2) return usage("--threads takes 1 or 2, not " + std::string(value));
-      c.threads = static_cast<int>(v);
-    }
+  };
+  const sac_examples::Flag flags[] = {
+      {"--env", "pendulum|box2d-reacher", "pendulum or box2d-reacher", env, one_of(env, {"pendulum", "box2d-reacher"})},
+      {"--steps", "N", "a whole number of at least 1", std::to_string(steps), whole_at_least(steps, 1LL)},
+      {"--ppo-steps", "N", "a whole number of at least 1", "10x --steps", whole_at_least(ppo_steps, 1LL)},
+      {"--start-steps", "N", "a whole number", std::to_string(start_steps), whole_at_least(start_steps, 0LL)},
+      {"--seeds", "N", "a whole number of at least 1", std::to_string(c.seeds), whole_at_least(c.seeds, 1LL)},
+      {"--eval-every", "N", "a whole number of at least 1", std::to_string(eval_every), whole_at_least(eval_every, 1LL)},
+      {"--threads", "1|2", "1 or 2", std::to_string(c.threads),
+       [&](std::string_view v) {
+         int t = 0;
+         if (!sac_examples::parse_whole(v, t) || t < 1 || t > 2) return false;
+         c.threads = t;
+         return true;
+       }},
+      {"--threshold", "R", "a finite number",
+       sac_examples::shortest(c.threshold) + "; " + sac_examples::shortest(reacher_threshold) + " on box2d-reacher",
+       [&](std::string_view v) {
+         double r = 0;
+         if (!parse_number(std::string(v).c_str(), r)) return false;
+         c.threshold = r;
+         threshold_given = true;
+         return true;
+       }},
+      {"--products", "float32|bfloat16", "float32 or bfloat16", std::string(sac::nn::products_name(c.products)),
+       [&](std::string_view v) {
+         const std::optional<sac::nn::Products> p = sac::nn::parse_products(v);
+         if (p) c.products = *p;
+         return p.has_value();
+       }},
+      {"--only", "sac|td3|ddpg|ppo", "sac, td3, ddpg or ppo", "all four", one_of(c.only, {"sac", "td3", "ddpg", "ppo"})},
+  };
+  if (const std::optional<int> code = sac_examples::parse_flags("compare_algorithms", std::span(argv + 1, std::size_t(argc - 1)), flags)) {
+    return *code;
   }
   c.train.total_steps = steps;
   c.train.start_steps = start_steps;
   c.train.eval_interval = eval_every;
-  c.ppo_steps = ppo_steps > 0 ? ppo_steps : 10 * steps;
+  constexpr long long most = std::numeric_limits<long long>::max();
+  c.ppo_steps = ppo_steps > 0 ? ppo_steps : (steps > most / 10 ? most : 10 * steps);  // 10 * steps overflowed for --steps > 9.2e17
   if (env == "box2d-reacher") {
-    if (!threshold_given) c.threshold = -10;  // 50 steps of -distance - |a|^2
+    if (!threshold_given) c.threshold = reacher_threshold;
     return compare<sac::envs::Box2dReacher>(c);
   }
   return compare<sac::envs::Pendulum>(c);

@@ -3,61 +3,46 @@
 // writes metrics.csv (per episode) and eval.csv to --out.
 // Usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]
 #include <Eigen/Core>
-#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <iterator>
+#include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <system_error>
 
-#include "whole_number.hpp"
+#include "flags.hpp"
 
 import sac;
-
-namespace {
-constexpr const char* usage_line = "usage: train_pendulum [--steps N] [--start-steps N] [--seed N] [--out DIR] [--eval-every N]\n";
-int usage(const char* why) {
-  std::fprintf(stderr, "train_pendulum: %s\n%s", why, usage_line);
-  return 2;
-}
-}  // namespace
 
 int main(int argc, char** argv) {
   sac::rl::TrainOptions train;  // tutorial defaults: 20000 steps, 5000 start steps
   train.eval_interval = 2000;
   std::string out = "runs/pendulum";
-  for (int i = 1; i < argc; ++i) {
-    const std::string_view flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      std::fputs(usage_line, stdout);
-      return 0;
-    }
-    constexpr std::string_view known[] = {"--steps", "--start-steps", "--seed", "--out", "--eval-every"};
-    if (std::find(std::begin(known), std::end(known), flag) == std::end(known)) {
-      return usage(("unknown flag " + std::string(flag)).c_str());
-    }
-    if (i + 1 >= argc) return usage(("missing value after " + std::string(flag)).c_str());
-    long long v = 0;
-    if (flag == "--out") {
-      out = argv[++i];
-    } else if (!sac_examples::parse_whole(argv[++i], v) || v < 0) {
-      return usage(("bad value for " + std::string(flag)).c_str());
-    } else if (flag == "--steps") {
-      train.total_steps = v;
-    } else if (flag == "--start-steps") {
-      train.start_steps = v;
-    } else if (flag == "--seed") {
-      train.seed = std::uint64_t(v);
-    } else {  // --eval-every
-      train.eval_interval = v;
-    }
+  using sac_examples::whole_at_least;
+  const sac_examples::Flag flags[] = {
+      {"--steps", "N", "a whole number of at least 1", std::to_string(train.total_steps), whole_at_least(train.total_steps, 1LL)},
+      {"--start-steps", "N", "a whole number", std::to_string(train.start_steps), whole_at_least(train.start_steps, 0LL)},
+      {"--seed", "N", "a whole number", std::to_string(train.seed), whole_at_least(train.seed, std::uint64_t{0})},
+      {"--out", "DIR", "a folder's path (made if missing)", out,
+       [&](std::string_view v) {
+         out = v;
+         return !v.empty();
+       }},
+      {"--eval-every", "N", "a whole number, 0 for at the end only", std::to_string(train.eval_interval),
+       whole_at_least(train.eval_interval, 0LL)},
+  };
+  if (const std::optional<int> code = sac_examples::parse_flags("train_pendulum", std::span(argv + 1, std::size_t(argc - 1)), flags)) {
+    return *code;
   }
   auto agent = sac::rl::Agent<3, 1>::create(sac::rl::SacOptions{}, train.seed);
-  if (!agent) return usage(agent.error().message().c_str());
+  if (!agent) {
+    std::fprintf(stderr, "train_pendulum: %s\n", agent.error().message().c_str());
+    return 1;
+  }
   sac::envs::Pendulum env, eval_env;
   std::error_code ec;
   std::filesystem::create_directories(out, ec);  // the throwing overload ended the process on --out /proc/x
