@@ -52,7 +52,7 @@ sac_module(nn
 sac_module(rl
   FILES modules/rl/rl.cppm modules/rl/environment.cppm modules/rl/wrappers.cppm modules/rl/replay_buffer.cppm
         modules/rl/policy.cppm modules/rl/critic.cppm modules/rl/options.cppm modules/rl/agent.cppm modules/rl/td3.cppm modules/rl/normalizer.cppm
-        modules/rl/train.cppm modules/rl/ppo.cppm modules/rl/checkpoint.cppm
+        modules/rl/train.cppm modules/rl/ppo.cppm modules/rl/options_text.cppm modules/rl/checkpoint.cppm
   DEPS sac_nn)
 
 sac_module(envs

@@ -34,6 +34,7 @@ import :td3;
 import :wrappers;
 import :ppo;
 import :train;
+import :options_text;
 
 export namespace sac::rl {
 
@@ -140,50 +141,6 @@ void for_each_agent_tensor(AgentT& agent, F&& f) {
       f("optim.alpha.exp_avg_sq", vec(1), agent.alpha_optimizer().second_moments());
     }
   }
-}
-
-// A double as %.17g (it reads back to the same bits).
-inline std::string g17(double x) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", x);
-  return std::string(buf);
-}
-
-inline std::string options_text(const SacOptions& o) {
-  const auto d = g17;
-  return "actor_lr=" + d(o.actor_lr) + " critic_lr=" + d(o.critic_lr) + " alpha_lr=" + d(o.alpha_lr) + " gamma=" + d(o.gamma) +
-         " tau=" + d(o.tau) + " batch_size=" + std::to_string(o.batch_size) +
-         " alpha_mode=" + (o.alpha_mode == AlphaMode::automatic ? "automatic" : "fixed") + " alpha=" + d(o.alpha) +
-         " initial_log_alpha=" + d(o.initial_log_alpha) +
-         " target_entropy=" + (o.target_entropy ? d(*o.target_entropy) : std::string("auto")) +
-         " twin_critics=" + (o.twin_critics ? "true" : "false") + " log_std_min=" + d(o.policy.log_std_min) +
-         " log_std_max=" + d(o.policy.log_std_max) +
-         " log_prob=" + (o.policy.log_prob == LogProbForm::tutorial ? "tutorial" : "exact") +
-         " products=" + std::string(nn::products_name(o.products));
-}
-
-inline std::string options_text(const PpoOptions& o) {
-  const auto d = g17;
-  const auto b = [](bool x) { return std::string(x ? "true" : "false"); };
-  return "lr=" + d(o.lr) + " anneal_lr=" + b(o.anneal_lr) + " gamma=" + d(o.gamma) + " gae_lambda=" + d(o.gae_lambda) +
-         " rollout_steps=" + std::to_string(o.rollout_steps) + " minibatch_size=" + std::to_string(o.minibatch_size) +
-         " epochs=" + std::to_string(o.epochs) + " clip_coef=" + d(o.clip_coef) + " clip_value_loss=" + b(o.clip_value_loss) +
-         " ent_coef=" + d(o.ent_coef) + " vf_coef=" + d(o.vf_coef) + " max_grad_norm=" + d(o.max_grad_norm) +
-         " target_kl=" + d(o.target_kl) + " normalize_advantages=" + b(o.normalize_advantages) +
-         " initial_log_std=" + d(o.initial_log_std) + " normalize_observations=" + b(o.normalize_observations) +
-         " normalize_rewards=" + b(o.normalize_rewards) + " observation_clip=" + d(o.observation_clip) +
-         " reward_clip=" + d(o.reward_clip) + " adam_beta1=" + d(o.adam_beta1) + " adam_beta2=" + d(o.adam_beta2) +
-         " adam_eps=" + d(o.adam_eps);
-}
-
-inline std::string options_text(const Td3Options& o) {
-  const auto d = g17;
-  return "actor_lr=" + d(o.actor_lr) + " critic_lr=" + d(o.critic_lr) + " gamma=" + d(o.gamma) + " tau=" + d(o.tau) +
-         " batch_size=" + std::to_string(o.batch_size) + " policy_delay=" + std::to_string(o.policy_delay) +
-         " target_noise=" + d(o.target_noise) + " target_noise_clip=" + d(o.target_noise_clip) +
-         " exploration_noise=" + d(o.exploration_noise) + " twin_critics=" + (o.twin_critics ? "true" : "false") +
-         " adam_beta1=" + d(o.adam_beta1) + " adam_beta2=" + d(o.adam_beta2) + " adam_eps=" + d(o.adam_eps) +
-         " products=" + std::string(nn::products_name(o.products));
 }
 
 // Whether every float in a tensor's bytes is finite (and, with `non_negative`, >= 0); the bytes
@@ -294,11 +251,8 @@ Expected<void> write_agent(TensorWriter& w, const AgentT& agent) {
   return ok();
 }
 
-// Checks the format, version, kind of agent, critic count and sizes of a file against an agent's.
-template <CheckpointAgent AgentT>
-Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
-  const int s = AgentT::state_size, a = AgentT::action_size;
-  const std::string hidden = HiddenText<typename AgentT::HiddenLayers>::text();
+// The kind of agent a file holds ("sac", "td3" or "ppo"), once its format and version are checked.
+inline Expected<std::string> held_kind(const TensorFile& f) {
   const std::string* format = f.metadata("format");
   if (format == nullptr || *format != "sac.checkpoint") return fail(ErrorCode::mismatch, "not a sac checkpoint");
   const std::string* version = f.metadata("format_version");
@@ -312,10 +266,26 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
   if (*version != "1" && (kind == nullptr || critics == nullptr)) {
     return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the agent or critics entry");
   }
-  const std::string held = kind != nullptr ? *kind : std::string("sac");
-  if (held != agent_kind<AgentT>()) {
-    return fail(ErrorCode::mismatch, "checkpoint holds a " + held + " agent, this agent is " + agent_kind<AgentT>());
+  return kind != nullptr ? *kind : std::string("sac");
+}
+
+// The kind of agent whose options an options struct is.
+template <class O>
+constexpr const char* options_kind() {
+  return std::is_same_v<O, Td3Options> ? "td3" : (std::is_same_v<O, PpoOptions> ? "ppo" : "sac");
+}
+
+// Checks the format, version, kind of agent, critic count and sizes of a file against an agent's.
+template <CheckpointAgent AgentT>
+Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
+  const int s = AgentT::state_size, a = AgentT::action_size;
+  const std::string hidden = HiddenText<typename AgentT::HiddenLayers>::text();
+  const Expected<std::string> held = held_kind(f);
+  if (!held) return Unexpected<Error>(held.error());
+  if (*held != agent_kind<AgentT>()) {
+    return fail(ErrorCode::mismatch, "checkpoint holds a " + *held + " agent, this agent is " + agent_kind<AgentT>());
   }
+  const std::string* critics = f.metadata("critics");
   const std::string wanted = critic_count(agent);
   if (critics != nullptr && *critics != wanted) {
     return fail(ErrorCode::mismatch, "checkpoint's agent has " + *critics + " critic(s), this agent " + wanted + " (twin_critics differs)");
@@ -565,6 +535,32 @@ Expected<void> load_agent(const std::filesystem::path& path, PpoAgent<S, A, H>& 
   Expected<TensorFile> f = TensorFile::read(path);
   if (!f) return Unexpected<Error>(f.error());
   return load_agent(*f, agent);
+}
+
+/// The options a checkpoint's agent was saved with (its "options" entry), to make an agent that
+/// acts and learns as the saved one: `saved_options<SacOptions>(file)`, then `Agent<S, A, H>::create`
+/// with them, then load_agent. Fields that an older file does not name keep their defaults; `threads`
+/// is 1 (it is not saved). A file of another kind of agent is a mismatch Error; a missing or
+/// malformed entry (see parse_options_text) is corrupt_data.
+template <detail::SavedOptions O>
+Expected<O> saved_options(const TensorFile& f) {
+  const Expected<std::string> held = detail::held_kind(f);
+  if (!held) return Unexpected<Error>(held.error());
+  const std::string wanted = detail::options_kind<O>();
+  if (*held != wanted) return fail(ErrorCode::mismatch, "checkpoint holds a " + *held + " agent, not a " + wanted + " one");
+  const std::string* text = f.metadata("options");
+  if (text == nullptr) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the options entry");
+  Expected<O> o = parse_options_text<O>(*text);
+  if (!o) return fail(o.error().code, "checkpoint's " + o.error().detail);
+  return o;
+}
+
+/// Reads `path` and returns saved_options(const TensorFile&) of it.
+template <detail::SavedOptions O>
+Expected<O> saved_options(const std::filesystem::path& path) {
+  Expected<TensorFile> f = TensorFile::read(path);
+  if (!f) return Unexpected<Error>(f.error());
+  return saved_options<O>(*f);
 }
 
 /// Saves the agent and the training loop: counters, the four seed streams, the episode in

@@ -431,6 +431,79 @@ TEST_CASE("a checkpoint of another kind of agent, or another critic count, is a 
   fs::remove_all(dir);
 }
 
+TEST_CASE("saved_options gives the options an agent was saved with: an agent made from them loads the file and acts the same") {
+  const fs::path dir = temp_dir();
+  // A single-Q SAC agent with the exact log-probability: with default options (two critics) its
+  // file is refused, which is what `sac eval` did with every --single-q checkpoint.
+  sac::rl::SacOptions single = small_options();
+  single.twin_critics = false;
+  single.policy.log_prob = sac::rl::LogProbForm::exact;
+  single.gamma = 0.97;
+  single.threads = 2;
+  SmallAgent a = SmallAgent::create(single, 3).value();
+  {
+    sac::envs::Pendulum env, eval;
+    auto t = small_train();
+    t.total_steps = 150;
+    REQUIRE(sac::rl::train(a, env, eval, t).has_value());
+  }
+  REQUIRE(sac::rl::save_agent(dir / "single.safetensors", a).has_value());
+  SmallAgent defaults = SmallAgent::create(small_options(), 4).value();
+  CHECK_FALSE(sac::rl::load_agent(dir / "single.safetensors", defaults).has_value());
+  const sac::Expected<sac::rl::SacOptions> o = sac::rl::saved_options<sac::rl::SacOptions>(dir / "single.safetensors");
+  REQUIRE(o.has_value());
+  CHECK_FALSE(o->twin_critics);
+  CHECK(o->policy.log_prob == sac::rl::LogProbForm::exact);
+  CHECK(o->gamma == 0.97);
+  CHECK(o->batch_size == 16);
+  CHECK(o->threads == 1);
+  SmallAgent b = SmallAgent::create(*o, 4).value();
+  REQUIRE(sac::rl::load_agent(dir / "single.safetensors", b).has_value());
+  CHECK(agent_hash(a) == agent_hash(b));
+  const sac::rl::Observation<3> s(0.6f, -0.8f, 1.5f);
+  CHECK(a.act(s, sac::rl::ActMode::stochastic) == b.act(s, sac::rl::ActMode::stochastic));
+  // TD3's (DDPG's) and PPO's options come back the same way.
+  REQUIRE(sac::rl::save_agent(dir / "ddpg.safetensors", trained_td3(2, true)).has_value());
+  const sac::Expected<sac::rl::Td3Options> d = sac::rl::saved_options<sac::rl::Td3Options>(dir / "ddpg.safetensors");
+  REQUIRE(d.has_value());
+  CHECK(sac::rl::options_text(*d) == sac::rl::options_text(small_td3_options(true)));
+  sac::rl::PpoOptions po = small_ppo_options();
+  po.ent_coef = 0.01;
+  REQUIRE(sac::rl::save_agent(dir / "ppo.safetensors", trained_ppo(2, po)).has_value());
+  const sac::Expected<sac::rl::PpoOptions> p = sac::rl::saved_options<sac::rl::PpoOptions>(dir / "ppo.safetensors");
+  REQUIRE(p.has_value());
+  CHECK(p->ent_coef == 0.01);
+  CHECK(p->rollout_steps == 32);
+  // Another kind's options, and files without them, are refused.
+  auto refused = [](const auto& r, const std::string& message) {
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().message() == message);
+  };
+  refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "ddpg.safetensors"), "mismatch: checkpoint holds a td3 agent, not a sac one");
+  refused(sac::rl::saved_options<sac::rl::Td3Options>(dir / "ppo.safetensors"), "mismatch: checkpoint holds a ppo agent, not a td3 one");
+  refused(sac::rl::saved_options<sac::rl::PpoOptions>(dir / "single.safetensors"), "mismatch: checkpoint holds a sac agent, not a ppo one");
+  refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "missing.safetensors"),
+          "io: cannot open " + (dir / "missing.safetensors").string() + ": No such file or directory");
+  const std::vector<char> bytes = read_bytes(dir / "single.safetensors");
+  auto replaced = [](std::vector<char> b, const std::string& from, const std::string& to) {
+    REQUIRE(from.size() == to.size());
+    const auto at = std::search(b.begin(), b.end(), from.begin(), from.end());
+    REQUIRE(at != b.end());
+    std::copy(to.begin(), to.end(), at);
+    return b;
+  };
+  write_bytes(dir / "no-options.safetensors", replaced(bytes, "\"options\":", "\"xptions\":"));
+  refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "no-options.safetensors"),
+          "corrupt_data: checkpoint metadata lacks the options entry");
+  write_bytes(dir / "bad-options.safetensors", replaced(bytes, "twin_critics=false", "twin_critics=fals3"));
+  refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "bad-options.safetensors"),
+          "corrupt_data: checkpoint's options: twin_critics has a bad value 'fals3'");
+  write_bytes(dir / "v9.safetensors", replaced(bytes, "\"format_version\":\"2\"", "\"format_version\":\"9\""));
+  refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "v9.safetensors"),
+          "unsupported: checkpoint format version 9 is not supported (this build reads versions 1 and 2)");
+  fs::remove_all(dir);
+}
+
 TEST_CASE("a version 1 file (SAC only, before the agent and critics entries) still loads; a version 2 file without them is corrupt") {
   const fs::path dir = temp_dir();
   SmallAgent a = trained_agent(6);
