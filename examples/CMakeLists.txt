@@ -82,9 +82,9 @@ if(SAC_BUILD_TESTS)
   # A run that ends no episode draws no curve, and says nothing of it (sac plot's "has no episodes").
   add_test(NAME cli_short_run COMMAND sac_cli train --steps 10 --quiet --overwrite --out ${CMAKE_BINARY_DIR}/cli-short-run)
   set_tests_properties(cli_short_run PROPERTIES LABELS cli FAIL_REGULAR_EXPRESSION "sac plot|has no episodes")
-  add_test(NAME cli_eval_products
-    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-eval-products
-            -P ${PROJECT_SOURCE_DIR}/tests/cli/eval_products.cmake)
+  add_test(NAME cli_eval_options
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-eval-options
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/eval_options.cmake)
   # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
   foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "train;--products;float16" "eval" "frobnicate")
     string(REPLACE ";" "_" id "${bad}")
@@ -210,7 +210,7 @@ if(SAC_BUILD_TESTS)
   # The runs other tests read: CTest runs these first, even when only the readers are selected.
   set_tests_properties(cli_ablate PROPERTIES FIXTURES_SETUP ablate_runs)
   set_tests_properties(cli_resume_exact PROPERTIES FIXTURES_SETUP resume_runs)
-  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_eval_products cli_ablate PROPERTIES LABELS cli)
+  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_list_envs cli_eval_options cli_ablate PROPERTIES LABELS cli)
 endif()
 
 # The README's C++ snippet is built (not run: it trains for 20k steps), so it cannot go stale.

@@ -32,7 +32,7 @@ struct EvalConfig {
   int episodes = 10;                  // --episodes
   std::uint64_t seed = 0;             // --seed of the episodes' starts
   bool quiet = false;                 // --quiet
-  sac::nn::Products products = sac::nn::Products::float32;  // the policy's hidden products
+  sac::rl::SacOptions options;        // the checkpoint's (twin_critics, products, ...), --products applied
 };
 
 /// A task the command line can train on.
@@ -64,8 +64,8 @@ inline int default_train_threads() { return usable_cpus() >= 2 ? 2 : 1; }
 
 /// `sac train`: 0 on success, 1 on a runtime error (printed).
 int run_train(const RunConfig& c);
-/// `sac eval`: 0 on success. `products` is "float32", "bfloat16", or empty for the products the
-/// checkpoint was trained with (its options metadata).
+/// `sac eval`: 0 on success. The agent is made with the options the checkpoint was saved with;
+/// `products` is "float32" or "bfloat16" to act with other products, or empty.
 int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products);
 /// `sac plot`: renders the runs' learning curves to `out`.png and .svg; 0 on success.
 int run_plot(const std::vector<std::string>& runs, const std::string& out, int smooth, const std::string& title);

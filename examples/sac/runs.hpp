@@ -248,9 +248,7 @@ int train_hidden(const RunConfig& c) {
 template <class Env, class H>
 int eval_on(const EvalConfig& c, const sac::TensorFile& checkpoint) {
   constexpr int S = Env::observation_size, A = Env::action_size;
-  sac::rl::SacOptions options;
-  options.products = c.products;  // act's products: those of training, unless --products says otherwise
-  auto agent = sac::rl::Agent<S, A, H>::create(options, 0);
+  auto agent = sac::rl::Agent<S, A, H>::create(c.options, 0);  // the checkpoint's options; --products applied
   if (!agent) {
     std::fprintf(stderr, "sac eval: %s (--products float32 evaluates the policy with float32 products)\n",
                  agent.error().message().c_str());
@@ -269,7 +267,7 @@ int eval_on(const EvalConfig& c, const sac::TensorFile& checkpoint) {
   }
   if (!c.quiet) {
     std::printf("mean return %.2f +- %.2f over %d episodes (success rate %.2f; %s products)\n", e->mean_return, e->std_return, c.episodes,
-                e->success_rate, std::string(sac::nn::products_name(c.products)).c_str());
+                e->success_rate, std::string(sac::nn::products_name(c.options.products)).c_str());
   }
   return 0;
 }

@@ -82,22 +82,15 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     std::fprintf(stderr, "sac eval: %s was not written by `sac train` (no env in its metadata)\n", checkpoint.c_str());
     return 1;
   }
-  EvalConfig e{*env, episodes, seed, quiet};
-  // The products the policy was trained with (options "... products=bfloat16"); `sac eval` used
-  // float32 for every checkpoint before, so a bfloat16 policy was evaluated with other actions.
-  std::string trained = "float32";
-  if (const std::string* options = file->metadata("options"); options != nullptr) {
-    if (const std::size_t at = options->find("products="); at != std::string::npos) {
-      const std::size_t from = at + 9, to = options->find(' ', from);
-      trained = options->substr(from, to == std::string::npos ? std::string::npos : to - from);
-    }
-  }
-  const std::optional<sac::nn::Products> chosen = sac::nn::parse_products(products.empty() ? trained : products);
-  if (!chosen) {
-    std::fprintf(stderr, "sac eval: %s names products '%s' (float32 or bfloat16 expected)\n", checkpoint.c_str(), trained.c_str());
+  // The agent is made with the options it was trained with: with the defaults, a --single-q
+  // checkpoint was refused ("1 critic(s), this agent 2"), and a bfloat16 policy acted in float32.
+  sac::Expected<sac::rl::SacOptions> saved = sac::rl::saved_options<sac::rl::SacOptions>(*file);
+  if (!saved) {
+    std::fprintf(stderr, "sac eval: %s: %s\n", checkpoint.c_str(), saved.error().message().c_str());
     return 1;
   }
-  e.products = *chosen;
+  EvalConfig e{*env, episodes, seed, quiet, *saved};
+  if (!products.empty()) e.options.products = sac::nn::parse_products(products).value_or(e.options.products);  // CLI11 let through only the two names
   if (*hidden == "256,256") return eval_h256(e, *file);
   if (*hidden == "64,64") return eval_h64(e, *file);
   std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", hidden->c_str());
