@@ -179,7 +179,8 @@ template <detail::SavedOptions O>
 /// Reads options_text's line back. Fields it does not name keep their defaults (older checkpoints
 /// saved fewer); `threads` is 1. A word that is not key=value, a key that is not a saved field of O
 /// or given twice, a value of the wrong kind and options that fail O's validate() are corrupt_data
-/// Errors that name the word or the field.
+/// Errors that name the word or the field; bfloat16 products are read on every build (validate()
+/// refuses them where the build lacks AVX512-BF16, and so does making an agent with them).
 template <detail::SavedOptions O>
 [[nodiscard]] Expected<O> parse_options_text(std::string_view text) {
   O o{};
@@ -207,7 +208,11 @@ template <detail::SavedOptions O>
     if (!read) return fail(ErrorCode::corrupt_data, "options: " + std::string(key) + " has a bad value '" + std::string(value) + "'");
     if (!seen.emplace(key).second) return fail(ErrorCode::corrupt_data, "options: " + std::string(key) + " given twice");
   }
-  if (Expected<void> valid = o.validate(); !valid) return fail(ErrorCode::corrupt_data, "options: " + valid.error().detail);
+  // Options no agent could be made with are corrupt. Products this build cannot run are not: the
+  // file says what it was trained with, and Agent::create refuses them (a caller can choose others).
+  O valid_anywhere = o;
+  if constexpr (requires { valid_anywhere.products; }) valid_anywhere.products = nn::Products::float32;
+  if (Expected<void> valid = valid_anywhere.validate(); !valid) return fail(ErrorCode::corrupt_data, "options: " + valid.error().detail);
   return o;
 }
 

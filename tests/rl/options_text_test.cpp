@@ -136,4 +136,18 @@ TEST_CASE("a text that options_text would not write is refused, naming the word 
   CHECK(refusal("batch_size=0").find("corrupt_data: options: batch_size") == 0);
 }
 
+TEST_CASE("bfloat16 products read back on every build; whether this build can make the agent is create's to say") {
+  const sac::Expected<sac::rl::SacOptions> o = sac::rl::parse_options_text<sac::rl::SacOptions>("gamma=0.9 products=bfloat16");
+  REQUIRE(o.has_value());
+  CHECK(o->products == sac::nn::Products::bfloat16);
+  CHECK(o->validate().has_value() == sac::nn::bf16_gemm_available);
+  // With float32 products in their place (sac eval --products float32), any build makes the agent.
+  sac::rl::SacOptions f = *o;
+  f.products = sac::nn::Products::float32;
+  CHECK(f.validate().has_value());
+  const sac::Expected<sac::rl::Td3Options> t = sac::rl::parse_options_text<sac::rl::Td3Options>("products=bfloat16");
+  REQUIRE(t.has_value());
+  CHECK(t->products == sac::nn::Products::bfloat16);
+}
+
 }  // namespace options_text_test
