@@ -90,7 +90,8 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     return 1;
   }
   EvalConfig e{*env, episodes, seed, quiet, *saved};
-  if (!products.empty()) e.options.products = sac::nn::parse_products(products).value_or(e.options.products);  // CLI11 let through only the two names
+  // --products, when given, over the checkpoint's (CLI11 let through only the two names).
+  if (!products.empty()) e.options.products = sac::nn::parse_products(products).value_or(e.options.products);
   if (*hidden == "256,256") return eval_h256(e, *file);
   if (*hidden == "64,64") return eval_h64(e, *file);
   std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", hidden->c_str());
