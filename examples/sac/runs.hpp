@@ -131,6 +131,19 @@ int train_on(const RunConfig& c) {
       std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
       return 1;
     }
+    // Other options than the checkpoint's are the user's to choose (a lower learning rate, say),
+    // but said: a resume without --config went on with the defaults without a word.
+    if (const sac::Expected<sac::rl::SacOptions> saved = sac::rl::saved_options<sac::rl::SacOptions>(*file); saved && !c.quiet) {
+      std::string changed;
+      for (std::string key : sac::rl::changed_options(*saved, c.sac)) {
+        std::replace(key.begin(), key.end(), '_', '-');  // options.ini's key, the flag's name
+        changed += (changed.empty() ? "" : ", ") + key;
+      }
+      if (!changed.empty()) {
+        std::fprintf(stderr, "sac train: resuming with options other than the checkpoint's: %s (--config %s resumes with the run's own)\n",
+                     changed.c_str(), (fs::path(c.resume).parent_path() / "options.ini").c_str());
+      }
+    }
     // Nothing to train: the run used to go on as "step 400/300", append its final evaluation to
     // eval.csv again and write --steps over the options.
     if (trainer.steps() >= c.train.total_steps) {

@@ -14,6 +14,7 @@ module;
 #include <string_view>
 #include <system_error>
 #include <type_traits>
+#include <vector>
 
 export module sac.rl:options_text;
 
@@ -214,6 +215,19 @@ template <detail::SavedOptions O>
   if constexpr (requires { valid_anywhere.products; }) valid_anywhere.products = nn::Products::float32;
   if (Expected<void> valid = valid_anywhere.validate(); !valid) return fail(ErrorCode::corrupt_data, "options: " + valid.error().detail);
   return o;
+}
+
+/// The keys of the saved fields in which `a` and `b` differ (as options_text writes them; so
+/// `threads` is never one), in options_text's order; empty when they are the same.
+template <detail::SavedOptions O>
+[[nodiscard]] std::vector<std::string> changed_options(const O& a, const O& b) {
+  std::vector<std::string> words_of_a, changed;
+  detail::for_each_option(a, [&](const char*, const auto& field) { words_of_a.push_back(detail::option_word(field)); });
+  std::size_t i = 0;
+  detail::for_each_option(b, [&](const char* key, const auto& field) {
+    if (detail::option_word(field) != words_of_a[i++]) changed.emplace_back(key);
+  });
+  return changed;
 }
 
 }  // namespace sac::rl

@@ -1,6 +1,7 @@
 # Run by CTest: `sac train` for N steps in one process equals `sac train` for M < N steps, then
 # `sac train --resume` in a second process, byte for byte (checkpoint and learning curve), in the
-# same folder or another. A resume with no step left to train is refused and changes nothing.
+# same folder or another. A resume with no step left to train is refused and changes nothing; one
+# with other options than the checkpoint's names them.
 # EXTRA: more options for all the runs (e.g. --products;bfloat16).
 set(common --env pendulum --hidden 64 --batch-size 32 --start-steps 300 --seed 5 --eval-episodes 2 -q --no-plot ${EXTRA})
 file(REMOVE_RECURSE ${WORK})
@@ -73,6 +74,20 @@ must_run("resumed over another run" ${SAC} train ${common} --steps 1000 --out ${
 file(READ ${WORK}/elsewhere/metrics.csv metrics_after)
 if(NOT metrics_after STREQUAL metrics_before)
   message(FATAL_ERROR "a resume with --overwrite into another run's folder did not start its metrics.csv anew")
+endif()
+# A resume with options other than the checkpoint's says which (one without --config went on with
+# the defaults unsaid); a resume with the same options says nothing of them.
+set(loud ${common})
+list(REMOVE_ITEM loud -q)
+execute_process(COMMAND ${SAC} train ${loud} --steps 460 --actor-lr 0.001 --gamma 0.9 --out ${WORK}/changed
+                        --resume ${WORK}/parts/checkpoint.safetensors RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)
+if(rc OR NOT err MATCHES "resuming with options other than the checkpoint's: actor-lr, gamma \\(--config [^\n]*parts/options.ini resumes")
+  message(FATAL_ERROR "a resume with another actor-lr and gamma: expected them named, got ${rc}: ${err}")
+endif()
+execute_process(COMMAND ${SAC} train ${loud} --steps 460 --out ${WORK}/same --resume ${WORK}/parts/checkpoint.safetensors
+                RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)
+if(rc OR err MATCHES "resuming with options")
+  message(FATAL_ERROR "a resume with the checkpoint's options: expected no word of them, got ${rc}: ${err}")
 endif()
 must_run("resumed part" ${SAC} train ${common} --steps 1000 --out ${WORK}/parts --resume ${WORK}/parts/checkpoint.safetensors)
 foreach(f checkpoint.safetensors metrics.csv)

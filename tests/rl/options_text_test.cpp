@@ -5,6 +5,7 @@
 #include <doctest/doctest.h>
 
 #include <string>
+#include <vector>
 
 import sac.rl;
 
@@ -101,6 +102,23 @@ TEST_CASE("TD3's (DDPG's) and PPO's options read back to the same text") {
   CHECK_FALSE(p_back->anneal_lr);
   CHECK(p_back->target_kl == 0.02);
   CHECK(sac::rl::options_text(*p_back) == sac::rl::options_text(p));
+}
+
+TEST_CASE("changed_options names the saved fields that differ, in the text's order, and not threads") {
+  const sac::rl::SacOptions defaults;
+  CHECK(sac::rl::changed_options(defaults, defaults).empty());
+  sac::rl::SacOptions other = defaults;
+  other.threads = 2;
+  CHECK(sac::rl::changed_options(defaults, other).empty());
+  other.gamma = 0.9;
+  other.actor_lr = 1e-3;
+  other.target_entropy = -1.0;  // set to what "auto" means for A = 1 is still another text
+  CHECK(sac::rl::changed_options(defaults, other) == std::vector<std::string>{"actor_lr", "gamma", "target_entropy"});
+  CHECK(sac::rl::changed_options(defaults, unusual_sac()).size() == 18);  // every saved field
+  sac::rl::PpoOptions p;
+  sac::rl::PpoOptions q = p;
+  q.normalize_rewards = false;
+  CHECK(sac::rl::changed_options(p, q) == std::vector<std::string>{"normalize_rewards"});
 }
 
 TEST_CASE("fields a text does not name keep their defaults: the text of a checkpoint from before products and Adam were saved") {
