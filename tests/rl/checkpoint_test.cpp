@@ -181,6 +181,15 @@ void write_bytes(const fs::path& p, const std::vector<char>& b) {
   std::ofstream out(p, std::ios::binary | std::ios::trunc);
   out.write(b.data(), std::streamsize(b.size()));
 }
+// A file's bytes with the first `from` in its header text replaced by `to`, of the same length, so
+// that the offsets stand (the checksum covers the data only).
+std::vector<char> replaced(std::vector<char> bytes, const std::string& from, const std::string& to) {
+  REQUIRE(from.size() == to.size());
+  const auto at = std::search(bytes.begin(), bytes.end(), from.begin(), from.end());
+  REQUIRE(at != bytes.end());
+  std::copy(to.begin(), to.end(), at);
+  return bytes;
+}
 
 // The JSON header of the safetensors file at `path` (after its 8-byte length).
 std::string header_of(const fs::path& path) {
@@ -485,13 +494,6 @@ TEST_CASE("saved_options gives the options an agent was saved with: an agent mad
   refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "missing.safetensors"),
           "io: cannot open " + (dir / "missing.safetensors").string() + ": No such file or directory");
   const std::vector<char> bytes = read_bytes(dir / "single.safetensors");
-  auto replaced = [](std::vector<char> b, const std::string& from, const std::string& to) {
-    REQUIRE(from.size() == to.size());
-    const auto at = std::search(b.begin(), b.end(), from.begin(), from.end());
-    REQUIRE(at != b.end());
-    std::copy(to.begin(), to.end(), at);
-    return b;
-  };
   write_bytes(dir / "no-options.safetensors", replaced(bytes, "\"options\":", "\"xptions\":"));
   refused(sac::rl::saved_options<sac::rl::SacOptions>(dir / "no-options.safetensors"),
           "corrupt_data: checkpoint metadata lacks the options entry");
@@ -509,14 +511,6 @@ TEST_CASE("a version 1 file (SAC only, before the agent and critics entries) sti
   SmallAgent a = trained_agent(6);
   REQUIRE(sac::rl::save_agent(dir / "v2.safetensors", a).has_value());
   const std::vector<char> v2 = read_bytes(dir / "v2.safetensors");
-  // Header text of the same length, so the offsets stand; the checksum covers the data only.
-  auto replaced = [](std::vector<char> bytes, const std::string& from, const std::string& to) {
-    REQUIRE(from.size() == to.size());
-    const auto at = std::search(bytes.begin(), bytes.end(), from.begin(), from.end());
-    REQUIRE(at != bytes.end());
-    std::copy(to.begin(), to.end(), at);
-    return bytes;
-  };
   const std::vector<char> unnamed = replaced(replaced(v2, "\"agent\":\"sac\"", "\"xgent\":\"sac\""), "\"critics\":", "\"xritics\":");
   write_bytes(dir / "v1.safetensors", replaced(unnamed, "\"format_version\":\"2\"", "\"format_version\":\"1\""));
   SmallAgent b = SmallAgent::create(small_options(), 8).value();
