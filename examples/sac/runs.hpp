@@ -127,22 +127,28 @@ int train_on(const RunConfig& c) {
       std::fprintf(stderr, "sac train: %s was trained on %s, not --env %s\n", c.resume.c_str(), trained_on->c_str(), c.env.c_str());
       return 2;
     }
-    if (auto r = sac::rl::load_checkpoint(*file, trainer); !r) {
-      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
-      return 1;
-    }
     // Other options than the checkpoint's are the user's to choose (a lower learning rate, say),
-    // but said: a resume without --config went on with the defaults without a word.
-    if (const sac::Expected<sac::rl::SacOptions> saved = sac::rl::saved_options<sac::rl::SacOptions>(*file); saved && !c.quiet) {
-      std::string changed;
+    // but said: a resume without --config went on with the defaults without a word, and one that
+    // the load refuses (a --single-q run resumed with two critics) names them too.
+    std::string changed;
+    if (const sac::Expected<sac::rl::SacOptions> saved = sac::rl::saved_options<sac::rl::SacOptions>(*file)) {
       for (std::string key : sac::rl::changed_options(*saved, c.sac)) {
         std::replace(key.begin(), key.end(), '_', '-');  // options.ini's key, the flag's name
         changed += (changed.empty() ? "" : ", ") + key;
       }
+    }
+    const std::string own = (fs::path(c.resume).parent_path() / "options.ini").string();
+    if (auto r = sac::rl::load_checkpoint(*file, trainer); !r) {
+      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
       if (!changed.empty()) {
-        std::fprintf(stderr, "sac train: resuming with options other than the checkpoint's: %s (--config %s resumes with the run's own)\n",
-                     changed.c_str(), (fs::path(c.resume).parent_path() / "options.ini").c_str());
+        std::fprintf(stderr, "sac train: options other than the checkpoint's: %s (--config %s resumes with the run's own)\n",
+                     changed.c_str(), own.c_str());
       }
+      return 1;
+    }
+    if (!changed.empty() && !c.quiet) {
+      std::fprintf(stderr, "sac train: resuming with options other than the checkpoint's: %s (--config %s resumes with the run's own)\n",
+                   changed.c_str(), own.c_str());
     }
     // Nothing to train: the run used to go on as "step 400/300", append its final evaluation to
     // eval.csv again and write --steps over the options.

@@ -89,6 +89,16 @@ execute_process(COMMAND ${SAC} train ${loud} --steps 460 --out ${WORK}/same --re
 if(rc OR err MATCHES "resuming with options")
   message(FATAL_ERROR "a resume with the checkpoint's options: expected no word of them, got ${rc}: ${err}")
 endif()
+# A --single-q run resumed without it: the load refuses the file (two critics against one), and
+# the message names the option and the run's options.ini, with which the resume goes on.
+must_run("a single-Q run" ${SAC} train ${common} --single-q --steps 320 --out ${WORK}/single)
+execute_process(COMMAND ${SAC} train ${common} --steps 330 --out ${WORK}/single --resume ${WORK}/single/checkpoint.safetensors
+                RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL 1 OR NOT err MATCHES "twin_critics differs\\)\nsac train: options other than the checkpoint's: twin-critics \\(--config [^\n]*single/options.ini resumes")
+  message(FATAL_ERROR "a single-Q run resumed with two critics: expected exit code 1 and twin-critics named, got ${rc}: ${err}")
+endif()
+must_run("a single-Q run resumed with its options.ini"
+  ${SAC} train --config ${WORK}/single/options.ini ${common} --steps 330 --out ${WORK}/single --resume ${WORK}/single/checkpoint.safetensors)
 must_run("resumed part" ${SAC} train ${common} --steps 1000 --out ${WORK}/parts --resume ${WORK}/parts/checkpoint.safetensors)
 foreach(f checkpoint.safetensors metrics.csv)
   execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${WORK}/whole/${f} ${WORK}/parts/${f} RESULT_VARIABLE rc)
