@@ -23,7 +23,6 @@
 #include <limits>
 #include <map>
 #include <optional>
-#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -220,7 +219,7 @@ int main(int argc, char** argv) {
        }},
       {"--only", "sac|td3|ddpg|ppo", "sac, td3, ddpg or ppo", "all four", one_of(c.only, {"sac", "td3", "ddpg", "ppo"})},
   };
-  if (const std::optional<int> code = sac_examples::parse_flags("compare_algorithms", std::span(argv + 1, std::size_t(argc - 1)), flags)) {
+  if (const std::optional<int> code = sac_examples::parse_flags("compare_algorithms", argc, argv, flags)) {
     return *code;
   }
   c.train.total_steps = steps;

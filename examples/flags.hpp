@@ -72,6 +72,11 @@ inline std::optional<int> parse_flags(std::string_view program, std::span<char* 
   return std::nullopt;
 }
 
+/// parse_flags on main's arguments (argv[0] is the program's path; argc may be 0).
+inline std::optional<int> parse_flags(std::string_view program, int argc, char** argv, std::span<const Flag> flags) {
+  return parse_flags(program, std::span<char* const>(argv + (argc > 0 ? 1 : 0), std::size_t(argc > 1 ? argc - 1 : 0)), flags);
+}
+
 /// A Flag::set that stores a whole decimal number of at least `min` in `out` (parse_whole's rules:
 /// "1.5", "1e30", "+3" and overflow are refused).
 template <class T>

@@ -9,7 +9,6 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
-#include <span>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -35,7 +34,7 @@ int main(int argc, char** argv) {
       {"--eval-every", "N", "a whole number, 0 for at the end only", std::to_string(train.eval_interval),
        whole_at_least(train.eval_interval, 0LL)},
   };
-  if (const std::optional<int> code = sac_examples::parse_flags("train_pendulum", std::span(argv + 1, std::size_t(argc - 1)), flags)) {
+  if (const std::optional<int> code = sac_examples::parse_flags("train_pendulum", argc, argv, flags)) {
     return *code;
   }
   auto agent = sac::rl::Agent<3, 1>::create(sac::rl::SacOptions{}, train.seed);

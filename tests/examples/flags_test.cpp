@@ -84,6 +84,19 @@ TEST_CASE("--help and -h end the parse with code 0, before the words after them"
   CHECK(t.steps == 5);
 }
 
+TEST_CASE("main's arguments: argv[0] is skipped, and argc 0 or 1 reads nothing") {
+  Table t;
+  std::string program = "flags_test", flag = "--steps", value = "42";
+  char* none[] = {nullptr};
+  CHECK_FALSE(sac_examples::parse_flags("flags_test", 0, none, t.flags).has_value());
+  char* alone[] = {program.data(), nullptr};
+  CHECK_FALSE(sac_examples::parse_flags("flags_test", 1, alone, t.flags).has_value());
+  CHECK(t.steps == 20000);
+  char* three[] = {program.data(), flag.data(), value.data(), nullptr};
+  CHECK_FALSE(sac_examples::parse_flags("flags_test", 3, three, t.flags).has_value());
+  CHECK(t.steps == 42);
+}
+
 TEST_CASE("the usage line names every flag of the table with its placeholder, in order") {
   Table t;
   CHECK(sac_examples::usage_line("flags_test", t.flags) == "usage: flags_test [--steps N] [--seed N] [--out DIR]\n");
