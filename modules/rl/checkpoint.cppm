@@ -70,10 +70,15 @@ template <int S, int A, class H>
 inline constexpr bool is_ppo_agent<PpoAgent<S, A, H>> = true;
 template <class T>
 concept CheckpointAgent = is_sac_agent<T> || is_td3_agent<T> || is_ppo_agent<T>;
-// The "agent" metadata entry of an agent type's checkpoints.
+// The "agent" metadata entry of the checkpoints of the agents that an options struct makes.
+template <class O>
+constexpr const char* options_kind() {
+  return std::is_same_v<O, Td3Options> ? "td3" : (std::is_same_v<O, PpoOptions> ? "ppo" : "sac");
+}
+// The "agent" metadata entry of an agent type's checkpoints: its options' kind.
 template <class AgentT>
 constexpr const char* agent_kind() {
-  return is_td3_agent<AgentT> ? "td3" : (is_ppo_agent<AgentT> ? "ppo" : "sac");
+  return options_kind<std::remove_cvref_t<decltype(std::declval<const AgentT&>().options())>>();
 }
 // The "critics" metadata entry: Q networks in use (SAC, TD3), or PPO's one value function.
 template <class AgentT>
@@ -267,12 +272,6 @@ inline Expected<std::string> held_kind(const TensorFile& f) {
     return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the agent or critics entry");
   }
   return kind != nullptr ? *kind : std::string("sac");
-}
-
-// The kind of agent whose options an options struct is.
-template <class O>
-constexpr const char* options_kind() {
-  return std::is_same_v<O, Td3Options> ? "td3" : (std::is_same_v<O, PpoOptions> ? "ppo" : "sac");
 }
 
 // Checks the format, version, kind of agent, critic count and sizes of a file against an agent's.
