@@ -137,19 +137,14 @@ int train_on(const RunConfig& c) {
         changed += (changed.empty() ? "" : ", ") + key;
       }
     }
-    const std::string own = (fs::path(c.resume).parent_path() / "options.ini").string();
+    const std::string which = "options other than the checkpoint's: " + changed + " (--config " +
+                              (fs::path(c.resume).parent_path() / "options.ini").string() + " resumes with the run's own)";
     if (auto r = sac::rl::load_checkpoint(*file, trainer); !r) {
       std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
-      if (!changed.empty()) {
-        std::fprintf(stderr, "sac train: options other than the checkpoint's: %s (--config %s resumes with the run's own)\n",
-                     changed.c_str(), own.c_str());
-      }
+      if (!changed.empty()) std::fprintf(stderr, "sac train: %s\n", which.c_str());
       return 1;
     }
-    if (!changed.empty() && !c.quiet) {
-      std::fprintf(stderr, "sac train: resuming with options other than the checkpoint's: %s (--config %s resumes with the run's own)\n",
-                   changed.c_str(), own.c_str());
-    }
+    if (!changed.empty() && !c.quiet) std::fprintf(stderr, "sac train: resuming with %s\n", which.c_str());
     // Nothing to train: the run used to go on as "step 400/300", append its final evaluation to
     // eval.csv again and write --steps over the options.
     if (trainer.steps() >= c.train.total_steps) {
