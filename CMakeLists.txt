@@ -45,7 +45,7 @@ sac_module(core
 sac_module(nn
   FILES modules/nn/nn.cppm modules/nn/eigen.cppm modules/nn/linear.cppm modules/nn/activation.cppm
         modules/nn/sequential.cppm modules/nn/adam.cppm modules/nn/parameters.cppm
-        modules/nn/small_gemm.cppm modules/nn/orthogonal.cppm
+        modules/nn/small_gemm.cppm modules/nn/orthogonal.cppm modules/nn/float32_range.cppm
   SOURCES modules/nn/orthogonal.cpp
   DEPS sac_core Eigen3::Eigen range-v3::range-v3)
 

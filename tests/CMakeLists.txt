@@ -38,7 +38,7 @@ set_tests_properties(core_tests PROPERTIES TIMEOUT 120)  # a lost wake-up in Pai
 # The networks' tests in two units of about the same compile time; only sequential_test.cpp runs
 # two threads (nn_thread_tests below).
 sac_test_group(nn_tests_rest nn/small_gemm_test.cpp nn/linear_test.cpp nn/orthogonal_test.cpp nn/activation_test.cpp
-  nn/adam_test.cpp nn/parameters_test.cpp)
+  nn/adam_test.cpp nn/parameters_test.cpp nn/float32_range_test.cpp)
 sac_test(nn_tests LABELS unit SOURCES nn/sequential_test.cpp ${nn_tests_rest} LIBS sac::nn)
 sac_test(nn_allocation_tests LABELS allocation
   SOURCES nn/allocation_test.cpp support/allocation_counter.cpp

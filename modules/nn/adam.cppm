@@ -13,6 +13,7 @@ module;
 export module sac.nn:adam;
 
 import sac.core;
+import :float32_range;
 
 export namespace sac::nn {
 
@@ -23,12 +24,16 @@ struct AdamOptions {
   double beta2 = 0.999;  ///< decay of the second moment (PyTorch's default)
   double eps = 1e-8;     ///< added to sqrt(v_hat) (PyTorch's default)
 
-  /// An error naming the first field outside its range: lr > 0, beta in [0, 1), eps >= 0.
+  /// An error naming the first field outside its range: lr > 0, beta in [0, 1), eps >= 0, lr
+  /// and eps finite in float32 (float32_range.cppm), and the first step's size lr / (1 - beta1)
+  /// too (the step size lr / (1 - beta1^t) is largest at t = 1, and is converted to the scalar).
   [[nodiscard]] Expected<void> validate(const std::string& prefix = "adam") const {
-    if (!(lr > 0.0) || !std::isfinite(lr)) return fail(ErrorCode::invalid_options, prefix + ".lr must be > 0 and finite");
-    if (!(beta1 >= 0.0 && beta1 < 1.0)) return fail(ErrorCode::invalid_options, prefix + ".beta1 must be in [0, 1)");
-    if (!(beta2 >= 0.0 && beta2 < 1.0)) return fail(ErrorCode::invalid_options, prefix + ".beta2 must be in [0, 1)");
-    if (!(eps >= 0.0) || !std::isfinite(eps)) return fail(ErrorCode::invalid_options, prefix + ".eps must be >= 0 and finite");
+    auto bad = [&](const std::string& what) { return fail(ErrorCode::invalid_options, prefix + what); };
+    if (!positive_in_float32(lr)) return bad(".lr must be > 0 and finite in float32 (1.4e-45 to 3.4e38)");
+    if (!(beta1 >= 0.0 && beta1 < 1.0)) return bad(".beta1 must be in [0, 1)");
+    if (!(beta2 >= 0.0 && beta2 < 1.0)) return bad(".beta2 must be in [0, 1)");
+    if (!non_negative_in_float32(eps)) return bad(".eps must be >= 0 and finite in float32 (at most 3.4e38)");
+    if (!finite_in_float32(lr / (1.0 - beta1))) return bad(".lr / (1 - beta1), Adam's first step, must be at most 3.4e38 (float32's largest)");
     return ok();
   }
 };
@@ -124,9 +129,11 @@ class Adam {
   /// Second moments.
   [[nodiscard]] std::span<const Scalar> second_moments() const noexcept { return v_.span(); }
   /// Sets the learning rate for the next steps (a schedule, as PyTorch's param_group["lr"] = lr);
-  /// precondition: lr > 0 and finite.
+  /// precondition: lr > 0, and lr / (1 - beta1) finite in float32 (a schedule's rates below the
+  /// first one's, down to those float32 rounds to 0, are all valid).
   void set_learning_rate(double lr) {
-    expects(lr > 0.0 && std::isfinite(lr), "Adam::set_learning_rate: lr must be > 0 and finite");
+    expects(lr > 0.0 && finite_in_float32(lr / (1.0 - options_.beta1)),
+            "Adam::set_learning_rate: lr must be > 0, and lr / (1 - beta1) finite in float32");
     options_.lr = lr;
   }
   /// Sets the step count (restoring a checkpoint); precondition t >= 0.

@@ -1,5 +1,6 @@
 // sac.nn: compile-time dimensioned networks on Eigen: Linear layers, activations, Sequential/Mlp
-// with preallocated workspaces, Adam, orthogonal initialisation, and flat-parameter operations.
+// with preallocated workspaces, Adam, orthogonal initialisation, flat-parameter operations, and
+// the float32 ranges that real options are checked against.
 export module sac.nn;
 
 export import sac.core;
@@ -11,3 +12,4 @@ export import :adam;
 export import :parameters;
 export import :small_gemm;
 export import :orthogonal;
+export import :float32_range;

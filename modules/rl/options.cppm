@@ -3,6 +3,7 @@
 module;
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
 #include <optional>
 #include <string>
 
@@ -32,6 +33,33 @@ inline constexpr int max_batch_size = 65536;
 [[nodiscard]] inline Expected<void> validate_products(nn::Products products) {
   if (products == nn::Products::bfloat16 && !nn::bf16_gemm_available) {
     return fail(ErrorCode::invalid_options, "products = bfloat16 needs a build with AVX512-BF16 (SAC_NATIVE=ON on a CPU that has it)");
+  }
+  return ok();
+}
+
+/// One learning rate of an options struct, with its field's name.
+struct NamedRate {
+  const char* name;  ///< the field, e.g. "actor_lr"
+  double lr;         ///< its value
+};
+
+/// The Adam fields of SacOptions, Td3Options and PpoOptions, checked as nn::AdamOptions::validate
+/// checks them (so the agents' optimisers take them) in the options' own names: each rate > 0
+/// and finite in float32, adam_beta1 and adam_beta2 in [0, 1), adam_eps >= 0 and finite in
+/// float32, and each rate's first step rate / (1 - adam_beta1) finite in float32.
+[[nodiscard]] inline Expected<void> validate_adam(std::initializer_list<NamedRate> rates, double adam_beta1, double adam_beta2,
+                                                  double adam_eps) {
+  auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, what); };
+  for (const NamedRate& r : rates) {
+    if (!nn::positive_in_float32(r.lr)) return bad(std::string(r.name) + " must be > 0 and finite in float32 (1.4e-45 to 3.4e38)");
+  }
+  if (!(adam_beta1 >= 0.0 && adam_beta1 < 1.0)) return bad("adam_beta1 must be in [0, 1)");
+  if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
+  if (!nn::non_negative_in_float32(adam_eps)) return bad("adam_eps must be >= 0 and finite in float32 (at most 3.4e38)");
+  for (const NamedRate& r : rates) {
+    if (!nn::finite_in_float32(r.lr / (1.0 - adam_beta1))) {
+      return bad(std::string(r.name) + " / (1 - adam_beta1), Adam's first step, must be at most 3.4e38 (float32's largest)");
+    }
   }
   return ok();
 }
@@ -68,23 +96,23 @@ struct SacOptions {
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {
     auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, what); };
-    auto positive = [](double x) { return x > 0.0 && std::isfinite(x); };
-    if (!positive(actor_lr)) return bad("actor_lr must be > 0 and finite");
-    if (!positive(critic_lr)) return bad("critic_lr must be > 0 and finite");
-    if (!positive(alpha_lr)) return bad("alpha_lr must be > 0 and finite");
+    if (Expected<void> a = validate_adam({{"actor_lr", actor_lr}, {"critic_lr", critic_lr}, {"alpha_lr", alpha_lr}}, adam_beta1,
+                                         adam_beta2, adam_eps);
+        !a) {
+      return a;
+    }
     if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
     if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
     if (Expected<void> b = validate_batch_size(batch_size); !b) return b;
-    if (!(alpha >= 0.0) || !std::isfinite(alpha)) return bad("alpha must be >= 0 and finite");
-    if (!std::isfinite(initial_log_alpha)) return bad("initial_log_alpha must be finite");
-    if (target_entropy && !std::isfinite(*target_entropy)) return bad("target_entropy must be finite");
-    if (!std::isfinite(policy.log_std_min) || !std::isfinite(policy.log_std_max)) {
-      return bad("policy.log_std_min and policy.log_std_max must be finite");
+    if (!nn::non_negative_in_float32(alpha)) return bad("alpha must be >= 0 and finite in float32 (at most 3.4e38)");
+    if (!nn::exp_in_float32(initial_log_alpha)) {
+      return bad("initial_log_alpha must be in [-88.7, 88.7] (alpha = exp(initial_log_alpha) finite and above 0 in float32)");
+    }
+    if (target_entropy && !nn::finite_in_float32(*target_entropy)) return bad("target_entropy must be finite in float32 (|H| <= 3.4e38)");
+    if (!nn::exp_in_float32(policy.log_std_min) || !nn::exp_in_float32(policy.log_std_max)) {
+      return bad("policy.log_std_min and policy.log_std_max must be in [-88.7, 88.7] (sigma = exp(log sigma) finite and above 0 in float32)");
     }
     if (!(policy.log_std_min < policy.log_std_max)) return bad("policy.log_std_min must be < policy.log_std_max");
-    if (!(adam_beta1 >= 0.0 && adam_beta1 < 1.0)) return bad("adam_beta1 must be in [0, 1)");
-    if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
-    if (!(adam_eps >= 0.0) || !std::isfinite(adam_eps)) return bad("adam_eps must be >= 0 and finite");
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
     return validate_products(products);
   }

@@ -56,20 +56,20 @@ struct Td3Options {
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {
     auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, what); };
-    auto positive = [](double x) { return x > 0.0 && std::isfinite(x); };
-    auto non_negative = [](double x) { return x >= 0.0 && std::isfinite(x); };
-    if (!positive(actor_lr)) return bad("actor_lr must be > 0 and finite");
-    if (!positive(critic_lr)) return bad("critic_lr must be > 0 and finite");
+    if (Expected<void> a = validate_adam({{"actor_lr", actor_lr}, {"critic_lr", critic_lr}}, adam_beta1, adam_beta2, adam_eps); !a) {
+      return a;
+    }
     if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
     if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
     if (Expected<void> b = validate_batch_size(batch_size); !b) return b;
     if (policy_delay < 1) return bad("policy_delay must be >= 1");
-    if (!non_negative(target_noise)) return bad("target_noise must be >= 0 and finite");
-    if (!non_negative(target_noise_clip)) return bad("target_noise_clip must be >= 0 and finite");
-    if (!non_negative(exploration_noise)) return bad("exploration_noise must be >= 0 and finite");
-    if (!(adam_beta1 >= 0.0 && adam_beta1 < 1.0)) return bad("adam_beta1 must be in [0, 1)");
-    if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
-    if (!non_negative(adam_eps)) return bad("adam_eps must be >= 0 and finite");
+    if (!nn::non_negative_in_float32(target_noise)) return bad("target_noise must be >= 0 and finite in float32 (at most 3.4e38)");
+    if (!nn::non_negative_in_float32(target_noise_clip)) {
+      return bad("target_noise_clip must be >= 0 and finite in float32 (at most 3.4e38)");
+    }
+    if (!nn::non_negative_in_float32(exploration_noise)) {
+      return bad("exploration_noise must be >= 0 and finite in float32 (at most 3.4e38)");
+    }
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
     return validate_products(products);
   }

@@ -56,12 +56,42 @@ TEST_CASE("Adam options are validated, and a wrong group size is a contract viol
   CHECK_FALSE(sac::nn::AdamOptions{.beta2 = -0.1}.validate().has_value());
   CHECK_FALSE(sac::nn::AdamOptions{.eps = -1.0}.validate().has_value());
   sac::test::ThrowOnContract guard;
+  CHECK_THROWS_AS(sac::nn::Adam<float>(2, {.lr = -1.0}), sac::test::ContractBroken);
   sac::nn::Adam<float> adam(2, {});
   std::vector<float> p{0, 0, 0}, g{0, 0, 0};
   CHECK_THROWS_AS(adam.step(p, g), sac::test::ContractBroken);
 }
 
-TEST_CASE("Adam::set_learning_rate: the next steps use the new rate, and it must be positive") {
+TEST_CASE("Adam options must stay finite in float32, the first step's size lr / (1 - beta1) too") {
+  auto refused = [](const sac::nn::AdamOptions& o, const char* field) {
+    const auto valid = o.validate("critic_adam");
+    REQUIRE_FALSE(valid.has_value());
+    CHECK(valid.error().code == sac::ErrorCode::invalid_options);
+    CHECK(valid.error().detail.find(field) != std::string::npos);
+  };
+  refused({.lr = 1e39}, "critic_adam.lr must be > 0 and finite in float32");
+  refused({.lr = 1e-50}, "critic_adam.lr must be > 0 and finite in float32");  // 0 as a float32
+  refused({.eps = 1e39}, "critic_adam.eps");
+  // lr = 1e38 is a float32, but its first step lr / (1 - 0.9) = 1e39 is not.
+  refused({.lr = 1e38, .beta1 = 0.9}, "critic_adam.lr / (1 - beta1)");
+  CHECK(sac::nn::AdamOptions{.lr = 1e38, .beta1 = 0.0}.validate().has_value());
+  CHECK(sac::nn::AdamOptions{.lr = 1.5e-45}.validate().has_value());  // float32's smallest subnormal is 1.4e-45
+  // At the bound the steps stay finite: lr = 3e37 with beta1 = 0.9 takes a first step of 3e38.
+  std::vector<float> p{0.0f, 1.0f};
+  const std::vector<float> g{1.0f, -2.0f};
+  sac::nn::Adam<float> adam(2, {.lr = 3e37, .beta1 = 0.9});
+  for (int t = 0; t < 3; ++t) {
+    adam.step(p, g);
+    CAPTURE(t);
+    CHECK(std::isfinite(p[0]));
+    CHECK(std::isfinite(p[1]));
+  }
+  // Each step moves p by lr m_hat / sqrt(v_hat) = lr for a constant gradient: 3 lr in all.
+  CHECK(p[0] == doctest::Approx(-9e37).epsilon(1e-5));
+  CHECK(p[1] == doctest::Approx(9e37).epsilon(1e-5));
+}
+
+TEST_CASE("Adam::set_learning_rate: the next steps use the new rate, and it must be positive with a finite first step") {
   std::vector<double> p{1.0}, q{1.0};
   const std::vector<double> g{0.5};
   sac::nn::Adam<double> scheduled(1, {.lr = 0.1});
@@ -80,6 +110,8 @@ TEST_CASE("Adam::set_learning_rate: the next steps use the new rate, and it must
   sac::test::ThrowOnContract guard;
   CHECK_THROWS_AS(scheduled.set_learning_rate(0.0), sac::test::ContractBroken);
   CHECK_THROWS_AS(scheduled.set_learning_rate(std::nan("")), sac::test::ContractBroken);
+  CHECK_THROWS_AS(scheduled.set_learning_rate(1e38), sac::test::ContractBroken);  // a first step of 1e39 (beta1 0.9)
+  CHECK_NOTHROW(scheduled.set_learning_rate(1e-50));  // a schedule's end: 0 in float32 is no step, still valid
 }
 
 }  // namespace adam_test

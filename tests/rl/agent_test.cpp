@@ -51,8 +51,38 @@ TEST_CASE("every invalid option is refused with an error naming its field") {
           {"adam_beta1", [](O& o) { o.adam_beta1 = 1.0; }},
           {"adam_beta2", [](O& o) { o.adam_beta2 = -0.5; }},
           {"adam_eps", [](O& o) { o.adam_eps = -1.0; }},
+          // Finite doubles that the float32 agent could not hold: each ran before, and failed as
+          // a "diverged" training (or an unsaveable log_alpha) after the run folder was written.
+          {"actor_lr must be > 0 and finite in float32", [](O& o) { o.actor_lr = 1e39; }},
+          {"alpha_lr must be > 0 and finite in float32", [](O& o) { o.alpha_lr = 1e-50; }},
+          {"critic_lr / (1 - adam_beta1)", [](O& o) { o.critic_lr = 1e38; }},
+          {"alpha must", [](O& o) { o.alpha = 1e39; }},
+          {"initial_log_alpha", [](O& o) { o.initial_log_alpha = 89.0; }},
+          {"initial_log_alpha", [](O& o) { o.initial_log_alpha = -1e300; }},
+          {"target_entropy", [](O& o) { o.target_entropy = -1e39; }},
+          {"log_std_max", [](O& o) { o.policy.log_std_max = 1000.0; }},
+          {"log_std_min", [](O& o) { o.policy.log_std_min = -100.0; }},
+          {"adam_eps", [](O& o) { o.adam_eps = 1e39; }},
       },
       [](const O& o) { return sac::rl::Agent<3, 1, Hidden<4>>::create(o, 0); });
+}
+
+TEST_CASE("options at the edges of their float32 ranges make an agent whose alpha is finite and above 0") {
+  for (double log_alpha : {-sac::nn::float32_exp_bound, sac::nn::float32_exp_bound}) {
+    SacOptions o;
+    o.initial_log_alpha = log_alpha;
+    auto agent = sac::rl::Agent<3, 1, Hidden<4>>::create(o, 0);
+    REQUIRE(agent.has_value());
+    CAPTURE(log_alpha);
+    CHECK(std::isfinite(agent->alpha()));
+    CHECK(agent->alpha() > 0.0f);
+  }
+  SacOptions fixed;
+  fixed.alpha_mode = sac::rl::AlphaMode::fixed;
+  fixed.alpha = sac::nn::float32_max;
+  auto agent = sac::rl::Agent<3, 1, Hidden<4>>::create(fixed, 0);
+  REQUIRE(agent.has_value());
+  CHECK(agent->alpha() == std::numeric_limits<float>::max());
 }
 
 TEST_CASE("batch_size takes every value up to max_batch_size") {

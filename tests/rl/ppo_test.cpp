@@ -83,6 +83,12 @@ TEST_CASE("PPO: every invalid option is refused with an error naming its field")
           {"adam_beta1", [](O& o) { o.adam_beta1 = 1; }},
           {"adam_beta2", [](O& o) { o.adam_beta2 = -0.5; }},
           {"adam_eps", [](O& o) { o.adam_eps = -1; }},
+          {"lr must be > 0 and finite in float32", [](O& o) { o.lr = 1e-50; }},
+          {"lr / (1 - adam_beta1)", [](O& o) { o.lr = 1e38; }},
+          {"clip_coef", [](O& o) { o.clip_coef = 1e39; }},
+          {"vf_coef", [](O& o) { o.vf_coef = 1e300; }},
+          {"initial_log_std", [](O& o) { o.initial_log_std = 100; }},
+          {"reward_clip", [](O& o) { o.reward_clip = 1e39; }},
       },
       [](const O& o) { return sac::rl::PpoAgent<3, 1, Hidden<8, 8>>::create(o, 0); });
   sac::rl::PpoTrainOptions t;

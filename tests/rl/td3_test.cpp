@@ -91,6 +91,11 @@ TEST_CASE("TD3: every invalid option is refused with an error naming its field; 
           {"adam_beta2", [](O& o) { o.adam_beta2 = -0.1; }},
           {"adam_eps", [](O& o) { o.adam_eps = -1; }},
           {"threads", [](O& o) { o.threads = 3; }},
+          {"actor_lr must be > 0 and finite in float32", [](O& o) { o.actor_lr = 1e39; }},
+          {"critic_lr / (1 - adam_beta1)", [](O& o) { o.critic_lr = 1e38; }},
+          {"target_noise must", [](O& o) { o.target_noise = 1e39; }},
+          {"exploration_noise", [](O& o) { o.exploration_noise = 1e300; }},
+          {"adam_eps", [](O& o) { o.adam_eps = 1e39; }},
       },
       [](const O& o) { return sac::rl::Td3Agent<3, 1, Hidden<8, 8>>::create(o, 0); });
   const Td3Options ddpg = sac::rl::ddpg_options();
