@@ -107,6 +107,10 @@ if(SAC_BUILD_TESTS)
   sac_cli_refuses(huge_batch "batch_size must be in \\[1, 65536\\], not 100000" "train;--batch-size;100000")
   sac_cli_refuses(buffer_below_batch "buffer_capacity \\(10\\) must hold one batch \\(batch_size 256\\)"
                   "train;--buffer-size;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
+  # A finite double that the float32 agent cannot hold (alpha = exp(1e300)): it trained, then failed
+  # as an unsaveable log_alpha, after writing the run's logs.
+  sac_cli_refuses(log_alpha_beyond_float32 "initial_log_alpha must be in \\[-88.7, 88.7\\]"
+                  "train;--initial-log-alpha;1e300;--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
   sac_cli_refuses(buffer_size_overflows "out_of_memory: a replay buffer of 18446744073709551615 transitions could not be allocated"
                   "train;--buffer-size;18446744073709551615;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
   if(NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize=[^ ]*address")  # ASan ends the process on a failed operator new
