@@ -25,6 +25,7 @@ module;
 export module sac.core:safetensors;
 
 import :expected;
+import :contract;
 
 static_assert(std::endian::native == std::endian::little, "safetensors data is little-endian; this build assumes a little-endian host");
 
@@ -66,20 +67,42 @@ enum class Dtype : std::uint8_t { f32, f64, i64, u64, u8 };
 /// Collects named tensors and metadata, then writes one safetensors file atomically.
 class TensorWriter {
  public:
-  /// Adds a tensor of `values` (copied) with the given shape; the product of the shape must equal values.size().
+  /// Adds a tensor of `values` (copied) with the given shape; preconditions: T's size is the
+  /// dtype's, and those of add_bytes.
   template <class T>
   void add(std::string name, Dtype dtype, std::vector<std::int64_t> shape, std::span<const T> values) {
+    expects(sizeof(T) == dtype_size(dtype), "TensorWriter::add: the values' type must have the dtype's size");
     const auto* bytes = reinterpret_cast<const std::byte*>(values.data());
     add_bytes(std::move(name), dtype, std::move(shape), std::span<const std::byte>(bytes, values.size_bytes()));
   }
-  /// Adds a tensor from raw bytes.
+  /// Adds a tensor from raw bytes; preconditions: the name is new and not "__metadata__", and the
+  /// bytes are the shape's element count times the dtype's size (the file would not read back, and
+  /// write_atomic would have replaced a good file with it).
   void add_bytes(std::string name, Dtype dtype, std::vector<std::int64_t> shape, std::span<const std::byte> bytes) {
+    expects(name != "__metadata__", "TensorWriter::add: \"__metadata__\" is safetensors' metadata, not a tensor name");
+    expects(std::none_of(tensors_.begin(), tensors_.end(), [&](const Entry& t) { return t.name == name; }),
+            "TensorWriter::add: a tensor of this name was added already");
+    std::size_t count = dtype_size(dtype);
+    for (std::int64_t d : shape) {
+      expects(d >= 0, "TensorWriter::add: a dimension is negative");
+      expects(d == 0 || count <= bytes.size() / std::size_t(d), "TensorWriter::add: the shape holds more bytes than given");
+      count *= std::size_t(d);
+    }
+    expects(count == bytes.size(), "TensorWriter::add: the bytes must be the shape's element count times the dtype's size");
     const std::size_t begin = data_.size();
     data_.insert(data_.end(), bytes.begin(), bytes.end());
     tensors_.push_back({std::move(name), dtype, std::move(shape), begin, data_.size()});
   }
-  /// Sets a metadata entry (a string, as safetensors requires).
-  void metadata(std::string key, std::string value) { metadata_[std::move(key)] = std::move(value); }
+  /// The metadata key of the data's checksum, which write_atomic sets.
+  static constexpr std::string_view checksum_key = "checksum_fnv1a64";
+  /// Sets a metadata entry (a string, as safetensors requires), replacing one of the same key;
+  /// precondition: the key is not checksum_key.
+  void metadata(std::string key, std::string value) {
+    expects(key != checksum_key, "TensorWriter::metadata: checksum_fnv1a64 is the data's checksum, written by write_atomic");
+    metadata_[std::move(key)] = std::move(value);
+  }
+  /// Whether a metadata entry of this key has been set.
+  [[nodiscard]] bool has_metadata(const std::string& key) const { return metadata_.count(key) != 0; }
 
   /// Writes `path` atomically: a temporary file beside it, fsync, then rename over the old file,
   /// so a crash mid-save leaves the previous file intact.
@@ -87,7 +110,7 @@ class TensorWriter {
     std::string header = "{\"__metadata__\":{";
     bool first = true;
     std::map<std::string, std::string> meta = metadata_;
-    meta["checksum_fnv1a64"] = hex(fnv1a(data_));
+    meta[std::string(checksum_key)] = hex(fnv1a(data_));
     for (const auto& [k, v] : meta) {
       header += first ? "" : ",";
       first = false;
@@ -367,18 +390,23 @@ class TensorFile {
     auto bad = [&](const std::string& what) { return fail(ErrorCode::corrupt_data, what + " at byte " + std::to_string(p.i)); };
     if (!p.eat('{')) return bad("expected '{'");
     if (p.eat('}')) return ok();
+    bool seen_metadata = false;
     do {
       auto key = p.string();
       if (!key) return bad("expected a name");
       if (!p.eat(':') || !p.eat('{')) return bad("expected ': {'");
+      // A key given twice (a metadata key, the metadata, a tensor's field) is refused, as a tensor
+      // given twice is: which of the two a reader takes is not defined by JSON.
       if (*key == "__metadata__") {
+        if (seen_metadata) return bad("a second __metadata__");
+        seen_metadata = true;
         if (!p.eat('}')) {
           do {
             auto k = p.string();
             if (!k || !p.eat(':')) return bad("expected a metadata key");
             auto v = p.string();
             if (!v) return bad("metadata values must be strings");
-            metadata_[*k] = *v;
+            if (!metadata_.emplace(*k, *v).second) return bad("duplicate metadata key " + *k);
           } while (p.eat(','));
           if (!p.eat('}')) return bad("expected '}'");
         }
@@ -389,6 +417,9 @@ class TensorFile {
       do {
         auto field = p.string();
         if (!field || !p.eat(':')) return bad("expected a tensor field");
+        if ((*field == "dtype" && has_dtype) || (*field == "shape" && has_shape) || (*field == "data_offsets" && has_offsets)) {
+          return bad("tensor " + *key + " gives " + *field + " twice");
+        }
         if (*field == "dtype") {
           auto d = p.string();
           if (!d) return bad("expected a dtype string");

@@ -612,10 +612,13 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
   }
   SUBCASE("a shape whose byte count wraps a size_t") {
     // 2^62 x 4 floats are 2^66 bytes, 0 once wrapped: the empty byte range matched that before.
-    sac::TensorWriter w;
-    w.metadata("format", "sac.checkpoint");
-    w.add("policy.l0.weight", sac::Dtype::f32, {std::int64_t{1} << 62, 4}, std::span<const float>());
-    REQUIRE(w.write_atomic(dir / "w").has_value());
+    // (TensorWriter refuses to write such a tensor: the bytes are written by hand.)
+    const std::string header =
+        R"({"__metadata__":{"format":"sac.checkpoint"},"policy.l0.weight":{"dtype":"F32","shape":[4611686018427387904,4],"data_offsets":[0,0]}})";
+    std::vector<char> file(8, '\0');
+    file[0] = char(header.size());
+    file.insert(file.end(), header.begin(), header.end());
+    write_bytes(dir / "w", file);
     expect_error(dir / "w", sac::ErrorCode::corrupt_data, "policy.l0.weight: shape larger than the file");
   }
   SUBCASE("unknown version") {
