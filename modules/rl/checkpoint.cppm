@@ -565,13 +565,13 @@ Expected<O> saved_options(const std::filesystem::path& path) {
 /// Saves the agent and the training loop: counters, the four seed streams, the episode in
 /// progress, the task's state (when it is a StatefulEnvironment) and, if `with_buffer`, the
 /// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
-/// `extra` adds metadata entries (the command line records the task's name). An agent holding NaN
-/// or Inf (it diverged) is a non_finite Error and the file is left as it was.
+/// `extra` adds metadata entries (the command line records the task's name); a key that the
+/// checkpoint writes itself ("format", "options", ...) is an invalid_options Error. An agent
+/// holding NaN or Inf (it diverged) is a non_finite Error. After an Error the file is as it was.
 template <Environment E, int S, int A, class H, class AgentT>
 Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H, AgentT>& trainer, bool with_buffer = true,
                                const std::map<std::string, std::string>& extra = {}) {
   TensorWriter w;
-  for (const auto& [k, v] : extra) w.metadata(k, v);
   if (Expected<void> written = detail::write_agent(w, std::as_const(trainer.agent())); !written) return written;
   using Loop = typename Trainer<E, S, A, H, AgentT>::LoopState;
   const Loop loop = trainer.loop_state();
@@ -601,6 +601,15 @@ Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, 
     w.add("replay.rewards", Dtype::f32, {n}, b.raw_rewards());
     w.add("replay.next_states", Dtype::f32, {n, S}, b.raw_next_states());
     w.add("replay.terminated", Dtype::u8, {n}, b.raw_terminated());
+  }
+  // The caller's entries last: one of the checkpoint's own keys replaced the caller's value
+  // without a word before (or, taken after them, would make the file unreadable).
+  for (const auto& [k, v] : extra) {
+    if (k == TensorWriter::checksum_key || w.has_metadata(k)) {
+      return fail(ErrorCode::invalid_options, "save_checkpoint: the extra metadata key \"" + k +
+                                                  "\" is one of the checkpoint's own: nothing written");
+    }
+    w.metadata(k, v);
   }
   return w.write_atomic(path);
 }

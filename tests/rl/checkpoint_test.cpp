@@ -697,6 +697,40 @@ TEST_CASE("a failed save leaves the previous checkpoint intact") {
   fs::remove_all(dir);
 }
 
+TEST_CASE("save_checkpoint's extra metadata keeps its keys, and one of the checkpoint's own is refused, the file left as it was") {
+  const fs::path dir = temp_dir();
+  auto agent = SmallAgent::create(small_options(), 12).value();
+  sac::envs::Pendulum env, eval;
+  SmallTrainer trainer(agent, env, eval, small_train());
+  REQUIRE(trainer.run(150).has_value());
+  const fs::path path = dir / "run.safetensors";
+  REQUIRE(sac::rl::save_checkpoint(path, trainer, true, {{"env", "pendulum"}, {"note", "a \"quoted\" run\n"}}).has_value());
+  {
+    const auto f = sac::TensorFile::read(path);
+    REQUIRE(f.has_value());
+    REQUIRE(f->metadata("env") != nullptr);
+    CHECK(*f->metadata("env") == "pendulum");
+    REQUIRE(f->metadata("note") != nullptr);
+    CHECK(*f->metadata("note") == "a \"quoted\" run\n");
+  }
+  const std::vector<char> good = read_bytes(path);
+  // Each replaced the checkpoint's value before ("options" with the caller's) or lost the caller's.
+  for (const char* key : {"format", "format_version", "agent", "critics", "state_size", "action_size", "hidden", "scalar", "options",
+                          "resume", "checksum_fnv1a64"}) {
+    CAPTURE(key);
+    const auto r = sac::rl::save_checkpoint(path, trainer, true, {{key, "mine"}});
+    REQUIRE_FALSE(r.has_value());
+    CHECK(r.error().code == sac::ErrorCode::invalid_options);
+    CHECK(r.error().detail.find(std::string("\"") + key + "\" is one of the checkpoint's own") != std::string::npos);
+    CHECK(read_bytes(path) == good);
+  }
+  auto c = SmallAgent::create(small_options(), 99).value();
+  sac::envs::Pendulum env_c, eval_c;
+  SmallTrainer tc(c, env_c, eval_c, small_train());
+  CHECK(sac::rl::load_checkpoint(path, tc).has_value());
+  fs::remove_all(dir);
+}
+
 TEST_CASE("an agent holding NaN or Inf (it diverged) is not saved, and the last checkpoint stays") {
   const fs::path dir = temp_dir();
   auto agent = SmallAgent::create(small_options(), 12).value();
