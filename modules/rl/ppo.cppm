@@ -656,6 +656,10 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
                                  const PpoCallbacks<S, A, Scalar>& callbacks = {}) {
   require_environment_fits<E, S, A>();
   if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
+  const Action<A> low = env.action_low(), high = env.action_high();
+  if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
+    return fail(ErrorCode::invalid_argument, "train_ppo: the task's " + *bad);
+  }
   const PpoOptions& o = agent.options();
   Rng reset_seeds(options.seed, 0), eval_seeds(options.seed, 3);  // the off-policy Trainer's stream numbers
   Expected<PpoRollout<S, A, Scalar>> made = catching_bad_alloc("a rollout of " + std::to_string(o.rollout_steps) + " steps",
@@ -663,7 +667,6 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
   if (!made) return Unexpected<Error>(made.error());
   PpoRollout<S, A, Scalar>& rollout = *made;
   RewardScaler rewards(o.gamma, o.reward_clip);
-  const Action<A> low = env.action_low(), high = env.action_high();
   const long long iterations = options.total_steps / o.rollout_steps;
   TrainSummary summary;
   EpisodeRecord episode;

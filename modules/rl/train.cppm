@@ -129,6 +129,9 @@ Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds, long 
     return fail(ErrorCode::invalid_argument, "evaluate: max_episode_steps must be >= 1, not " + std::to_string(max_episode_steps));
   }
   const Action<A> low = env.action_low(), high = env.action_high();
+  if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
+    return fail(ErrorCode::invalid_argument, "evaluate: the task's " + *bad);
+  }
   double sum = 0, sum_sq = 0;
   int successes = 0;
   for (int k = 0; k < episodes; ++k) {
@@ -214,11 +217,14 @@ class Trainer {
   /// that diverged, a policy action or an update's measure (UpdateStats) that is NaN or Inf. The
   /// agent is then no longer finite: go back to the last checkpoint.
   Expected<void> run(long long until, const TrainCallbacks& callbacks = {}) {
+    const Action<A> low = env_->action_low(), high = env_->action_high();
+    if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
+      return fail(ErrorCode::invalid_argument, "training: the task's " + *bad);
+    }
     if (!started_) {
       if (Expected<void> r = reset_task(step_); !r) return r;
       started_ = true;
     }
-    const Action<A> low = env_->action_low(), high = env_->action_high();
     until = until < options_.total_steps ? until : options_.total_steps;
     for (; step_ < until; ++step_) {
       Action<A> a;  // policy space [-1, 1]

@@ -110,6 +110,27 @@ template <int A>
   for (int j = 0; j < A; ++j) out[j] = low[j] + (a[j] + 1.0f) * 0.5f * (high[j] - low[j]);
   return out;
 }
+/// Why rescale_action cannot map [-1, 1] onto the bounds [low, high] (as "action_low[j] = -inf,
+/// action_high[j] = inf: ..."), or nullopt: each bound finite, low < high, and high - low finite
+/// in float (Gymnasium's unbounded Box(-inf, inf) rescaled every action to NaN). Allocates
+/// nothing when the bounds are usable.
+template <int A>
+[[nodiscard]] std::optional<std::string> unusable_action_bounds(const Action<A>& low, const Action<A>& high) {
+  for (int j = 0; j < A; ++j) {
+    if (!(std::isfinite(low[j]) && std::isfinite(high[j]) && low[j] < high[j] && std::isfinite(high[j] - low[j]))) {
+      const std::string at = "[" + std::to_string(j) + "] = ";
+      auto text = [](float x) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%g", double(x));
+        return std::string(buf);
+      };
+      return "action_low" + at + text(low[j]) + ", action_high" + at + text(high[j]) +
+             ": each bound must be finite, with low < high and high - low finite (the policy's actions in [-1, 1] are rescaled to them)";
+    }
+  }
+  return std::nullopt;
+}
+
 /// The inverse of rescale_action: maps [low, high] to [-1, 1].
 template <int A>
 [[nodiscard]] Action<A> unscale_action(const Action<A>& a, const Action<A>& low, const Action<A>& high) {
@@ -127,12 +148,10 @@ class RescaleAction {
   using ObservationType = typename E::ObservationType;         ///< as the wrapped task
   using ActionType = typename E::ActionType;                   ///< as the wrapped task
 
-  /// Wraps `env`; precondition: every bound is finite with low < high.
+  /// Wraps `env`; precondition: its bounds are usable (unusable_action_bounds).
   explicit RescaleAction(E env) : env_(std::move(env)) {
-    const ActionType lo = env_.action_low(), hi = env_.action_high();
-    for (int j = 0; j < action_size; ++j) {
-      expects(std::isfinite(lo[j]) && std::isfinite(hi[j]) && lo[j] < hi[j], "RescaleAction: bounds must be finite, low < high");
-    }
+    expects(!unusable_action_bounds<action_size>(env_.action_low(), env_.action_high()).has_value(),
+            "RescaleAction: bounds must be finite, with low < high and high - low finite");
   }
   /// As the wrapped task.
   ObservationType reset(std::uint64_t seed) { return env_.reset(seed); }

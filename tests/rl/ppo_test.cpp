@@ -377,6 +377,24 @@ TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, s
   CHECK_FALSE(sac::rl::train_ppo(agent, env, eval_env, t).has_value());
 }
 
+TEST_CASE("train_ppo refuses a task whose action bounds cannot be rescaled to, before the normaliser sees a reset") {
+  using Agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>;
+  PpoOptions o;
+  o.rollout_steps = 8;
+  o.minibatch_size = 4;
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = 16;
+  t.eval_episodes = 2;
+  auto agent = Agent::create(o, 3).value();
+  sac::test::Rebounded<sac::test::TargetBandit> env, eval_env;
+  env.low = sac::rl::Action<1>::Constant(2.0f);  // above high = 1
+  const auto r = sac::rl::train_ppo(agent, env, eval_env, t);
+  REQUIRE_FALSE(r.has_value());
+  CHECK(r.error().code == sac::ErrorCode::invalid_argument);
+  CHECK(r.error().detail.rfind("train_ppo: the task's action_low[0] = 2, action_high[0] = 1: each bound must be finite", 0) == 0);
+  CHECK(agent.observation_statistics().count() == doctest::Approx(1e-4));  // it saw no observation
+}
+
 TEST_CASE("train_ppo refuses a task's NaN or Inf, and a reward beyond float, before the normaliser or the rollout sees it") {
   using sac::test::Fault;
   using Agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>;

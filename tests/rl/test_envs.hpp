@@ -58,6 +58,14 @@ struct Endless {
   long long t = 0;
 };
 
+/// `Base` with the action bounds `low` and `high` (Base's by default), for the loops' check of them.
+template <class Base>
+struct Rebounded : Base {
+  typename Base::ActionType low = Base{}.action_low(), high = Base{}.action_high();
+  [[nodiscard]] typename Base::ActionType action_low() const { return low; }
+  [[nodiscard]] typename Base::ActionType action_high() const { return high; }
+};
+
 /// What Faulty breaks.
 enum class Fault { none, observation, reward, reset };
 

@@ -120,6 +120,33 @@ TEST_CASE("a replay buffer that cannot be allocated is an out_of_memory Error, a
   CHECK(summary->updates == 60 - 20);  // from the first step after the 20 random ones
 }
 
+TEST_CASE("a task whose action bounds cannot be rescaled to is refused by the training loop and by evaluate(), before a step") {
+  // Gymnasium's Box(-inf, inf): every action was rescaled to NaN and given to the task, which
+  // blamed the action (or returned NaN, blamed on the task).
+  sac::test::Rebounded<TargetBandit> env, eval_env;
+  env.low = eval_env.low = TargetBandit::ActionType::Constant(-std::numeric_limits<float>::infinity());
+  env.high = eval_env.high = TargetBandit::ActionType::Constant(std::numeric_limits<float>::infinity());
+  SmallAgent agent = small_agent(16);
+  auto made = sac::rl::make_trainer(agent, env, eval_env, small_train());
+  REQUIRE(made.has_value());
+  const auto run = made->run(30);
+  REQUIRE_FALSE(run.has_value());
+  CHECK(run.error().code == sac::ErrorCode::invalid_argument);
+  CHECK(run.error().detail.rfind("training: the task's action_low[0] = -inf, action_high[0] = inf: each bound must be finite", 0) == 0);
+  CHECK(made->steps() == 0);
+  CHECK(made->buffer().size() == 0);
+  sac::Rng seeds(7);
+  const auto e = sac::rl::evaluate(agent, eval_env, 2, seeds);
+  REQUIRE_FALSE(e.has_value());
+  CHECK(e.error().code == sac::ErrorCode::invalid_argument);
+  CHECK(names(e.error(), "evaluate: the task's action_low[0] = -inf"));
+  // Bounds the task corrects are taken from the next run on.
+  env.low = eval_env.low = TargetBandit::ActionType::Constant(-1.0f);
+  env.high = eval_env.high = TargetBandit::ActionType::Constant(1.0f);
+  REQUIRE(made->run(30).has_value());
+  CHECK(made->steps() == 30);
+}
+
 TEST_CASE("evaluate() over no episodes is an error, not a NaN mean") {
   SmallAgent agent = small_agent(16);
   TargetBandit env;

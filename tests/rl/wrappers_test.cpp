@@ -59,6 +59,21 @@ TEST_CASE("RescaleAction maps [-1, 1] onto asymmetric bounds and back") {
   CHECK(back[1] == 0.5f);
 }
 
+TEST_CASE("unusable_action_bounds names the first dimension whose bounds cannot be rescaled to, and takes every usable box") {
+  using A2 = sac::rl::Action<2>;
+  constexpr float inf = std::numeric_limits<float>::infinity(), big = std::numeric_limits<float>::max();
+  CHECK_FALSE(sac::rl::unusable_action_bounds<2>(A2(-1.0f, -2.0f), A2(1.0f, 10.0f)).has_value());
+  CHECK_FALSE(sac::rl::unusable_action_bounds<2>(A2(-1e38f, 0.0f), A2(1e38f, 1e-30f)).has_value());
+  const std::string rule = ": each bound must be finite, with low < high and high - low finite";
+  CHECK(named(sac::rl::unusable_action_bounds<2>(A2(-1.0f, -inf), A2(1.0f, inf))) ==
+        "action_low[1] = -inf, action_high[1] = inf" + rule + " (the policy's actions in [-1, 1] are rescaled to them)");
+  CHECK(named(sac::rl::unusable_action_bounds<2>(A2(1.0f, 0.0f), A2(-1.0f, 1.0f))).rfind("action_low[0] = 1, action_high[0] = -1" + rule, 0) == 0);
+  CHECK(named(sac::rl::unusable_action_bounds<2>(A2(0.0f, 2.0f), A2(1.0f, 2.0f))).rfind("action_low[1] = 2, action_high[1] = 2", 0) == 0);
+  CHECK(named(sac::rl::unusable_action_bounds<2>(A2(std::nanf(""), 0.0f), A2(1.0f, 1.0f))).rfind("action_low[0] = nan", 0) == 0);
+  // Finite bounds whose span overflows float: every rescaled action was Inf or NaN.
+  CHECK(named(sac::rl::unusable_action_bounds<2>(A2(-big, 0.0f), A2(big, 1.0f))).rfind("action_low[0] = -3.40282e+38", 0) == 0);
+}
+
 TEST_CASE("FiniteGuard turns NaN/Inf into an error naming the step and the field") {
   sac::rl::FiniteGuard<Echo> env(Echo{});
   (void)env.reset(0);
