@@ -174,6 +174,13 @@ if(SAC_BUILD_TESTS)
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-diverged
             -P ${PROJECT_SOURCE_DIR}/tests/cli/diverged.cmake)
   set_tests_properties(cli_diverged PROPERTIES LABELS cli)
+  # Ctrl-C or SIGTERM saves the run's checkpoint and logs and stops it, to be resumed (it ended the
+  # process, losing every step after the last checkpoint).
+  foreach(sig INT TERM)
+    add_test(NAME cli_interrupt_${sig}
+      COMMAND sh ${PROJECT_SOURCE_DIR}/tests/cli/interrupt.sh $<TARGET_FILE:sac_cli> ${CMAKE_BINARY_DIR}/cli-interrupt-${sig} ${sig})
+    set_tests_properties(cli_interrupt_${sig} PROPERTIES LABELS cli)
+  endforeach()
   # A malformed metrics.csv is named with its line, not an uncaught std::stod exception.
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-metrics/metrics.csv "kind,step,return\nepisode,200,abc\n")
   add_test(NAME cli_plot_malformed_metrics COMMAND sac_cli plot ${CMAKE_BINARY_DIR}/cli-bad-metrics)

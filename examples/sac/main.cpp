@@ -14,6 +14,7 @@
 
 #include "../whole_number.hpp"
 #include "config.hpp"
+#include "interrupt.hpp"
 
 import sac;
 
@@ -181,7 +182,8 @@ int main(int argc, char** argv) {
   std::string alpha_mode = "auto", log_prob = "tutorial";
   bool single_q = false;
   double target_entropy = 0;
-  CLI::App* train = app.add_subcommand("train", "train a policy; writes metrics.csv, eval.csv, options.ini, a checkpoint and the plot");
+  CLI::App* train = app.add_subcommand(
+      "train", "train a policy; writes metrics.csv, eval.csv, options.ini, a checkpoint and the plot (Ctrl-C saves the checkpoint and stops)");
   add_run_options(*train, run, alpha_mode, log_prob, single_q, target_entropy,
                   "1, or 2 to split each update over two cores (same results); default 2 when this process may use two CPUs, "
                   "1 for runs side by side");
@@ -243,12 +245,14 @@ int main(int argc, char** argv) {
 
   if (train->parsed()) {
     if (!finish_run_options(run, alpha_mode, log_prob, single_q, *train, target_entropy)) return 2;
+    sac_cli::stop_runs_on_signals();
     return sac_cli::run_train(run);
   }
   if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet, eval_products);
   if (plot->parsed()) return sac_cli::run_plot(plot_runs, plot_out, smooth, plot_title);
   if (ablate->parsed()) {
     if (!finish_run_options(ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, *ablate, ab_target_entropy)) return 2;
+    sac_cli::stop_runs_on_signals();
     return sac_cli::run_ablate(ablate_run, seeds, jobs);
   }
   if (list->parsed()) {

@@ -16,6 +16,7 @@
 #include <optional>
 
 #include "config.hpp"
+#include "interrupt.hpp"
 
 import sac;
 
@@ -205,19 +206,37 @@ int train_on(const RunConfig& c) {
   };
   const auto start = std::chrono::steady_clock::now();
   const fs::path checkpoint = out / "checkpoint.safetensors";
-  while (trainer.steps() < c.train.total_steps) {
-    const long long until = c.checkpoint_every > 0 ? std::min(c.train.total_steps, trainer.steps() + c.checkpoint_every)
-                                                   : c.train.total_steps;
-    if (auto r = trainer.run(until, cb); !r) {
+  auto next_save = [&] {
+    return c.checkpoint_every > 0 ? std::min(c.train.total_steps, trainer.steps() + c.checkpoint_every) : c.train.total_steps;
+  };
+  // In chunks of interrupt_check_steps, which changes no bit of the run: after each, an interrupt
+  // (Ctrl-C, SIGTERM) saves the checkpoint and the logs and stops; it ended the process before,
+  // losing every step after the last checkpoint (all of them without --checkpoint-every).
+  for (long long save_at = next_save(); trainer.steps() < c.train.total_steps;) {
+    if (auto r = trainer.run(std::min(save_at, trainer.steps() + interrupt_check_steps), cb); !r) {
       progress.done();
       std::fprintf(stderr, "sac train: %s\n", r.error().message().c_str());
       return 1;
     }
-    if (auto r = sac::rl::save_checkpoint(checkpoint, trainer, c.save_buffer, {{"env", c.env}}); !r) {
-      std::fprintf(stderr, "sac train: %s\n", r.error().message().c_str());
-      return 1;
+    const int stop = trainer.steps() < c.train.total_steps ? stop_signal() : 0;  // a run that is done ends as usual
+    if (trainer.steps() == save_at || stop != 0) {
+      if (auto r = sac::rl::save_checkpoint(checkpoint, trainer, c.save_buffer, {{"env", c.env}}); !r) {
+        progress.done();
+        std::fprintf(stderr, "sac train: %s\n", r.error().message().c_str());
+        return 1;
+      }
+      save_at = next_save();
     }
-    if (!logs_written()) return 1;
+    if (!logs_written()) return 1;  // each chunk's rows reach the files (a `tail -f` follows the run)
+    if (stop != 0) {
+      progress.done();
+      std::fprintf(stderr,
+                   "sac train: interrupted by %s at step %lld of %lld: saved %s; continue with\n"
+                   "  sac train --config %s --resume %s --out %s\n",
+                   signal_name(stop), static_cast<long long>(trainer.steps()), c.train.total_steps, checkpoint.c_str(), (out / "options.ini").c_str(),
+                   checkpoint.c_str(), out.c_str());
+      return exit_code_for(stop);
+    }
   }
   progress.show(trainer.steps(), true);
   progress.done();

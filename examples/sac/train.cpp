@@ -180,13 +180,18 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   std::atomic<int> failures{0};
   std::mutex print;
   auto worker = [&] {
-    for (std::size_t i; (i = next.fetch_add(1)) < queue.size();) {
+    // After an interrupt no run starts; those under way save their checkpoints and stop.
+    for (std::size_t i; stop_signal() == 0 && (i = next.fetch_add(1)) < queue.size();) {
       const auto t0 = std::chrono::steady_clock::now();
       const int rc = run_train(queue[i].config);
       const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       std::lock_guard<std::mutex> lock(print);
-      if (rc != 0) ++failures;
-      if (!base.quiet) std::printf("%-16s seed %d: %s (%.1f s)\n", modes[queue[i].mode].name.c_str(), queue[i].seed, rc == 0 ? "done" : "FAILED", secs);
+      const bool interrupted = stop_signal() != 0 && rc == exit_code_for(stop_signal());
+      if (rc != 0 && !interrupted) ++failures;
+      if (!base.quiet) {
+        std::printf("%-16s seed %d: %s (%.1f s)\n", modes[queue[i].mode].name.c_str(), queue[i].seed,
+                    rc == 0 ? "done" : interrupted ? "interrupted" : "FAILED", secs);
+      }
       std::fflush(stdout);
     }
   };
@@ -194,6 +199,13 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   for (int j = 0; j < std::max(1, jobs); ++j) pool.emplace_back(worker);
   for (auto& t : pool) t.join();
   if (failures > 0) return 1;
+  if (const int stop = stop_signal(); stop != 0) {
+    std::fprintf(stderr,
+                 "sac ablate: interrupted by %s: the runs under way saved their checkpoints, the table and figure are not "
+                 "written; a run resumes with sac train --config <run>/options.ini --resume <run>/checkpoint.safetensors --out <run>\n",
+                 signal_name(stop));
+    return exit_code_for(stop);
+  }
 
   // The table: mean and spread of the final deterministic evaluation, per mode.
   std::ofstream csv(fs::path(base.out) / "ablation.csv");
