@@ -14,6 +14,7 @@
 #include <string_view>
 #include <system_error>
 
+#include "shortest.hpp"
 #include "whole_number.hpp"
 
 namespace sac_examples {
@@ -87,13 +88,6 @@ std::function<bool(std::string_view)> whole_at_least(T& out, T min) {
     out = v;
     return true;
   };
-}
-
-/// A double as the shortest text that reads back to it ("-200", "0.001"), for a default in --help.
-inline std::string shortest(double x) {
-  char buf[32];
-  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, x);
-  return ec == std::errc{} ? std::string(buf, end) : std::string("?");
 }
 
 }  // namespace sac_examples

@@ -22,8 +22,9 @@ import sac;
 
 namespace sac_cli {
 
-/// A double printed with ten significant digits (what metrics.csv and options.ini hold).
-inline std::string g17(double x) {
+/// A double printed with ten significant digits (what metrics.csv, eval.csv and ablation.csv
+/// hold; options.ini holds the shortest text of each value that reads back to its bits).
+inline std::string g10(double x) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.10g", x);
   return buf;
@@ -193,16 +194,16 @@ int train_on(const RunConfig& c) {
   progress.set_first_step(trainer.steps());
   sac::rl::TrainCallbacks cb;
   cb.on_episode = [&](const sac::rl::EpisodeRecord& e) {
-    metrics << "episode," << e.step << ',' << g17(e.episode_return) << ',' << e.length << ",,,,,\n";
+    metrics << "episode," << e.step << ',' << g10(e.episode_return) << ',' << e.length << ",,,,,\n";
     progress.episode(e.step, e.episode_return);
   };
   cb.on_update = [&](long long step, const sac::rl::UpdateStats& s) {
-    metrics << "update," << step << ",,," << g17(s.critic_loss) << ',' << g17(s.actor_loss) << ',' << g17(s.alpha) << ','
-            << g17(s.entropy) << ',' << g17(s.mean_q) << '\n';
+    metrics << "update," << step << ",,," << g10(s.critic_loss) << ',' << g10(s.actor_loss) << ',' << g10(s.alpha) << ','
+            << g10(s.entropy) << ',' << g10(s.mean_q) << '\n';
     progress.update(s);
   };
   cb.on_eval = [&](const sac::rl::EvalRecord& e) {
-    evals << e.step << ',' << g17(e.mean_return) << ',' << g17(e.std_return) << ',' << g17(e.success_rate) << '\n';
+    evals << e.step << ',' << g10(e.mean_return) << ',' << g10(e.std_return) << ',' << g10(e.success_rate) << '\n';
   };
   const auto start = std::chrono::steady_clock::now();
   const fs::path checkpoint = out / "checkpoint.safetensors";

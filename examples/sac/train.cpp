@@ -18,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "../shortest.hpp"
 #include "config.hpp"
 #include "runs.hpp"
 
@@ -99,6 +100,9 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
 }
 
 std::string config_text(const RunConfig& c) {
+  // Each double as the shortest text that reads back to its bits: with ten digits, --config of
+  // the run's options.ini resumed with a gamma of 0.99123456789012 as 0.9912345679, another option.
+  using sac_examples::shortest;
   std::ostringstream o;
   const auto& s = c.sac;
   const auto& t = c.train;
@@ -106,13 +110,13 @@ std::string config_text(const RunConfig& c) {
     << "env = " << c.env << "\nhidden = " << c.hidden << "\nsteps = " << t.total_steps << "\nseed = " << t.seed
     << "\nstart-steps = " << t.start_steps << "\nupdates-per-step = " << t.updates_per_step << "\nbuffer-size = " << t.buffer_capacity
     << "\neval-every = " << t.eval_interval << "\neval-episodes = " << t.eval_episodes << "\nbatch-size = " << s.batch_size
-    << "\nactor-lr = " << g17(s.actor_lr) << "\ncritic-lr = " << g17(s.critic_lr) << "\nalpha-lr = " << g17(s.alpha_lr)
-    << "\ngamma = " << g17(s.gamma) << "\ntau = " << g17(s.tau)
-    << "\nthreads = " << s.threads << "\nalpha-mode = " << (s.alpha_mode == sac::rl::AlphaMode::automatic ? "auto" : "fixed") << "\nalpha = " << g17(s.alpha)
-    << "\ninitial-log-alpha = " << g17(s.initial_log_alpha) << "\n";
-  if (s.target_entropy) o << "target-entropy = " << g17(*s.target_entropy) << "\n";
-  o << "twin-critics = " << (s.twin_critics ? "true" : "false") << "\nlog-std-min = " << g17(s.policy.log_std_min)
-    << "\nlog-std-max = " << g17(s.policy.log_std_max)
+    << "\nactor-lr = " << shortest(s.actor_lr) << "\ncritic-lr = " << shortest(s.critic_lr) << "\nalpha-lr = " << shortest(s.alpha_lr)
+    << "\ngamma = " << shortest(s.gamma) << "\ntau = " << shortest(s.tau)
+    << "\nthreads = " << s.threads << "\nalpha-mode = " << (s.alpha_mode == sac::rl::AlphaMode::automatic ? "auto" : "fixed") << "\nalpha = " << shortest(s.alpha)
+    << "\ninitial-log-alpha = " << shortest(s.initial_log_alpha) << "\n";
+  if (s.target_entropy) o << "target-entropy = " << shortest(*s.target_entropy) << "\n";
+  o << "twin-critics = " << (s.twin_critics ? "true" : "false") << "\nlog-std-min = " << shortest(s.policy.log_std_min)
+    << "\nlog-std-max = " << shortest(s.policy.log_std_max)
     << "\nlog-prob = " << (s.policy.log_prob == sac::rl::LogProbForm::tutorial ? "tutorial" : "exact")
     << "\nproducts = " << sac::nn::products_name(s.products) << "\n";
   return o.str();
@@ -230,7 +234,7 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
         return 1;
       }
       finals.push_back(r);
-      csv << modes[m].name << ',' << k << ',' << g17(r) << '\n';
+      csv << modes[m].name << ',' << k << ',' << g10(r) << '\n';
     }
     double mean = 0, sq = 0;
     for (double r : finals) mean += r / double(finals.size());

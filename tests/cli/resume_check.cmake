@@ -89,6 +89,15 @@ execute_process(COMMAND ${SAC} train ${loud} --steps 460 --out ${WORK}/same --re
 if(rc OR err MATCHES "resuming with options")
   message(FATAL_ERROR "a resume with the checkpoint's options: expected no word of them, got ${rc}: ${err}")
 endif()
+# options.ini keeps each value's bits, so a resume with it names no option (written with ten
+# digits, this gamma and actor-lr read back as other options).
+must_run("a run with many-digit options"
+  ${SAC} train ${common} --gamma 0.99123456789012 --actor-lr 0.000312345678901 --steps 320 --out ${WORK}/digits)
+execute_process(COMMAND ${SAC} train --config ${WORK}/digits/options.ini ${loud} --steps 330 --out ${WORK}/digits
+                        --resume ${WORK}/digits/checkpoint.safetensors RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)
+if(rc OR err MATCHES "options other than")
+  message(FATAL_ERROR "a resume with the run's options.ini: expected no word of the options, got ${rc}: ${err}")
+endif()
 # A --single-q run resumed without it: the load refuses the file (two critics against one), and
 # the message names the option and the run's options.ini, with which the resume goes on.
 must_run("a single-Q run" ${SAC} train ${common} --single-q --steps 320 --out ${WORK}/single)
