@@ -109,7 +109,8 @@ std::string config_text(const RunConfig& c) {
   o << "# sac train options (read back with --config)\n"
     << "env = " << c.env << "\nhidden = " << c.hidden << "\nsteps = " << t.total_steps << "\nseed = " << t.seed
     << "\nstart-steps = " << t.start_steps << "\nupdates-per-step = " << t.updates_per_step << "\nbuffer-size = " << t.buffer_capacity
-    << "\neval-every = " << t.eval_interval << "\neval-episodes = " << t.eval_episodes << "\nbatch-size = " << s.batch_size
+    << "\neval-every = " << t.eval_interval << "\neval-episodes = " << t.eval_episodes << "\nlog-every = " << t.log_interval
+    << "\ncheckpoint-every = " << c.checkpoint_every << (c.save_buffer ? "" : "\nno-buffer = true") << "\nbatch-size = " << s.batch_size
     << "\nactor-lr = " << shortest(s.actor_lr) << "\ncritic-lr = " << shortest(s.critic_lr) << "\nalpha-lr = " << shortest(s.alpha_lr)
     << "\ngamma = " << shortest(s.gamma) << "\ntau = " << shortest(s.tau)
     << "\nthreads = " << s.threads << "\nalpha-mode = " << (s.alpha_mode == sac::rl::AlphaMode::automatic ? "auto" : "fixed") << "\nalpha = " << shortest(s.alpha)

@@ -89,10 +89,18 @@ execute_process(COMMAND ${SAC} train ${loud} --steps 460 --out ${WORK}/same --re
 if(rc OR err MATCHES "resuming with options")
   message(FATAL_ERROR "a resume with the checkpoint's options: expected no word of them, got ${rc}: ${err}")
 endif()
-# options.ini keeps each value's bits, so a resume with it names no option (written with ten
-# digits, this gamma and actor-lr read back as other options).
-must_run("a run with many-digit options"
-  ${SAC} train ${common} --gamma 0.99123456789012 --actor-lr 0.000312345678901 --steps 320 --out ${WORK}/digits)
+# options.ini is the run: a run made from it alone writes the same logs and checkpoint (it lacked
+# --log-every, --checkpoint-every and --no-buffer), and it keeps each value's bits, so a resume with
+# it names no option (written with ten digits, this gamma and actor-lr read back as other options).
+must_run("a run with many-digit options" ${SAC} train ${common} --gamma 0.99123456789012 --actor-lr 0.000312345678901 --steps 320
+  --log-every 7 --checkpoint-every 160 --no-buffer --out ${WORK}/digits)
+must_run("a run from its options.ini" ${SAC} train --config ${WORK}/digits/options.ini -q --no-plot --out ${WORK}/digits-again)
+foreach(f checkpoint.safetensors metrics.csv eval.csv options.ini)
+  execute_process(COMMAND ${CMAKE_COMMAND} -E compare_files ${WORK}/digits/${f} ${WORK}/digits-again/${f} RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "${f} differs between a run and the run made from its options.ini")
+  endif()
+endforeach()
 execute_process(COMMAND ${SAC} train --config ${WORK}/digits/options.ini ${loud} --steps 330 --out ${WORK}/digits
                         --resume ${WORK}/digits/checkpoint.safetensors RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)
 if(rc OR err MATCHES "options other than")
