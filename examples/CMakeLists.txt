@@ -102,6 +102,9 @@ if(SAC_BUILD_TESTS)
   endfunction()
   sac_cli_refuses(steps_overflow "--steps: 99999999999999999999 is not a whole number from 1 to 9223372036854775807"
                   "train;--steps;99999999999999999999")
+  # An empty --out (a shell's "") is named ("cannot create : Invalid argument" before).
+  add_test(NAME cli_refuses_empty_out COMMAND sac_cli train --steps 10 --out "")
+  set_tests_properties(cli_refuses_empty_out PROPERTIES LABELS cli PASS_REGULAR_EXPRESSION "sac train: bad value: --out is empty")
   sac_cli_refuses(negative_seed "--seed: -1 is not a whole number from 0 to 18446744073709551615" "train;--seed;-1")
   sac_cli_refuses(zero_batch "--batch-size: 0 is not a whole number from 1" "train;--batch-size;0")
   sac_cli_refuses(huge_batch "batch_size must be in \\[1, 65536\\], not 100000" "train;--batch-size;100000")

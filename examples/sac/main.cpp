@@ -162,6 +162,10 @@ bool finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, co
   c.sac.products = sac::nn::parse_products(c.products).value_or(sac::nn::Products::float32);  // CLI11 let through only the two names
   if (single_q) c.sac.twin_critics = false;
   if (cmd.count("--target-entropy") > 0) c.sac.target_entropy = target_entropy;
+  if (c.out.empty()) {  // "cannot create : Invalid argument" before
+    std::fprintf(stderr, "sac %s: bad value: --out is empty (a run folder is needed)\n", cmd.get_name().c_str());
+    return false;
+  }
   for (auto valid : {c.sac.validate(), c.train.validate_with(c.sac.batch_size)}) {
     if (!valid) {
       std::fprintf(stderr, "sac %s: bad value: %s\n", cmd.get_name().c_str(), valid.error().detail.c_str());
