@@ -1,7 +1,6 @@
 // SAC's hyperparameters, defaults from the tutorial's table, validated into an Error naming the
 // field and its constraint.
 module;
-#include <cmath>
 #include <cstdint>
 #include <initializer_list>
 #include <optional>

@@ -649,8 +649,8 @@ struct PpoCallbacks {
 /// Trains `agent` on `env` for options.total_steps steps: a rollout of rollout_steps, its
 /// advantages, an update, and again (steps after the last full rollout are taken but not learnt
 /// from). Evaluates the deterministic policy on `eval_env` every eval_interval steps and at the
-/// end; TrainSummary::updates counts rollouts learnt from. Invalid options and environment errors
-/// are Errors.
+/// end; TrainSummary::updates counts rollouts learnt from. Invalid options, action bounds that
+/// actions cannot be rescaled to (unusable_action_bounds) and environment errors are Errors.
 template <Environment E, int S, int A, class H, class Scalar>
 Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& eval_env, const PpoTrainOptions& options,
                                  const PpoCallbacks<S, A, Scalar>& callbacks = {}) {

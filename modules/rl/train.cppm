@@ -115,7 +115,8 @@ struct TrainSummary {
 };
 
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`);
-/// fewer than one is an invalid_argument Error (the mean of none is not a number). A task error,
+/// fewer than one is an invalid_argument Error (the mean of none is not a number), and so are
+/// action bounds that actions cannot be rescaled to (unusable_action_bounds). A task error,
 /// and a NaN or Inf observation, reward or action (non_finite), is an Error naming the episode
 /// and step (a finite reward beyond float's range is summed: evaluation stores nothing). An
 /// episode that has not ended after `max_episode_steps` steps is an invalid_argument Error: the
@@ -215,7 +216,9 @@ class Trainer {
   /// as a non_finite Error, what cannot be learnt from: a task's observation or reward that is
   /// NaN or Inf (or a reward beyond float's range), never stored in the buffer; and a training
   /// that diverged, a policy action or an update's measure (UpdateStats) that is NaN or Inf. The
-  /// agent is then no longer finite: go back to the last checkpoint.
+  /// agent is then no longer finite: go back to the last checkpoint. Action bounds that actions
+  /// cannot be rescaled to (unusable_action_bounds) are an invalid_argument Error before a step.
+  /// A run may go in pieces (run(k), then run(n)): the same bits as run(n).
   Expected<void> run(long long until, const TrainCallbacks& callbacks = {}) {
     const Action<A> low = env_->action_low(), high = env_->action_high();
     if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
