@@ -33,6 +33,22 @@ PpoOptions small_options() {
   return o;
 }
 
+// Rollouts of 8 steps in minibatches of 4, for the loop's tests on small tasks.
+PpoOptions tiny_rollouts() {
+  PpoOptions o;
+  o.rollout_steps = 8;
+  o.minibatch_size = 4;
+  return o;
+}
+
+// `steps` steps of train_ppo, evaluated over two episodes.
+sac::rl::PpoTrainOptions short_train(long long steps) {
+  sac::rl::PpoTrainOptions t;
+  t.total_steps = steps;
+  t.eval_episodes = 2;
+  return t;
+}
+
 template <class Span>
 std::vector<double> copy(Span s) {
   return std::vector<double>(s.begin(), s.end());
@@ -103,9 +119,7 @@ TEST_CASE("PPO: every invalid option is refused with an error naming its field")
 }
 
 TEST_CASE("train_ppo's evaluation of a task that never ends an episode is an error after eval_max_episode_steps") {
-  PpoOptions o;
-  o.rollout_steps = 8;
-  o.minibatch_size = 4;
+  PpoOptions o = tiny_rollouts();
   o.epochs = 1;
   auto agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>::create(o, 3).value();
   sac::test::Endless env, eval_env;
@@ -323,9 +337,7 @@ TEST_CASE("PPO: update takes epochs x T / m steps (fewer under target_kl), the s
 }
 
 TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, same seed same bits, errors carry the step") {
-  PpoOptions o;
-  o.rollout_steps = 8;
-  o.minibatch_size = 4;
+  PpoOptions o = tiny_rollouts();
   o.epochs = 2;
   o.normalize_observations = false;  // so that V(s_final) can be recomputed after the rollout
   o.normalize_rewards = false;
@@ -378,14 +390,8 @@ TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, s
 }
 
 TEST_CASE("train_ppo refuses a task whose action bounds cannot be rescaled to, before the normaliser sees a reset") {
-  using Agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>;
-  PpoOptions o;
-  o.rollout_steps = 8;
-  o.minibatch_size = 4;
-  sac::rl::PpoTrainOptions t;
-  t.total_steps = 16;
-  t.eval_episodes = 2;
-  auto agent = Agent::create(o, 3).value();
+  auto agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>::create(tiny_rollouts(), 3).value();
+  const sac::rl::PpoTrainOptions t = short_train(16);
   sac::test::Rebounded<sac::test::TargetBandit> env, eval_env;
   env.low = sac::rl::Action<1>::Constant(2.0f);  // above high = 1
   const auto r = sac::rl::train_ppo(agent, env, eval_env, t);
@@ -398,12 +404,8 @@ TEST_CASE("train_ppo refuses a task whose action bounds cannot be rescaled to, b
 TEST_CASE("train_ppo refuses a task's NaN or Inf, and a reward beyond float, before the normaliser or the rollout sees it") {
   using sac::test::Fault;
   using Agent = sac::rl::PpoAgent<2, 1, Hidden<8, 8>>;
-  PpoOptions o;
-  o.rollout_steps = 8;
-  o.minibatch_size = 4;
-  sac::rl::PpoTrainOptions t;
-  t.total_steps = 24;
-  t.eval_episodes = 2;
+  const PpoOptions o = tiny_rollouts();
+  const sac::rl::PpoTrainOptions t = short_train(24);
   const double nan = std::numeric_limits<double>::quiet_NaN();
   struct Case {
     Fault fault;
