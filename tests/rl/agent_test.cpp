@@ -51,8 +51,9 @@ TEST_CASE("every invalid option is refused with an error naming its field") {
           {"adam_beta1", [](O& o) { o.adam_beta1 = 1.0; }},
           {"adam_beta2", [](O& o) { o.adam_beta2 = -0.5; }},
           {"adam_eps", [](O& o) { o.adam_eps = -1.0; }},
-          // Finite doubles that the float32 agent could not hold: each ran before, and failed as
-          // a "diverged" training (or an unsaveable log_alpha) after the run folder was written.
+          // Finite doubles that the float32 agent could not hold: each ran before, and most failed
+          // later as a "diverged" training or an unsaveable log_alpha, after the run folder was
+          // written; a rate of 1e-50 (0 in float32) learnt nothing.
           {"actor_lr must be > 0 and finite in float32", [](O& o) { o.actor_lr = 1e39; }},
           {"alpha_lr must be > 0 and finite in float32", [](O& o) { o.alpha_lr = 1e-50; }},
           {"critic_lr / (1 - adam_beta1)", [](O& o) { o.critic_lr = 1e38; }},
