@@ -36,6 +36,17 @@ inline constexpr int max_batch_size = 65536;
   return ok();
 }
 
+/// Nothing when option `name` = x is > 0 and finite in float32, else the invalid_options Error that says so.
+[[nodiscard]] inline Expected<void> positive_option(const char* name, double x) {
+  if (nn::positive_in_float32(x)) return ok();
+  return fail(ErrorCode::invalid_options, std::string(name) + " must be > 0 and finite in float32 (1.4e-45 to 3.4e38)");
+}
+/// Nothing when option `name` = x is >= 0 and finite in float32, else the invalid_options Error that says so.
+[[nodiscard]] inline Expected<void> non_negative_option(const char* name, double x) {
+  if (nn::non_negative_in_float32(x)) return ok();
+  return fail(ErrorCode::invalid_options, std::string(name) + " must be >= 0 and finite in float32 (at most 3.4e38)");
+}
+
 /// One learning rate of an options struct, with its field's name.
 struct NamedRate {
   const char* name;  ///< the field, e.g. "actor_lr"
@@ -50,11 +61,11 @@ struct NamedRate {
                                                   double adam_eps) {
   auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, what); };
   for (const NamedRate& r : rates) {
-    if (!nn::positive_in_float32(r.lr)) return bad(std::string(r.name) + " must be > 0 and finite in float32 (1.4e-45 to 3.4e38)");
+    if (Expected<void> v = positive_option(r.name, r.lr); !v) return v;
   }
   if (!(adam_beta1 >= 0.0 && adam_beta1 < 1.0)) return bad("adam_beta1 must be in [0, 1)");
   if (!(adam_beta2 >= 0.0 && adam_beta2 < 1.0)) return bad("adam_beta2 must be in [0, 1)");
-  if (!nn::non_negative_in_float32(adam_eps)) return bad("adam_eps must be >= 0 and finite in float32 (at most 3.4e38)");
+  if (Expected<void> v = non_negative_option("adam_eps", adam_eps); !v) return v;
   for (const NamedRate& r : rates) {
     if (!nn::finite_in_float32(r.lr / (1.0 - adam_beta1))) {
       return bad(std::string(r.name) + " / (1 - adam_beta1), Adam's first step, must be at most 3.4e38 (float32's largest)");
@@ -103,7 +114,7 @@ struct SacOptions {
     if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
     if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
     if (Expected<void> b = validate_batch_size(batch_size); !b) return b;
-    if (!nn::non_negative_in_float32(alpha)) return bad("alpha must be >= 0 and finite in float32 (at most 3.4e38)");
+    if (Expected<void> v = non_negative_option("alpha", alpha); !v) return v;
     if (!nn::exp_in_float32(initial_log_alpha)) {
       return bad("initial_log_alpha must be in [-88.7, 88.7] (alpha = exp(initial_log_alpha) finite and above 0 in float32)");
     }

@@ -71,14 +71,6 @@ struct PpoOptions {
   /// The first invalid field, as an Error whose detail names the field and the constraint.
   [[nodiscard]] Expected<void> validate() const {
     auto bad = [](const std::string& what) { return fail(ErrorCode::invalid_options, what); };
-    auto positive = [&](const char* name, double x) -> Expected<void> {
-      if (nn::positive_in_float32(x)) return ok();
-      return bad(std::string(name) + " must be > 0 and finite in float32 (1.4e-45 to 3.4e38)");
-    };
-    auto non_negative = [&](const char* name, double x) -> Expected<void> {
-      if (nn::non_negative_in_float32(x)) return ok();
-      return bad(std::string(name) + " must be >= 0 and finite in float32 (at most 3.4e38)");
-    };
     if (Expected<void> a = validate_adam({{"lr", lr}}, adam_beta1, adam_beta2, adam_eps); !a) return a;
     if (!(gamma >= 0.0 && gamma <= 1.0)) return bad("gamma must be in [0, 1]");
     if (!(gae_lambda >= 0.0 && gae_lambda <= 1.0)) return bad("gae_lambda must be in [0, 1]");
@@ -87,14 +79,15 @@ struct PpoOptions {
       return bad("minibatch_size must be >= 2 and divide rollout_steps");
     }
     if (epochs < 1) return bad("epochs must be >= 1");
-    for (Expected<void> v : {positive("clip_coef", clip_coef), non_negative("ent_coef", ent_coef), non_negative("vf_coef", vf_coef),
-                             positive("max_grad_norm", max_grad_norm), non_negative("target_kl", target_kl)}) {
+    for (Expected<void> v : {positive_option("clip_coef", clip_coef), non_negative_option("ent_coef", ent_coef),
+                             non_negative_option("vf_coef", vf_coef), positive_option("max_grad_norm", max_grad_norm),
+                             non_negative_option("target_kl", target_kl)}) {
       if (!v) return v;
     }
     if (!nn::exp_in_float32(initial_log_std)) {
       return bad("initial_log_std must be in [-88.7, 88.7] (sigma = exp(initial_log_std) finite and above 0 in float32)");
     }
-    for (Expected<void> v : {positive("observation_clip", observation_clip), positive("reward_clip", reward_clip)}) {
+    for (Expected<void> v : {positive_option("observation_clip", observation_clip), positive_option("reward_clip", reward_clip)}) {
       if (!v) return v;
     }
     return ok();

@@ -63,12 +63,9 @@ struct Td3Options {
     if (!(tau > 0.0 && tau <= 1.0)) return bad("tau must be in (0, 1]");
     if (Expected<void> b = validate_batch_size(batch_size); !b) return b;
     if (policy_delay < 1) return bad("policy_delay must be >= 1");
-    if (!nn::non_negative_in_float32(target_noise)) return bad("target_noise must be >= 0 and finite in float32 (at most 3.4e38)");
-    if (!nn::non_negative_in_float32(target_noise_clip)) {
-      return bad("target_noise_clip must be >= 0 and finite in float32 (at most 3.4e38)");
-    }
-    if (!nn::non_negative_in_float32(exploration_noise)) {
-      return bad("exploration_noise must be >= 0 and finite in float32 (at most 3.4e38)");
+    for (Expected<void> v : {non_negative_option("target_noise", target_noise), non_negative_option("target_noise_clip", target_noise_clip),
+                             non_negative_option("exploration_noise", exploration_noise)}) {
+      if (!v) return v;
     }
     if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
     return validate_products(products);
