@@ -6,7 +6,6 @@ module;
 #include <cstdint>
 #include <cstdio>
 #include <initializer_list>
-#include <limits>
 #include <optional>
 #include <string>
 #include <utility>
@@ -47,7 +46,7 @@ using NamedValue = std::pair<const char*, double>;
 /// replay buffer and the rollouts store rewards as float, where it would be Inf); nullopt otherwise.
 [[nodiscard]] inline std::optional<std::string> unlearnable_reward(double reward) {
   if (std::optional<std::string> bad = non_finite_value({{"reward", reward}})) return bad;
-  if (std::fabs(reward) > double(std::numeric_limits<float>::max())) {
+  if (!nn::finite_in_float32(reward)) {
     char text[80];
     std::snprintf(text, sizeof text, "reward %.6g is beyond float's range", reward);
     return std::string(text);
