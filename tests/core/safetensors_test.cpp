@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "../support/contract_throw.hpp"
+#include "../support/files.hpp"
 
 import sac.core;
 
@@ -21,15 +22,8 @@ namespace safetensors_test {
 
 namespace fs = std::filesystem;
 
-fs::path temp_dir() {
-  const fs::path d = fs::temp_directory_path() / ("sac-safetensors-test-" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return d;
-}
-std::vector<char> read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
+fs::path temp_dir() { return sac::test::temp_dir("sac-safetensors-test"); }
+using sac::test::read_bytes;
 // A file of header text `header` (the 8-byte length before it) and `data` after it.
 void write_file(const fs::path& p, const std::string& header, const std::vector<std::byte>& data = {}) {
   const std::uint64_t n = header.size();

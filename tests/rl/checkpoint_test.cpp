@@ -19,6 +19,7 @@
 
 import sac.envs;
 
+#include "../support/files.hpp"
 #include "test_envs.hpp"
 
 namespace checkpoint_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
@@ -32,11 +33,7 @@ using SmallTd3 = sac::rl::Td3Agent<3, 1, Hidden<16, 16>>;
 using SmallTd3Trainer = sac::rl::Trainer<sac::envs::Pendulum, 3, 1, Hidden<16, 16>, SmallTd3>;
 using SmallPpo = sac::rl::PpoAgent<3, 1, Hidden<16, 16>>;
 
-fs::path temp_dir() {
-  const fs::path d = fs::temp_directory_path() / ("sac-ckpt-test-" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return d;
-}
+fs::path temp_dir() { return sac::test::temp_dir("sac-ckpt-test"); }
 
 sac::rl::SacOptions small_options() {
   sac::rl::SacOptions o;
@@ -173,10 +170,7 @@ void check_round_trip(const fs::path& path, const AgentT& a, AgentT& b) {
   CHECK(agent_hash(a) == agent_hash(b));
 }
 
-std::vector<char> read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
+using sac::test::read_bytes;
 void write_bytes(const fs::path& p, const std::vector<char>& b) {
   std::ofstream out(p, std::ios::binary | std::ios::trunc);
   out.write(b.data(), std::streamsize(b.size()));
