@@ -15,6 +15,7 @@
 #include <type_traits>
 #include <optional>
 
+#include "../shell_word.hpp"
 #include "config.hpp"
 #include "interrupt.hpp"
 
@@ -30,14 +31,18 @@ inline std::string g10(double x) {
   return buf;
 }
 
+/// The folder that holds `checkpoint` ("." for a file name alone).
+inline std::string checkpoint_folder(const std::string& checkpoint) {
+  const std::filesystem::path home = std::filesystem::path(checkpoint).parent_path();
+  return home.empty() ? std::string(".") : home.string();
+}
+
 /// Whether `c` resumes its checkpoint in the checkpoint's own folder `out`: the run goes on there
 /// and appends to its logs. A resume into any other folder starts its logs there.
 inline bool resumes_in_place(const RunConfig& c, const std::filesystem::path& out) {
   if (c.resume.empty()) return false;
-  std::filesystem::path home = std::filesystem::path(c.resume).parent_path();
-  if (home.empty()) home = ".";
   std::error_code ec;
-  return std::filesystem::equivalent(home, out, ec);
+  return std::filesystem::equivalent(checkpoint_folder(c.resume), out, ec);
 }
 
 /// `sac train` at hidden sizes (64, 64): 0 on success.
@@ -234,8 +239,9 @@ int train_on(const RunConfig& c) {
       std::fprintf(stderr,
                    "sac train: interrupted by %s at step %lld of %lld: saved %s; continue with\n"
                    "  sac train --config %s --resume %s --out %s\n",
-                   signal_name(stop), static_cast<long long>(trainer.steps()), c.train.total_steps, checkpoint.c_str(), (out / "options.ini").c_str(),
-                   checkpoint.c_str(), out.c_str());
+                   signal_name(stop), static_cast<long long>(trainer.steps()), c.train.total_steps, checkpoint.c_str(),
+                   sac_examples::shell_word((out / "options.ini").string()).c_str(), sac_examples::shell_word(checkpoint.string()).c_str(),
+                   sac_examples::shell_word(out.string()).c_str());
       return exit_code_for(stop);
     }
   }

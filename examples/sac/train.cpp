@@ -18,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "../shell_word.hpp"
 #include "../shortest.hpp"
 #include "config.hpp"
 #include "runs.hpp"
@@ -58,7 +59,7 @@ bool may_write_run(const RunConfig& c, const fs::path& dir, const char* who) {
     std::fprintf(stderr,
                  "%s: %s holds another run (%s), not the one of %s: resume in the checkpoint's folder (--out %s), "
                  "choose another --out, or pass --overwrite\n",
-                 who, dir.c_str(), found.c_str(), c.resume.c_str(), fs::path(c.resume).parent_path().c_str());
+                 who, dir.c_str(), found.c_str(), c.resume.c_str(), sac_examples::shell_word(checkpoint_folder(c.resume)).c_str());
     return false;
   }
   std::fprintf(stderr, "%s: %s already holds a run (%s): resume it (--resume), choose another --out, or pass --overwrite\n", who,

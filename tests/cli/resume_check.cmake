@@ -67,7 +67,7 @@ endforeach()
 # --overwrite the folder's logs start anew: the same files again, not the run's rows twice.
 file(READ ${WORK}/elsewhere/metrics.csv metrics_before)
 must_refuse("a resume into another run's folder"
-  "elsewhere holds another run \\(metrics.csv, eval.csv, checkpoint.safetensors\\), not the one of [^\n]*parts/checkpoint.safetensors"
+  "elsewhere holds another run \\(metrics.csv, eval.csv, checkpoint.safetensors\\), not the one of [^\n]*parts/checkpoint.safetensors: resume in the checkpoint's folder \\(--out [^\n]*parts\\)"
   KEEPS ${WORK}/elsewhere/metrics.csv ${WORK}/elsewhere/eval.csv ${WORK}/elsewhere/checkpoint.safetensors
   COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --resume ${WORK}/parts/checkpoint.safetensors)
 must_run("resumed over another run" ${SAC} train ${common} --steps 1000 --out ${WORK}/elsewhere --overwrite --resume ${WORK}/parts/checkpoint.safetensors)
