@@ -7,6 +7,7 @@ module;
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cerrno>
 #include <cstddef>
@@ -196,7 +197,9 @@ class TensorWriter {
 class TensorFile {
  public:
   /// Reads and checks `path`, which must be a regular file: header size, JSON, dtypes, shapes against
-  /// byte ranges, ranges inside the data and not overlapping, and the data checksum. Any failure is an Error.
+  /// byte ranges, ranges inside the data and not overlapping, and the data checksum. Any failure is an Error:
+  /// io, unsupported for a tensor of a safetensors dtype this reader has no type for (BF16, F16, ...),
+  /// corrupt_data for everything else.
   [[nodiscard]] static Expected<TensorFile> read(const std::filesystem::path& path) {
     // Only a regular file: a directory made the read throw out of the stream, and a device or a
     // pipe (/dev/zero) could be read without end.
@@ -226,6 +229,9 @@ class TensorFile {
     TensorFile t;
     const std::string_view header(file.data() + 8, std::size_t(n));
     if (Expected<void> parsed = t.parse(header); !parsed) {
+      // A well-formed header this reader cannot take (a dtype it has no type for) is unsupported;
+      // anything else wrong in it is corrupt_data.
+      if (parsed.error().code == ErrorCode::unsupported) return fail(ErrorCode::unsupported, where + parsed.error().detail);
       return fail(ErrorCode::corrupt_data, where + "bad header: " + parsed.error().detail);
     }
     t.data_.assign(reinterpret_cast<const std::byte*>(file.data()) + 8 + n,
@@ -430,7 +436,16 @@ class TensorFile {
               known = true;
             }
           }
-          if (!known) return fail(ErrorCode::mismatch, "tensor " + *key + " has unsupported dtype " + *d);
+          if (!known) {
+            // One of the format's other dtypes is a valid file this reader has no type for;
+            // any other name is not safetensors.
+            constexpr std::array<std::string_view, 10> others = {"BOOL", "I8", "U16", "I16", "F16", "BF16",
+                                                                 "U32", "I32", "F8_E4M3", "F8_E5M2"};
+            if (std::find(others.begin(), others.end(), *d) != others.end()) {
+              return fail(ErrorCode::unsupported, "tensor " + *key + " has dtype " + *d + ", which this reader does not take");
+            }
+            return bad("tensor " + *key + " has unknown dtype " + *d);
+          }
           has_dtype = true;
         } else if (*field == "shape") {
           auto a = p.int_array();

@@ -165,7 +165,7 @@ TEST_CASE("a key given twice, in the metadata or a tensor's fields, is corrupt d
   fs::remove_all(dir);
 }
 
-TEST_CASE("a file whose sizes, offsets or checksum do not hold is corrupt data naming what") {
+TEST_CASE("a file whose sizes, offsets, dtypes or checksum do not hold is corrupt data naming what; a dtype not taken is unsupported") {
   const fs::path dir = temp_dir();
   const std::vector<std::byte> data(8, std::byte{2});
   const std::string sum = checksum_of(data);
@@ -186,7 +186,13 @@ TEST_CASE("a file whose sizes, offsets or checksum do not hold is corrupt data n
   expect_error(meta + R"(,"a":{"dtype":"U8","shape":[3],"data_offsets":[0,4]}})", corrupt, "a: byte range does not match");
   expect_error(meta + R"(,"a":{"dtype":"U8","shape":[9223372036854775808],"data_offsets":[0,4]}})", corrupt, "a: negative dimension");
   expect_error(meta + R"(,"a":{"dtype":"U8","shape":[4],"data_offsets":[99999999999999999999,4]}})", corrupt, "expected two data offsets");
-  expect_error(meta + R"(,"a":{"dtype":"BF16","shape":[4],"data_offsets":[0,8]}})", corrupt, "unsupported dtype BF16");
+  // A dtype of the format that this reader has no type for is unsupported, not corrupt; a name
+  // that is no dtype of the format is corrupt.
+  expect_error(meta + R"(,"a":{"dtype":"BF16","shape":[4],"data_offsets":[0,8]}})", sac::ErrorCode::unsupported,
+               "a has dtype BF16, which this reader does not take");
+  expect_error(meta + R"(,"a":{"dtype":"F8_E4M3","shape":[8],"data_offsets":[0,8]}})", sac::ErrorCode::unsupported,
+               "a has dtype F8_E4M3");
+  expect_error(meta + R"(,"a":{"dtype":"F36","shape":[4],"data_offsets":[0,8]}})", corrupt, "a has unknown dtype F36");
   expect_error(meta + R"(,"a":{"dtype":"U8","shape":[8],"data_offsets":[0,8],"extra":1}})", corrupt, "unknown tensor field extra");
   expect_error(meta + R"(,"a":{"dtype":"U8","shape":[8]}})", corrupt, "a lacks dtype, shape or data_offsets");
   expect_error(meta + "} x", corrupt, "trailing bytes after the header");
