@@ -26,6 +26,7 @@ module;
 #include <numbers>
 #include <optional>
 #include <span>
+#include <stop_token>
 #include <string>
 #include <utility>
 #include <vector>
@@ -643,10 +644,12 @@ struct PpoCallbacks {
 /// advantages, an update, and again (steps after the last full rollout are taken but not learnt
 /// from). Evaluates the deterministic policy on `eval_env` every eval_interval steps and at the
 /// end; TrainSummary::updates counts rollouts learnt from. Invalid options, action bounds that
-/// actions cannot be rescaled to (unusable_action_bounds) and environment errors are Errors.
+/// actions cannot be rescaled to (unusable_action_bounds) and environment errors are Errors. A
+/// stop requested on `stop` ends the steps before the next one (TrainSummary::stopped; the
+/// rollout in progress is not learnt from); the final evaluation still runs, at the step reached.
 template <Environment E, int S, int A, class H, class Scalar>
 Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& eval_env, const PpoTrainOptions& options,
-                                 const PpoCallbacks<S, A, Scalar>& callbacks = {}) {
+                                 const PpoCallbacks<S, A, Scalar>& callbacks = {}, std::stop_token stop = {}) {
   require_environment_fits<E, S, A>();
   if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
   const Action<A> low = env.action_low(), high = env.action_high();
@@ -672,7 +675,8 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
   if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(0, "the task's reset " + *bad);
   agent.observe(raw);
   nn::Vector<S, Scalar> s = agent.normalize(raw);
-  for (long long step = 0; step < options.total_steps; ++step) {
+  long long step = 0;
+  for (; step < options.total_steps && !stop.stop_requested(); ++step) {
     if (rollout.size() == 0 && o.anneal_lr && summary.updates < iterations) {
       agent.set_learning_rate(o.lr * (1.0 - double(summary.updates) / double(iterations)));  // frac = 1 - (k - 1) / K
     }
@@ -725,10 +729,11 @@ Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& ev
   }
   Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
   if (!e) return Unexpected<Error>(e.error());
-  e->step = options.total_steps;
+  e->step = step;
   if (callbacks.on_eval) callbacks.on_eval(*e);
-  summary.steps = options.total_steps;
+  summary.steps = step;
   summary.final_eval = *e;
+  summary.stopped = step < options.total_steps;
   return summary;
 }
 

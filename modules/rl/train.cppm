@@ -14,6 +14,7 @@ module;
 #include <functional>
 #include <optional>
 #include <span>
+#include <stop_token>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -112,6 +113,7 @@ struct TrainSummary {
   long long updates = 0;     ///< gradient steps done
   long long episodes = 0;    ///< training episodes finished
   EvalRecord final_eval;     ///< the evaluation after the last step
+  bool stopped = false;      ///< a stop request ended the steps before total_steps
 };
 
 /// Runs `episodes` episodes of the deterministic policy on `env` (resets seeded from `seeds`);
@@ -218,18 +220,21 @@ class Trainer {
   /// that diverged, a policy action or an update's measure (UpdateStats) that is NaN or Inf. The
   /// agent is then no longer finite: go back to the last checkpoint. Action bounds that actions
   /// cannot be rescaled to (unusable_action_bounds) are an invalid_argument Error before a step.
-  /// A run may go in pieces (run(k), then run(n)): the same bits as run(n).
-  Expected<void> run(long long until, const TrainCallbacks& callbacks = {}) {
+  /// A run may go in pieces (run(k), then run(n)): the same bits as run(n). A stop requested on
+  /// `stop` (from a callback, another thread or a signal's watcher) ends the run before its next
+  /// step, with no Error: steps() says where, and a later run() goes on in the same bits.
+  Expected<void> run(long long until, const TrainCallbacks& callbacks = {}, std::stop_token stop = {}) {
     const Action<A> low = env_->action_low(), high = env_->action_high();
     if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
       return fail(ErrorCode::invalid_argument, "training: the task's " + *bad);
     }
+    if (stop.stop_requested()) return ok();
     if (!started_) {
       if (Expected<void> r = reset_task(step_); !r) return r;
       started_ = true;
     }
     until = until < options_.total_steps ? until : options_.total_steps;
-    for (; step_ < until; ++step_) {
+    for (; step_ < until && !stop.stop_requested(); ++step_) {
       Action<A> a;  // policy space [-1, 1]
       if (step_ < options_.start_steps) {
         for (int j = 0; j < A; ++j) a[j] = random_actions_.uniform(-1.0f, 1.0f);
@@ -379,13 +384,15 @@ Expected<TrainerFor<E, Ag>> make_trainer(Ag& agent, E& env, E& eval_env, const T
 
 /// Trains `agent` on `env` for options.total_steps steps, evaluating on `eval_env` every
 /// eval_interval steps and at the end. make_trainer's errors and environment errors are Errors.
+/// A stop requested on `stop` ends the steps early (TrainSummary::stopped); the final evaluation
+/// still runs, at the step reached. (A run to be resumed later is a Trainer's, run in pieces.)
 template <Environment E, TrainableAgent Ag>
 Expected<TrainSummary> train(Ag& agent, E& env, E& eval_env, const TrainOptions& options,
-                             const TrainCallbacks& callbacks = {}) {
+                             const TrainCallbacks& callbacks = {}, std::stop_token stop = {}) {
   Expected<TrainerFor<E, Ag>> made = make_trainer(agent, env, eval_env, options);
   if (!made) return Unexpected<Error>(made.error());
   TrainerFor<E, Ag>& trainer = *made;
-  if (Expected<void> r = trainer.run(options.total_steps, callbacks); !r) return Unexpected<Error>(r.error());
+  if (Expected<void> r = trainer.run(options.total_steps, callbacks, stop); !r) return Unexpected<Error>(r.error());
   Expected<EvalRecord> e = trainer.evaluate_now();
   if (!e) return Unexpected<Error>(e.error());
   if (callbacks.on_eval) callbacks.on_eval(*e);
@@ -394,6 +401,7 @@ Expected<TrainSummary> train(Ag& agent, E& env, E& eval_env, const TrainOptions&
   summary.updates = trainer.updates();
   summary.episodes = trainer.episodes();
   summary.final_eval = *e;
+  summary.stopped = trainer.steps() < options.total_steps;
   return summary;
 }
 

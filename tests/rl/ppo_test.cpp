@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <limits>
 #include <numbers>
+#include <stop_token>
 #include <string>
 #include <vector>
 
@@ -387,6 +388,38 @@ TEST_CASE("train_ppo: the learning rate falls linearly, truncation bootstraps, s
   CHECK(failed.error().detail == "training step 0: the policy's action[0] is NaN: training diverged (the agent's parameters are no longer finite)");
   t.total_steps = 0;
   CHECK_FALSE(sac::rl::train_ppo(agent, env, eval_env, t).has_value());
+}
+
+TEST_CASE("train_ppo stopped early says so, learns no rollout in progress and evaluates at the step reached") {
+  using Agent = sac::rl::PpoAgent<3, 1, Hidden<8, 8>>;
+  auto agent = Agent::create(tiny_rollouts(), 7).value();
+  Countdown env, eval_env;
+  std::stop_source stop;
+  sac::rl::PpoCallbacks<3, 1> callbacks;
+  long long last_eval = -1;
+  callbacks.on_episode = [&](const sac::rl::EpisodeRecord& e) {
+    if (e.step == 10) stop.request_stop();  // Countdown's second episode ends at step 10
+  };
+  callbacks.on_eval = [&](const sac::rl::EvalRecord& e) { last_eval = e.step; };
+  const auto summary = sac::rl::train_ppo(agent, env, eval_env, short_train(36), callbacks, stop.get_token());
+  REQUIRE(summary.has_value());
+  CHECK(summary->stopped);
+  CHECK(summary->steps == 10);
+  CHECK(summary->episodes == 2);
+  CHECK(summary->updates == 1);  // the rollout of steps 0-7; steps 8 and 9 are not learnt from
+  CHECK(summary->final_eval.step == 10);
+  CHECK(last_eval == 10);
+  // Asked to stop before it starts: no step, the evaluation of the agent as it is.
+  const auto none = sac::rl::train_ppo(agent, env, eval_env, short_train(36), {}, stop.get_token());
+  REQUIRE(none.has_value());
+  CHECK(none->stopped);
+  CHECK(none->steps == 0);
+  CHECK(none->updates == 0);
+  const auto whole = sac::rl::train_ppo(agent, env, eval_env, short_train(36));
+  REQUIRE(whole.has_value());
+  CHECK_FALSE(whole->stopped);
+  CHECK(whole->steps == 36);
+  CHECK(whole->updates == 4);
 }
 
 TEST_CASE("train_ppo refuses a task whose action bounds cannot be rescaled to, before the normaliser sees a reset") {

@@ -1,15 +1,18 @@
 // The training loop's set-up: TrainOptions::validate_with, make_trainer and train() refuse, as
 // Errors, a replay buffer that could never hold a batch and one that cannot be allocated. Its
 // run: what a task returns that cannot be learnt from, and a training that diverged, are Errors
-// naming the step, and nothing of them is stored.
+// naming the step, and nothing of them is stored. A stop request ends a run early, with no Error.
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <stop_token>
 #include <string>
+#include <thread>
 
 #include "test_envs.hpp"
 
@@ -118,6 +121,81 @@ TEST_CASE("a replay buffer that cannot be allocated is an out_of_memory Error, a
   const auto summary = sac::rl::train(agent, env, eval_env, t);
   REQUIRE(summary.has_value());
   CHECK(summary->updates == 60 - 20);  // from the first step after the 20 random ones
+}
+
+TEST_CASE("a stop request ends a run before its next step, with no Error; a later run goes on in the same bits") {
+  SmallAgent whole = small_agent(8), parts = small_agent(8);
+  TargetBandit env_w, eval_w, env_p, eval_p;
+  sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> uninterrupted(whole, env_w, eval_w, small_train());
+  REQUIRE(uninterrupted.run(60).has_value());
+  sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> trainer(parts, env_p, eval_p, small_train());
+  // Each TargetBandit episode is one step: the stop asked for at the end of step 30 (an update
+  // step) is the last step taken.
+  std::stop_source stop;
+  sac::rl::TrainCallbacks callbacks;
+  callbacks.on_episode = [&](const sac::rl::EpisodeRecord& e) {
+    if (e.step == 30) stop.request_stop();
+  };
+  REQUIRE(trainer.run(60, callbacks, stop.get_token()).has_value());
+  CHECK(trainer.steps() == 30);
+  CHECK(trainer.updates() == 30 - 20);
+  CHECK(trainer.episodes() == 30);
+  REQUIRE(trainer.run(60, {}, stop.get_token()).has_value());  // still asked to stop: no step
+  CHECK(trainer.steps() == 30);
+  REQUIRE(trainer.run(60).has_value());
+  CHECK(trainer.steps() == 60);
+  CHECK(trainer.updates() == uninterrupted.updates());
+  CHECK(sac::nn::bitwise_equal(parts.policy().network().parameters(), whole.policy().network().parameters()));
+  CHECK(sac::nn::bitwise_equal(parts.critic().q1_network().parameters(), whole.critic().q1_network().parameters()));
+  CHECK(sac::nn::bitwise_equal(parts.critic().q2_network().parameters(), whole.critic().q2_network().parameters()));
+  CHECK(sac::nn::bitwise_equal(parts.target_critic().q2_network().parameters(), whole.target_critic().q2_network().parameters()));
+  CHECK(parts.alpha() == whole.alpha());
+}
+
+TEST_CASE("train() stopped early says so and evaluates at the step reached; a stop from another thread ends a long run") {
+  {
+    SmallAgent agent = small_agent(8);
+    TargetBandit env, eval_env;
+    std::stop_source stop;
+    sac::rl::TrainCallbacks callbacks;
+    long long last_eval = -1;
+    callbacks.on_episode = [&](const sac::rl::EpisodeRecord& e) {
+      if (e.step == 25) stop.request_stop();
+    };
+    callbacks.on_eval = [&](const sac::rl::EvalRecord& e) { last_eval = e.step; };
+    const auto summary = sac::rl::train(agent, env, eval_env, small_train(), callbacks, stop.get_token());
+    REQUIRE(summary.has_value());
+    CHECK(summary->stopped);
+    CHECK(summary->steps == 25);
+    CHECK(summary->updates == 5);
+    CHECK(summary->final_eval.step == 25);
+    CHECK(last_eval == 25);
+    const auto whole = sac::rl::train(agent, env, eval_env, small_train());  // no stop asked for
+    REQUIRE(whole.has_value());
+    CHECK_FALSE(whole->stopped);
+    CHECK(whole->steps == 60);
+  }
+  // A million steps, stopped by another thread once the first update has run.
+  SmallAgent agent = small_agent(8);
+  TargetBandit env, eval_env;
+  sac::rl::TrainOptions t = small_train();
+  t.total_steps = 1'000'000;
+  t.log_interval = 1;
+  std::atomic<bool> updated{false};
+  sac::rl::TrainCallbacks callbacks;
+  callbacks.on_update = [&](long long, const sac::rl::UpdateStats&) { updated.store(true); };
+  std::stop_source stop;
+  // (Its own stop token ends its wait if train() returns without an update: the join then ends.)
+  std::jthread stopper([&](std::stop_token own) {
+    while (!updated.load() && !own.stop_requested()) std::this_thread::yield();
+    stop.request_stop();
+  });
+  const auto summary = sac::rl::train(agent, env, eval_env, t, callbacks, stop.get_token());
+  REQUIRE(summary.has_value());
+  CHECK(summary->stopped);
+  CHECK(summary->updates >= 1);
+  CHECK(summary->steps < t.total_steps);
+  CHECK(summary->final_eval.step == summary->steps);
 }
 
 TEST_CASE("a task whose action bounds cannot be rescaled to is refused by the training loop and by evaluate(), before a step") {
