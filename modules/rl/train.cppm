@@ -185,7 +185,7 @@ concept StatefulEnvironment = Environment<E> && requires(E env, const E& cenv, s
 /// The training loop as an object: every piece of its state (replay buffer, the four seed
 /// streams, counters, the episode in progress) lives here, so it can be checkpointed and resumed
 /// exactly. `train()` below is the one-call form. AgentT is SAC's Agent<S, A, H> unless given
-/// (Td3Agent<S, A, H>); checkpoints take the SAC form only.
+/// (Td3Agent<S, A, H>: TD3 and DDPG); save_checkpoint and load_checkpoint take either.
 template <Environment E, int S, int A, class H, class AgentT = Agent<S, A, H>>
 class Trainer {
  public:
