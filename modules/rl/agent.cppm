@@ -71,7 +71,8 @@ class Agent {
                               [&] { return Agent(options, seed); });
   }
 
-  /// One action for one observation; allocation-free.
+  /// One action for one observation; allocation-free. An observation with NaN or Inf gives NaN
+  /// and changes nothing (the training loop and evaluate() refuse one before it reaches act).
   Action<A> act(const Observation<S>& observation, ActMode mode) {
     nn::Vector<S, Scalar> s = observation.template cast<Scalar>();
     if (mode == ActMode::deterministic) {

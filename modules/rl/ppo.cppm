@@ -298,7 +298,8 @@ class PpoAgent {
   // --- Acting. ------------------------------------------------------------------------------
 
   /// clip(mu(s), -1, 1), or clip(a, -1, 1) with a ~ N(mu(s), sigma^2) when `mode` is stochastic,
-  /// for a raw observation (normalised, the statistics unchanged); allocation-free.
+  /// for a raw observation (normalised, the statistics unchanged); allocation-free. A NaN in it
+  /// gives NaN and changes nothing; +-Inf acts as any huge value (clipped, or saturating tanh).
   Action<A> act(const Observation<S>& observation, ActMode mode) {
     const nn::Vector<S, Scalar> s = normalize(observation);
     const nn::ConstBatchMap<A, Scalar> mu = actor_.forward(s);

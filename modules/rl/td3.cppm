@@ -104,6 +104,7 @@ class Td3Agent {
   }
 
   /// mu(s), or clip(mu(s) + N(0, exploration_noise^2), -1, 1) when `mode` is stochastic; allocation-free.
+  /// An observation with NaN or Inf gives NaN and changes nothing.
   Action<A> act(const Observation<S>& observation, ActMode mode) {
     const nn::Vector<S, Scalar> s = observation.template cast<Scalar>();
     const nn::ConstBatchMap<A, Scalar> f = actor_.forward(s);

@@ -8,6 +8,7 @@
 
 #include "../support/gradcheck.hpp"
 #include "../support/invalid_options.hpp"
+#include "../support/non_finite_act.hpp"
 #include "batches.hpp"
 
 import sac.rl;
@@ -84,6 +85,12 @@ TEST_CASE("options at the edges of their float32 ranges make an agent whose alph
   auto agent = sac::rl::Agent<3, 1, Hidden<4>>::create(fixed, 0);
   REQUIRE(agent.has_value());
   CHECK(agent->alpha() == std::numeric_limits<float>::max());
+}
+
+TEST_CASE("act() on an observation with NaN or Inf returns NaN and leaves the agent as it was, at hidden 64 and 256") {
+  const sac::rl::Observation<3> good(0.3f, -0.2f, 0.7f);
+  sac::test::check_non_finite_act([] { return sac::rl::Agent<3, 1, Hidden<64, 64>>::create(SacOptions{}, 4).value(); }, good);
+  sac::test::check_non_finite_act([] { return sac::rl::Agent<3, 1>::create(SacOptions{}, 4).value(); }, good);
 }
 
 TEST_CASE("batch_size takes every value up to max_batch_size") {

@@ -16,6 +16,7 @@
 #include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
 #include "../support/invalid_options.hpp"
+#include "../support/non_finite_act.hpp"
 #include "test_envs.hpp"
 
 import sac.rl;
@@ -77,6 +78,36 @@ struct Countdown {
   int limit = 5;
 };
 }  // namespace
+
+TEST_CASE("PPO act() on a NaN observation returns NaN and leaves the agent as it was; Inf acts as any huge value") {
+  using Agent = sac::rl::PpoAgent<3, 1, Hidden<64, 64>>;
+  const sac::rl::Observation<3> good(0.3f, -0.2f, 0.7f);
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  for (const bool normalize : {false, true}) {
+    CAPTURE(normalize);
+    auto make = [normalize] {
+      PpoOptions o;
+      o.normalize_observations = normalize;
+      auto agent = Agent::create(o, 4).value();
+      for (float x : {0.1f, -0.4f, 0.9f}) agent.observe(sac::rl::Observation<3>(x, 2 * x, -x));  // statistics that normalise
+      return agent;
+    };
+    sac::test::check_non_finite_act(make, good, {nan});
+    // +-Inf is no NaN here: normalised, an observation is clipped to +-observation_clip standard
+    // deviations (CleanRL's clip); raw, the tanh layers saturate at +-1 as for any huge input.
+    auto agent = make();
+    for (int at = 0; at < 3; ++at) {
+      for (const float sign : {1.0f, -1.0f}) {
+        CAPTURE(at);
+        CAPTURE(sign);
+        sac::rl::Observation<3> infinite = good, huge = good;
+        infinite[at] = sign * inf;
+        huge[at] = sign * 1e30f;
+        CHECK(agent.act(infinite, sac::rl::ActMode::deterministic) == agent.act(huge, sac::rl::ActMode::deterministic));
+      }
+    }
+  }
+}
 
 TEST_CASE("PPO: every invalid option is refused with an error naming its field") {
   using O = PpoOptions;

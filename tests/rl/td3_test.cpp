@@ -11,6 +11,7 @@
 
 #include "../support/gradcheck.hpp"
 #include "../support/invalid_options.hpp"
+#include "../support/non_finite_act.hpp"
 #include "batches.hpp"
 
 import sac.rl;
@@ -103,6 +104,13 @@ TEST_CASE("TD3: every invalid option is refused with an error naming its field; 
   CHECK_FALSE(ddpg.twin_critics);
   CHECK(ddpg.policy_delay == 1);
   CHECK(ddpg.target_noise == 0.0);
+}
+
+TEST_CASE("TD3 and DDPG act() on an observation with NaN or Inf returns NaN and leaves the agent as it was") {
+  using Agent = sac::rl::Td3Agent<3, 1, Hidden<64, 64>>;
+  const sac::rl::Observation<3> good(0.3f, -0.2f, 0.7f);
+  sac::test::check_non_finite_act([] { return Agent::create(Td3Options{}, 4).value(); }, good);
+  sac::test::check_non_finite_act([] { return Agent::create(sac::rl::ddpg_options(), 4).value(); }, good);
 }
 
 TEST_CASE("TD3 target: a' = clip(mu'(s') + clip(eps, -c, c), -1, 1), y = r + gamma (1 - d) min Q'(s', a')") {
