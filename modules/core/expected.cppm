@@ -25,6 +25,7 @@ enum class ErrorCode : std::uint8_t {
   mismatch,            ///< data is well formed but does not fit (sizes, dtype, version)
   unsupported,         ///< a valid request that this build or version does not handle
   out_of_memory,       ///< memory the request needs (workspaces, a replay buffer) could not be allocated
+  invalid_state,       ///< the object cannot do this now (a training step left half done by an exception)
 };
 
 /// The name of an ErrorCode, as written in messages ("invalid_options").
@@ -38,6 +39,7 @@ enum class ErrorCode : std::uint8_t {
     case ErrorCode::mismatch: return "mismatch";
     case ErrorCode::unsupported: return "unsupported";
     case ErrorCode::out_of_memory: return "out_of_memory";
+    case ErrorCode::invalid_state: return "invalid_state";
   }
   return "unknown";
 }

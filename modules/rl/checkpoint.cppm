@@ -567,10 +567,14 @@ Expected<O> saved_options(const std::filesystem::path& path) {
 /// replay buffer. Resuming from it continues bit for bit (with the buffer and a stateful task).
 /// `extra` adds metadata entries (the command line records the task's name); a key that the
 /// checkpoint writes itself ("format", "options", ...) is an invalid_options Error. An agent
-/// holding NaN or Inf (it diverged) is a non_finite Error. After an Error the file is as it was.
+/// holding NaN or Inf (it diverged) is a non_finite Error, and a trainer whose step an exception
+/// left half done (Trainer::torn_step) an invalid_state one. After an Error the file is as it was.
 template <Environment E, int S, int A, class H, class AgentT>
 Expected<void> save_checkpoint(const std::filesystem::path& path, Trainer<E, S, A, H, AgentT>& trainer, bool with_buffer = true,
                                const std::map<std::string, std::string>& extra = {}) {
+  if (Expected<void> whole = trainer.not_torn("save_checkpoint"); !whole) {
+    return fail(ErrorCode::invalid_state, whole.error().detail + ": nothing written");
+  }
   TensorWriter w;
   if (Expected<void> written = detail::write_agent(w, std::as_const(trainer.agent())); !written) return written;
   using Loop = typename Trainer<E, S, A, H, AgentT>::LoopState;

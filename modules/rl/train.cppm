@@ -11,6 +11,7 @@ module;
 #include <cmath>
 #include <cstdint>
 #include <concepts>
+#include <exception>
 #include <functional>
 #include <optional>
 #include <span>
@@ -101,7 +102,8 @@ struct EvalRecord {
   double std_return = 0;  ///< population standard deviation over the episodes
   double success_rate = 0;  ///< fraction of episodes that ended with terminated = true
 };
-/// Called as training goes; any may be empty.
+/// Called as training goes; any may be empty. One that throws ends Trainer::run with its step
+/// half done: the Trainer then refuses to run or be saved until a checkpoint is loaded into it.
 struct TrainCallbacks {
   std::function<void(const EpisodeRecord&)> on_episode;                 ///< after each episode
   std::function<void(long long step, const UpdateStats&)> on_update;    ///< every log_interval updates
@@ -223,7 +225,12 @@ class Trainer {
   /// A run may go in pieces (run(k), then run(n)): the same bits as run(n). A stop requested on
   /// `stop` (from a callback, another thread or a signal's watcher) ends the run before its next
   /// step, with no Error: steps() says where, and a later run() goes on in the same bits.
+  /// An exception from a callback or the task leaves run() with its step half done (stored, say,
+  /// but not counted): from then on run() is an invalid_state Error, and so is save_checkpoint,
+  /// until load_checkpoint (set_loop_state) puts a whole state back.
   Expected<void> run(long long until, const TrainCallbacks& callbacks = {}, std::stop_token stop = {}) {
+    if (Expected<void> whole = not_torn("run"); !whole) return whole;
+    const TornIfThrown guard{*this};
     const Action<A> low = env_->action_low(), high = env_->action_high();
     if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
       return fail(ErrorCode::invalid_argument, "training: the task's " + *bad);
@@ -289,8 +296,10 @@ class Trainer {
     }
     return ok();
   }
-  /// Evaluates the deterministic policy now (options().eval_episodes episodes).
+  /// Evaluates the deterministic policy now (options().eval_episodes episodes). An exception from
+  /// the task leaves the evaluation seeds half drawn, as run() leaves a step (torn_step()).
   Expected<EvalRecord> evaluate_now() {
+    const TornIfThrown guard{*this};
     Expected<EvalRecord> e = evaluate(*agent_, *eval_env_, options_.eval_episodes, eval_seeds_, options_.eval_max_episode_steps);
     if (e) e->step = step_;
     return e;
@@ -322,6 +331,18 @@ class Trainer {
     long long episode_length = 0;  ///< length of the episode in progress
     bool started = false;       ///< whether the first reset happened
   };
+  /// The step that an exception left half done (run() and save_checkpoint refuse until a
+  /// set_loop_state), or nothing.
+  [[nodiscard]] std::optional<long long> torn_step() const noexcept {
+    return torn_step_ < 0 ? std::nullopt : std::optional<long long>(torn_step_);
+  }
+  /// An invalid_state Error naming `what` if an exception left a step half done (torn_step()).
+  [[nodiscard]] Expected<void> not_torn(const std::string& what) const {
+    if (torn_step_ < 0) return ok();
+    return fail(ErrorCode::invalid_state, what + ": training step " + std::to_string(torn_step_) +
+                                              " was left half done by an exception (from a callback or the task): load a checkpoint into "
+                                              "this Trainer, or make a new one");
+  }
   /// The loop's state, for checkpoints.
   [[nodiscard]] LoopState loop_state() const {
     return {step_, updates_, episodes_, reset_seeds_.state(), random_actions_.state(), sampling_.state(),
@@ -340,9 +361,24 @@ class Trainer {
     episode_.episode_return = s.episode_return;
     episode_.length = s.episode_length;
     started_ = s.started;
+    torn_step_ = -1;  // a whole state again
   }
 
  private:
+  // Marks the step in progress torn when an exception (a callback's, the task's) unwinds through
+  // run() or evaluate_now(): what the step had done (a stored transition, a counted episode, an
+  // update, drawn seeds) is not undone, so going on would not be the run it was.
+  struct TornIfThrown {
+    Trainer& trainer;
+    int exceptions = std::uncaught_exceptions();
+    explicit TornIfThrown(Trainer& t) : trainer(t) {}
+    TornIfThrown(const TornIfThrown&) = delete;
+    TornIfThrown& operator=(const TornIfThrown&) = delete;
+    ~TornIfThrown() {
+      if (std::uncaught_exceptions() > exceptions) trainer.torn_step_ = trainer.step_;
+    }
+  };
+
   // Resets the training task from the next seed for training step `step`; a first observation that
   // is NaN or Inf is refused (and obs_ keeps the last one).
   Expected<void> reset_task(long long step) {
@@ -363,6 +399,7 @@ class Trainer {
   typename AgentType::Batch batch_;
   Observation<S> obs_ = Observation<S>::Zero();
   EpisodeRecord episode_;
+  long long torn_step_ = -1;  // the step an exception left half done, or -1
   long long step_ = 0, updates_ = 0, episodes_ = 0;
   bool started_ = false;
 };

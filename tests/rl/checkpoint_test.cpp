@@ -10,7 +10,9 @@
 #include <cstring>
 #include <limits>
 #include <fstream>
+#include <optional>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <unistd.h>
@@ -915,6 +917,42 @@ TEST_CASE("TD3 and DDPG resume is exact: N steps, save, load into fresh objects,
     CHECK(losses_a == losses_b);
     CHECK(ta.updates() == tc.updates());
   }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a Trainer an exception left half way is not saved; a checkpoint loaded into it makes it whole, in the bits of the run") {
+  const fs::path dir = temp_dir();
+  auto agent_a = SmallAgent::create(small_options(), 11).value();
+  sac::envs::Pendulum env_a, eval_a;
+  SmallTrainer ta(agent_a, env_a, eval_a, small_train());
+  REQUIRE(ta.run(700).has_value());
+
+  auto agent_b = SmallAgent::create(small_options(), 11).value();
+  sac::envs::Pendulum env_b, eval_b;
+  SmallTrainer tb(agent_b, env_b, eval_b, small_train());
+  REQUIRE(tb.run(350).has_value());
+  const fs::path mid = dir / "mid.safetensors";
+  REQUIRE(sac::rl::save_checkpoint(mid, tb).has_value());
+  const std::vector<char> saved = read_bytes(mid);
+  sac::rl::TrainCallbacks throwing;
+  throwing.on_episode = [](const sac::rl::EpisodeRecord& e) {
+    if (e.step == 400) throw std::runtime_error("the callback failed");
+  };
+  CHECK_THROWS_AS((void)tb.run(700, throwing), std::runtime_error);
+  REQUIRE(tb.torn_step() == std::optional<long long>(399));
+  // Its state is not a run's (step 399 stored, its episode counted, the task not reset): no file of it.
+  const auto refused = sac::rl::save_checkpoint(mid, tb);
+  REQUIRE_FALSE(refused.has_value());
+  CHECK(refused.error().message() == "invalid_state: save_checkpoint: training step 399 was left half done by an exception (from a "
+                                     "callback or the task): load a checkpoint into this Trainer, or make a new one: nothing written");
+  CHECK(read_bytes(mid) == saved);
+  REQUIRE(sac::rl::load_checkpoint(mid, tb).has_value());
+  CHECK_FALSE(tb.torn_step().has_value());
+  CHECK(tb.steps() == 350);
+  REQUIRE(tb.run(700).has_value());
+  CHECK(agent_hash(agent_b) == agent_hash(agent_a));
+  CHECK(tb.updates() == ta.updates());
+  CHECK(sac::nn::bitwise_equal(ta.buffer().raw_states(), tb.buffer().raw_states()));
   fs::remove_all(dir);
 }
 

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <stdexcept>
 #include <stop_token>
 #include <string>
 #include <thread>
@@ -49,6 +50,16 @@ sac::rl::TrainOptions small_train() {
 }
 
 bool names(const sac::Error& e, const std::string& text) { return e.detail.find(text) != std::string::npos; }
+
+// TargetBandit whose step() call numbered `at` (from 0) throws.
+struct ThrowingBandit : TargetBandit {
+  long long at = -1;
+  long long calls = 0;
+  sac::Expected<sac::rl::Step<2>> step(const ActionType& a) {
+    if (calls++ == at) throw std::runtime_error("the task failed");
+    return TargetBandit::step(a);
+  }
+};
 
 template <class Buffer>
 bool all_finite(const Buffer& b) {
@@ -196,6 +207,54 @@ TEST_CASE("train() stopped early says so and evaluates at the step reached; a st
   CHECK(summary->updates >= 1);
   CHECK(summary->steps < t.total_steps);
   CHECK(summary->final_eval.step == summary->steps);
+}
+
+TEST_CASE("a callback or task that throws leaves its step half done: every later run() is an invalid_state Error naming it") {
+  // Each TargetBandit episode is one step; step 29 (the 30th) ends an episode and updates.
+  enum class Thrower { on_episode, on_update, task, evaluation };
+  for (const Thrower thrower : {Thrower::on_episode, Thrower::on_update, Thrower::task, Thrower::evaluation}) {
+    CAPTURE(int(thrower));
+    SmallAgent agent = small_agent(8);
+    ThrowingBandit env, eval_env;
+    if (thrower == Thrower::task) env.at = 29;
+    sac::rl::TrainOptions t = small_train();
+    t.log_interval = 1;
+    sac::rl::Trainer<ThrowingBandit, 2, 1, Hidden<8, 8>> trainer(agent, env, eval_env, t);
+    sac::rl::TrainCallbacks callbacks;
+    callbacks.on_episode = [&](const sac::rl::EpisodeRecord& e) {
+      if (thrower == Thrower::on_episode && e.step == 30) throw std::runtime_error("the callback failed");
+    };
+    callbacks.on_update = [&](long long step, const sac::rl::UpdateStats&) {
+      if (thrower == Thrower::on_update && step == 30) throw std::runtime_error("the callback failed");
+    };
+    long long torn_at = 29;
+    if (thrower == Thrower::evaluation) {
+      REQUIRE(trainer.run(40, callbacks).has_value());
+      eval_env.at = eval_env.calls;  // the evaluation's first step throws, its seeds half drawn
+      CHECK_THROWS_AS((void)trainer.evaluate_now(), std::runtime_error);
+      torn_at = 40;
+    } else {
+      CHECK_THROWS_AS((void)trainer.run(60, callbacks), std::runtime_error);
+    }
+    REQUIRE(trainer.torn_step().has_value());
+    CHECK(*trainer.torn_step() == torn_at);
+    CHECK(trainer.steps() == torn_at);
+    for (int again = 0; again < 2; ++again) {
+      const auto r = trainer.run(60, callbacks);
+      REQUIRE_FALSE(r.has_value());
+      CHECK(r.error().code == sac::ErrorCode::invalid_state);
+      CHECK(r.error().message() == "invalid_state: run: training step " + std::to_string(torn_at) +
+                                       " was left half done by an exception (from a callback or the task): load a checkpoint into "
+                                       "this Trainer, or make a new one");
+      CHECK(trainer.steps() == torn_at);
+    }
+  }
+  // Without a throw nothing is torn.
+  SmallAgent agent = small_agent(8);
+  TargetBandit env, eval_env;
+  sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> trainer(agent, env, eval_env, small_train());
+  REQUIRE(trainer.run(60).has_value());
+  CHECK_FALSE(trainer.torn_step().has_value());
 }
 
 TEST_CASE("a task whose action bounds cannot be rescaled to is refused by the training loop and by evaluate(), before a step") {
