@@ -82,8 +82,10 @@ if(SAC_BUILD_TESTS)
   # A run that ends no episode draws no curve, and says nothing of it (sac plot's "has no episodes").
   add_test(NAME cli_short_run COMMAND sac_cli train --steps 10 --quiet --overwrite --out ${CMAKE_BINARY_DIR}/cli-short-run)
   set_tests_properties(cli_short_run PROPERTIES LABELS cli FAIL_REGULAR_EXPRESSION "sac plot|has no episodes")
+  find_package(Python3 COMPONENTS Interpreter)
   add_test(NAME cli_eval_options
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-eval-options
+            -DPYTHON=$<$<BOOL:${Python3_Interpreter_FOUND}>:${Python3_EXECUTABLE}>
             -P ${PROJECT_SOURCE_DIR}/tests/cli/eval_options.cmake)
   # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
   foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "train;--products;float16" "eval" "frobnicate")
@@ -207,7 +209,6 @@ if(SAC_BUILD_TESTS)
             -P ${PROJECT_SOURCE_DIR}/tests/cli/default_threads.cmake)
   set_tests_properties(cli_default_threads PROPERTIES LABELS cli)
   # The checkpoint opens with Python's standard library alone (the safetensors layout).
-  find_package(Python3 COMPONENTS Interpreter)
   if(Python3_Interpreter_FOUND)
     add_test(NAME cli_checkpoint_opens_in_python
       COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/cli/read_checkpoint.py

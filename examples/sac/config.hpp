@@ -65,8 +65,10 @@ inline int default_train_threads() { return usable_cpus() >= 2 ? 2 : 1; }
 /// `sac train`: 0 on success, 1 on a runtime error (printed).
 int run_train(const RunConfig& c);
 /// `sac eval`: 0 on success. The agent is made with the options the checkpoint was saved with;
-/// `products` is "float32" or "bfloat16" to act with other products, or empty.
-int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products);
+/// `products` is "float32" or "bfloat16" to act with other products, or empty; `env` is the task
+/// to evaluate on, or empty for the one the checkpoint names (`sac train` records it).
+int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products,
+             const std::string& env);
 /// `sac plot`: renders the runs' learning curves to `out`.png and .svg; 0 on success.
 int run_plot(const std::vector<std::string>& runs, const std::string& out, int smooth, const std::string& title);
 /// `sac ablate`: the tutorial's exercise 3 over `seeds` seeds; table, CSV and figure in c.out.

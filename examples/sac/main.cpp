@@ -204,6 +204,12 @@ int main(int argc, char** argv) {
   eval->add_option("--episodes", episodes, "episodes")->check(whole(episodes, 1))->capture_default_str();
   eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->check(whole(eval_seed, std::uint64_t{0}))->capture_default_str();
   eval->add_flag("--quiet,-q", eval_quiet, "print nothing but errors");
+  std::string eval_env;
+  std::vector<std::string> task_names;
+  for (const auto& task : sac_cli::tasks()) task_names.push_back(task.name);
+  eval->add_option("--env", eval_env,
+                   "task to evaluate on (default: the one the checkpoint was trained on; another of the same sizes tests transfer)")
+      ->check(CLI::IsMember(task_names));
   std::string eval_products;
   eval->add_option("--products", eval_products, "act's products: float32 or bfloat16 (default: those the checkpoint was trained with)")
       ->check(CLI::IsMember({"float32", "bfloat16"}));
@@ -252,7 +258,7 @@ int main(int argc, char** argv) {
     sac_cli::stop_runs_on_signals();
     return sac_cli::run_train(run);
   }
-  if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet, eval_products);
+  if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet, eval_products, eval_env);
   if (plot->parsed()) return sac_cli::run_plot(plot_runs, plot_out, smooth, plot_title);
   if (ablate->parsed()) {
     if (!finish_run_options(ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, *ablate, ab_target_entropy)) return 2;

@@ -295,7 +295,7 @@ int eval_on(const EvalConfig& c, const sac::TensorFile& checkpoint) {
     return 1;
   }
   if (auto r = sac::rl::load_agent(checkpoint, *agent); !r) {
-    std::fprintf(stderr, "sac eval: %s\n", r.error().message().c_str());
+    std::fprintf(stderr, "sac eval: cannot evaluate on %s: %s\n", c.env.c_str(), r.error().message().c_str());
     return 1;
   }
   Env env;
@@ -306,8 +306,8 @@ int eval_on(const EvalConfig& c, const sac::TensorFile& checkpoint) {
     return 1;
   }
   if (!c.quiet) {
-    std::printf("mean return %.2f +- %.2f over %d episodes (success rate %.2f; %s products)\n", e->mean_return, e->std_return, c.episodes,
-                e->success_rate, std::string(sac::nn::products_name(c.options.products)).c_str());
+    std::printf("%s: mean return %.2f +- %.2f over %d episodes (success rate %.2f; %s products)\n", c.env.c_str(), e->mean_return,
+                e->std_return, c.episodes, e->success_rate, std::string(sac::nn::products_name(c.options.products)).c_str());
   }
   return 0;
 }

@@ -72,16 +72,26 @@ int run_train(const RunConfig& c) {
   return c.hidden == 256 ? train_h256(c) : train_h64(c);
 }
 
-int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products) {
+int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bool quiet, const std::string& products,
+             const std::string& env_given) {
   auto file = sac::TensorFile::read(checkpoint);
   if (!file) {
     std::fprintf(stderr, "sac eval: %s\n", file.error().message().c_str());
     return 1;
   }
-  const std::string* env = file->metadata("env");
+  // The task: --env, else the one `sac train` recorded. A checkpoint the library saved names none
+  // (it was refused as "not written by sac train"); one trained on Pendulum may be evaluated on
+  // box2d-pendulum, a task of the same sizes.
+  const std::string* trained_on = file->metadata("env");
+  if (env_given.empty() && trained_on == nullptr) {
+    std::fprintf(stderr, "sac eval: %s names no task (it was not written by `sac train`): give --env (sac list-envs)\n",
+                 checkpoint.c_str());
+    return 2;
+  }
+  const std::string* env = env_given.empty() ? trained_on : &env_given;
   const std::string* hidden = file->metadata("hidden");
-  if (env == nullptr || hidden == nullptr) {
-    std::fprintf(stderr, "sac eval: %s was not written by `sac train` (no env in its metadata)\n", checkpoint.c_str());
+  if (hidden == nullptr) {
+    std::fprintf(stderr, "sac eval: %s has no hidden sizes in its metadata (not a sac checkpoint)\n", checkpoint.c_str());
     return 1;
   }
   // The agent is made with the options it was trained with: with the defaults, a --single-q

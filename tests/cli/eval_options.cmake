@@ -1,25 +1,47 @@
 # Run by CTest: `sac eval` makes its agent with the options the checkpoint was trained with. A
 # --single-q checkpoint is evaluated (with the default two critics it was refused: "1 critic(s),
 # this agent 2"), and the policy acts with the products it was trained with (it used float32 for
-# every checkpoint); --products overrides them.
+# every checkpoint); --products overrides them. --env evaluates on another task.
 set(common --env pendulum --hidden 64 --batch-size 32 --steps 300 --start-steps 200 --eval-episodes 1 -q --no-plot --overwrite)
-# Runs `sac eval` on `checkpoint` with the extra arguments (ARGN); its output must name `products`.
-function(expect_eval_products checkpoint products)
+# Runs `sac eval` on `checkpoint` with the extra arguments (ARGN); its output must name the task
+# `env` and `products`.
+function(expect_eval checkpoint env products)
   execute_process(COMMAND ${SAC} eval --checkpoint ${checkpoint} --episodes 2 ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
-  if(rc OR NOT out MATCHES "over 2 episodes \\(success rate [0-9.]+; ${products} products\\)")
-    message(FATAL_ERROR "sac eval ${ARGN} of ${checkpoint}: expected ${products} products, got ${rc}: ${out} ${err}")
+  if(rc OR NOT out MATCHES "^${env}: mean return -?[0-9.]+ \\+- [0-9.]+ over 2 episodes \\(success rate [0-9.]+; ${products} products\\)")
+    message(FATAL_ERROR "sac eval ${ARGN} of ${checkpoint}: expected ${env} and ${products} products, got ${rc}: ${out} ${err}")
   endif()
 endfunction()
 execute_process(COMMAND ${SAC} train ${common} --out ${WORK}/float32 RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(rc)
   message(FATAL_ERROR "float32 run failed: ${rc} ${err}")
 endif()
-expect_eval_products(${WORK}/float32/checkpoint.safetensors float32)
+expect_eval(${WORK}/float32/checkpoint.safetensors pendulum float32)
+# --env evaluates on another task of the same sizes (a Pendulum policy on box2d-pendulum); one of
+# other sizes is refused naming it.
+expect_eval(${WORK}/float32/checkpoint.safetensors box2d-pendulum float32 --env box2d-pendulum)
+execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/float32/checkpoint.safetensors --env point-reach
+                RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL 1 OR NOT err MATCHES "cannot evaluate on point-reach: mismatch: checkpoint is for state size 3, action size 1")
+  message(FATAL_ERROR "sac eval --env point-reach of a Pendulum checkpoint: expected a mismatch, got ${rc}: ${err}")
+endif()
+# A checkpoint that names no task (the library's save_checkpoint writes none) needs --env.
+if(PYTHON)
+  execute_process(COMMAND ${PYTHON} ${CMAKE_CURRENT_LIST_DIR}/without_env.py ${WORK}/float32/checkpoint.safetensors
+                          ${WORK}/no-env.safetensors RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "without_env.py failed: ${rc}")
+  endif()
+  execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/no-env.safetensors RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(NOT rc EQUAL 2 OR NOT err MATCHES "no-env.safetensors names no task \\(it was not written by `sac train`\\): give --env")
+    message(FATAL_ERROR "sac eval of a checkpoint without env: expected a usage error, got ${rc}: ${err}")
+  endif()
+  expect_eval(${WORK}/no-env.safetensors pendulum float32 --env pendulum)
+endif()
 execute_process(COMMAND ${SAC} train ${common} --single-q --out ${WORK}/single-q RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(rc)
   message(FATAL_ERROR "single-Q run failed: ${rc} ${err}")
 endif()
-expect_eval_products(${WORK}/single-q/checkpoint.safetensors float32)
+expect_eval(${WORK}/single-q/checkpoint.safetensors pendulum float32)
 execute_process(COMMAND ${SAC} train ${common} --products bfloat16 --out ${WORK}/bfloat16 RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(rc AND err MATCHES "needs a build with AVX512-BF16")
   message(STATUS "bfloat16 skipped: ${err}")  # the build cannot train or act in bfloat16
@@ -28,6 +50,6 @@ endif()
 if(rc)
   message(FATAL_ERROR "bfloat16 run failed: ${rc} ${err}")
 endif()
-expect_eval_products(${WORK}/bfloat16/checkpoint.safetensors bfloat16)
-expect_eval_products(${WORK}/bfloat16/checkpoint.safetensors float32 --products float32)
-expect_eval_products(${WORK}/float32/checkpoint.safetensors bfloat16 --products bfloat16)
+expect_eval(${WORK}/bfloat16/checkpoint.safetensors pendulum bfloat16)
+expect_eval(${WORK}/bfloat16/checkpoint.safetensors pendulum float32 --products float32)
+expect_eval(${WORK}/float32/checkpoint.safetensors pendulum bfloat16 --products bfloat16)
