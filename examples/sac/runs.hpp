@@ -145,7 +145,8 @@ int train_on(const RunConfig& c) {
       }
     }
     const std::string which = "options other than the checkpoint's: " + changed + " (--config " +
-                              (fs::path(c.resume).parent_path() / "options.ini").string() + " resumes with the run's own)";
+                              sac_examples::shell_word((fs::path(checkpoint_folder(c.resume)) / "options.ini").string()) +
+                              " resumes with the run's own)";
     if (auto r = sac::rl::load_checkpoint(*file, trainer); !r) {
       std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), r.error().message().c_str());
       if (!changed.empty()) std::fprintf(stderr, "sac train: %s\n", which.c_str());
