@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "../support/gradcheck.hpp"
@@ -340,6 +341,46 @@ TEST_CASE("two threads give the same bits as one (Q1 and Q2 share no data)") {
   SacOptions bad = one;
   bad.threads = 3;
   CHECK_FALSE(Agent::create(bad, 0).has_value());
+}
+
+// An agent is one thread's at a time (act and update write its workspaces and draw from its
+// generator); copies share nothing, so threads that each own one act and learn as one thread would.
+template <class AgentT>
+void check_copies_on_two_threads(const AgentT& original) {
+  auto act_and_learn = [](AgentT& agent, std::vector<float>& out) {
+    sac::Rng data(2);
+    sac::rl::TransitionBatch<3, 1> batch(32);
+    for (int round = 0; round < 3; ++round) {
+      for (int k = 0; k < 40; ++k) {
+        const sac::rl::Observation<3> s(data.uniform(-1.0f, 1.0f), data.uniform(-1.0f, 1.0f), data.uniform(-8.0f, 8.0f));
+        out.push_back(agent.act(s, sac::rl::ActMode::deterministic)[0]);
+        out.push_back(agent.act(s, sac::rl::ActMode::stochastic)[0]);
+      }
+      fill_float_batch(batch, data, 0);
+      const sac::rl::UpdateStats stats = agent.update(batch);
+      out.push_back(float(stats.critic_loss));
+    }
+  };
+  AgentT a = original, b = original, alone = original;
+  std::vector<float> on_a, on_b, on_alone;
+  {
+    std::jthread first([&] { act_and_learn(a, on_a); });
+    std::jthread second([&] { act_and_learn(b, on_b); });
+  }
+  act_and_learn(alone, on_alone);
+  CHECK(on_a == on_alone);
+  CHECK(on_b == on_alone);
+  CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), alone.policy().network().parameters()));
+  CHECK(sac::nn::bitwise_equal(b.critic().q2_network().parameters(), alone.critic().q2_network().parameters()));
+}
+
+TEST_CASE("copies of an agent act and update on two threads at once in the bits of one thread") {
+  SacOptions o;
+  o.batch_size = 32;
+  check_copies_on_two_threads(sac::rl::Agent<3, 1, Hidden<64, 64>>::create(o, 8).value());
+  check_copies_on_two_threads(sac::rl::Agent<3, 1>::create(o, 8).value());
+  o.threads = 2;  // each copy with its own helper thread: four threads at once
+  check_copies_on_two_threads(sac::rl::Agent<3, 1>::create(o, 8).value());
 }
 
 TEST_CASE("update() gives the bits of the tutorial's steps called one by one, in order") {
