@@ -7,6 +7,7 @@ module;
 #include <cstdint>
 #include <cstring>
 #include <span>
+#include <utility>
 
 export module sac.rl:replay_buffer;
 
@@ -78,10 +79,39 @@ class ReplayBuffer {
         capacity_(capacity) {
     expects(capacity >= 1, "ReplayBuffer: capacity must be at least 1");
   }
+  /// A deep copy.
+  ReplayBuffer(const ReplayBuffer&) = default;
+  /// A deep copy.
+  ReplayBuffer& operator=(const ReplayBuffer&) = default;
+  /// Takes the storage; `other` is left empty with capacity 0 (its counters went with its storage:
+  /// kept, they let it read and write storage it no longer had).
+  ReplayBuffer(ReplayBuffer&& other) noexcept
+      : states_(std::move(other.states_)),
+        actions_(std::move(other.actions_)),
+        rewards_(std::move(other.rewards_)),
+        next_states_(std::move(other.next_states_)),
+        terminated_(std::move(other.terminated_)),
+        capacity_(std::exchange(other.capacity_, 0)),
+        size_(std::exchange(other.size_, 0)),
+        next_(std::exchange(other.next_, 0)) {}
+  /// Takes the storage, as the move constructor.
+  ReplayBuffer& operator=(ReplayBuffer&& other) noexcept {
+    states_ = std::move(other.states_);
+    actions_ = std::move(other.actions_);
+    rewards_ = std::move(other.rewards_);
+    next_states_ = std::move(other.next_states_);
+    terminated_ = std::move(other.terminated_);
+    capacity_ = std::exchange(other.capacity_, 0);
+    size_ = std::exchange(other.size_, 0);
+    next_ = std::exchange(other.next_, 0);
+    return *this;
+  }
 
-  /// Stores one transition (the action in the policy's [-1, 1] space, as the tutorial does).
+  /// Stores one transition (the action in the policy's [-1, 1] space, as the tutorial does);
+  /// precondition: the buffer has storage (not moved from).
   void add(const Observation<S>& state, const Action<A>& action, float reward, const Observation<S>& next_state,
            bool terminated) {
+    expects(capacity_ > 0, "ReplayBuffer::add: the buffer was moved from (it has no storage)");
     std::memcpy(states_.data() + next_ * S, state.data(), sizeof(float) * S);
     std::memcpy(actions_.data() + next_ * A, action.data(), sizeof(float) * A);
     rewards_.data()[next_] = reward;

@@ -214,6 +214,13 @@ class Trainer {
     require_environment_fits<E, S, A>();
     expects(options.validate_with(agent.options().batch_size).has_value(), "Trainer: invalid TrainOptions (validate_with them first)");
   }
+  /// Not copyable: a copy would drive the same agent and tasks as the original (it holds them by
+  /// reference) from a second loop state, and copy the whole replay buffer. Movable (make_trainer
+  /// returns it), after which only the new one runs.
+  Trainer(const Trainer&) = delete;
+  Trainer& operator=(const Trainer&) = delete;
+  Trainer(Trainer&&) noexcept = default;              ///< takes over the loop; the moved-from one must not run
+  Trainer& operator=(Trainer&&) noexcept = default;   ///< takes over the loop; the moved-from one must not run
 
   /// Runs environment steps until `until` steps are done in total (capped at total_steps).
   /// An environment error stops the run and is returned with the step where it happened. So is,
@@ -228,7 +235,9 @@ class Trainer {
   /// An exception from a callback or the task leaves run() with its step half done (stored, say,
   /// but not counted): from then on run() is an invalid_state Error, and so is save_checkpoint,
   /// until load_checkpoint (set_loop_state) puts a whole state back.
+  /// Precondition: not moved from.
   Expected<void> run(long long until, const TrainCallbacks& callbacks = {}, std::stop_token stop = {}) {
+    expects(buffer_.capacity() > 0, "Trainer::run: the Trainer was moved from (its replay buffer went with it)");
     if (Expected<void> whole = not_torn("run"); !whole) return whole;
     const TornIfThrown guard{*this};
     const Action<A> low = env_->action_low(), high = env_->action_high();

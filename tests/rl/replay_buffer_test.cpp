@@ -6,6 +6,7 @@
 #include <new>
 #include <set>
 #include <span>
+#include <utility>
 
 #include "../support/contract_throw.hpp"
 
@@ -34,6 +35,33 @@ TEST_CASE("a capacity whose arrays' sizes overflow a size_t throws std::bad_allo
   CHECK_THROWS_AS(Buffer{(std::size_t{1} << 62) + 5}, std::bad_alloc);
   // 3 x (2^64 / 3 + 1) states wrap to 2, refused by element_count.
   CHECK_THROWS_AS(Buffer{std::numeric_limits<std::size_t>::max() / 3 + 1}, std::bad_alloc);
+}
+
+TEST_CASE("a copy is deep; a move takes the transitions and leaves an empty buffer that refuses add()") {
+  sac::test::ThrowOnContract throwing;
+  Buffer b(4);
+  for (int k = 0; k < 3; ++k) add_numbered(b, k);
+  Buffer copy = b;
+  add_numbered(copy, 7);
+  CHECK(b.size() == 3);
+  CHECK(copy.size() == 4);
+  CHECK(b.raw_rewards()[2] == -2.0f);
+  Buffer moved = std::move(b);
+  CHECK(moved.size() == 3);
+  CHECK(moved.capacity() == 4);
+  CHECK(moved.raw_rewards()[2] == -2.0f);
+  // The moved-from buffer kept its counters before: its spans ran over storage it no longer had,
+  // and add() wrote through a null pointer.
+  CHECK(b.size() == 0);
+  CHECK(b.capacity() == 0);
+  CHECK(b.raw_states().empty());
+  CHECK_THROWS_AS(add_numbered(b, 9), sac::test::ContractBroken);
+  b = std::move(copy);  // a moved-from buffer takes storage again
+  CHECK(b.size() == 4);
+  CHECK(b.raw_rewards()[3] == -7.0f);
+  add_numbered(b, 10);
+  CHECK(b.raw_rewards()[0] == -10.0f);  // the ring's oldest slot
+  CHECK(copy.capacity() == 0);
 }
 
 TEST_CASE("the ring overwrites the oldest transition when full") {

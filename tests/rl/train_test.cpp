@@ -14,7 +14,10 @@
 #include <stop_token>
 #include <string>
 #include <thread>
+#include <type_traits>
+#include <utility>
 
+#include "../support/contract_throw.hpp"
 #include "test_envs.hpp"
 
 import sac.rl;
@@ -255,6 +258,24 @@ TEST_CASE("a callback or task that throws leaves its step half done: every later
   sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> trainer(agent, env, eval_env, small_train());
   REQUIRE(trainer.run(60).has_value());
   CHECK_FALSE(trainer.torn_step().has_value());
+}
+
+TEST_CASE("a Trainer is moved, not copied: the new one trains on, and the moved-from one refuses to run") {
+  static_assert(!std::is_copy_constructible_v<sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>>>,
+                "a copy would drive the same agent from a second loop state");
+  sac::test::ThrowOnContract throwing;
+  SmallAgent whole = small_agent(8), parts = small_agent(8);
+  TargetBandit env_w, eval_w, env_p, eval_p;
+  sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> uninterrupted(whole, env_w, eval_w, small_train());
+  REQUIRE(uninterrupted.run(60).has_value());
+  sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> first(parts, env_p, eval_p, small_train());
+  REQUIRE(first.run(30).has_value());
+  sac::rl::Trainer<TargetBandit, 2, 1, Hidden<8, 8>> second = std::move(first);
+  CHECK_THROWS_AS((void)first.run(60), sac::test::ContractBroken);
+  CHECK(second.steps() == 30);
+  REQUIRE(second.run(60).has_value());
+  CHECK(second.updates() == uninterrupted.updates());
+  CHECK(sac::nn::bitwise_equal(parts.policy().network().parameters(), whole.policy().network().parameters()));
 }
 
 TEST_CASE("a task whose action bounds cannot be rescaled to is refused by the training loop and by evaluate(), before a step") {
