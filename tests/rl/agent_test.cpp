@@ -5,8 +5,10 @@
 #include <limits>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
+#include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
 #include "../support/invalid_options.hpp"
 #include "../support/non_finite_act.hpp"
@@ -381,6 +383,43 @@ TEST_CASE("copies of an agent act and update on two threads at once in the bits 
   check_copies_on_two_threads(sac::rl::Agent<3, 1>::create(o, 8).value());
   o.threads = 2;  // each copy with its own helper thread: four threads at once
   check_copies_on_two_threads(sac::rl::Agent<3, 1>::create(o, 8).value());
+}
+
+TEST_CASE("a moved-from agent refuses act() and update() (its networks went with the move); assigned to, it acts again") {
+  sac::test::ThrowOnContract throwing;
+  const sac::rl::Observation<3> s(0.3f, -0.2f, 0.7f);
+  {
+    using Agent = sac::rl::Agent<3, 1, Hidden<64, 64>>;
+    SacOptions o;
+    o.batch_size = 8;
+    Agent a = Agent::create(o, 1).value();
+    const Agent twin = a;
+    Agent b = std::move(a);
+    CHECK(b.act(s, sac::rl::ActMode::deterministic) == Agent(twin).act(s, sac::rl::ActMode::deterministic));
+    CHECK_THROWS_AS((void)a.act(s, sac::rl::ActMode::deterministic), sac::test::ContractBroken);
+    sac::rl::TransitionBatch<3, 1> batch(8);
+    sac::Rng data(1);
+    fill_float_batch(batch, data, 0);
+    CHECK_THROWS_AS((void)a.update(batch), sac::test::ContractBroken);
+    a = twin;
+    CHECK(a.act(s, sac::rl::ActMode::deterministic) == b.act(s, sac::rl::ActMode::deterministic));
+  }
+  {
+    using Agent = sac::rl::Td3Agent<3, 1, Hidden<64, 64>>;
+    Agent a = Agent::create(sac::rl::Td3Options{}, 1).value();
+    Agent b = std::move(a);
+    (void)b.act(s, sac::rl::ActMode::deterministic);
+    CHECK_THROWS_AS((void)a.act(s, sac::rl::ActMode::stochastic), sac::test::ContractBroken);
+  }
+  {
+    using Agent = sac::rl::PpoAgent<3, 1, Hidden<64, 64>>;
+    Agent a = Agent::create(sac::rl::PpoOptions{}, 1).value();
+    Agent b = std::move(a);
+    (void)b.act(s, sac::rl::ActMode::deterministic);
+    CHECK_THROWS_AS((void)a.act(s, sac::rl::ActMode::stochastic), sac::test::ContractBroken);
+    CHECK_THROWS_AS((void)a.sample(Eigen::Vector3f(0.1f, 0.2f, 0.3f)), sac::test::ContractBroken);
+    CHECK_THROWS_AS((void)a.value(Eigen::Vector3f(0.1f, 0.2f, 0.3f)), sac::test::ContractBroken);
+  }
 }
 
 TEST_CASE("update() gives the bits of the tutorial's steps called one by one, in order") {
