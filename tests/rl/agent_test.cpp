@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "../support/agent_hash.hpp"
 #include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
 #include "../support/invalid_options.hpp"
@@ -372,8 +373,8 @@ void check_copies_on_two_threads(const AgentT& original) {
   act_and_learn(alone, on_alone);
   CHECK(on_a == on_alone);
   CHECK(on_b == on_alone);
-  CHECK(sac::nn::bitwise_equal(a.policy().network().parameters(), alone.policy().network().parameters()));
-  CHECK(sac::nn::bitwise_equal(b.critic().q2_network().parameters(), alone.critic().q2_network().parameters()));
+  CHECK(sac::test::agent_hash(a) == sac::test::agent_hash(alone));
+  CHECK(sac::test::agent_hash(b) == sac::test::agent_hash(alone));
 }
 
 TEST_CASE("copies of an agent act and update on two threads at once in the bits of one thread") {

@@ -21,6 +21,7 @@
 
 import sac.envs;
 
+#include "../support/agent_hash.hpp"
 #include "../support/files.hpp"
 #include "test_envs.hpp"
 
@@ -53,36 +54,7 @@ sac::rl::TrainOptions small_train() {
   return t;
 }
 
-// A fingerprint of everything an agent holds.
-std::uint64_t agent_hash(const SmallAgent& a) {
-  std::uint64_t h = sac::nn::hash_bits(a.policy().network().parameters());
-  h = sac::nn::hash_bits(a.critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.actor_optimizer().second_moments(), h);
-  h = sac::nn::hash_bits(a.critic_optimizer().first_moments(), h);
-  h = sac::nn::hash_bits(std::vector<float>{a.log_alpha()}, h);
-  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
-  return h + std::uint64_t(a.actor_optimizer().steps());
-}
-
-// A fingerprint of everything a TD3 agent holds.
-std::uint64_t agent_hash(const SmallTd3& a) {
-  std::uint64_t h = sac::nn::hash_bits(a.actor().parameters());
-  h = sac::nn::hash_bits(a.target_actor().parameters(), h);
-  h = sac::nn::hash_bits(a.critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.actor_optimizer().first_moments(), h);
-  h = sac::nn::hash_bits(a.actor_optimizer().second_moments(), h);
-  h = sac::nn::hash_bits(a.critic_optimizer().first_moments(), h);
-  h = sac::nn::hash_bits(a.critic_optimizer().second_moments(), h);
-  h = sac::nn::hash_bits(std::vector<float>{a.last_actor_loss()}, h);
-  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
-  return h + std::uint64_t(a.actor_optimizer().steps()) * 7 + std::uint64_t(a.critic_optimizer().steps()) * 3 + std::uint64_t(a.updates());
-}
+using sac::test::agent_hash;
 
 sac::rl::Td3Options small_td3_options(bool ddpg = false) {
   sac::rl::Td3Options o = ddpg ? sac::rl::ddpg_options() : sac::rl::Td3Options{};

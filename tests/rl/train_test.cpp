@@ -17,6 +17,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "../support/agent_hash.hpp"
 #include "../support/contract_throw.hpp"
 #include "test_envs.hpp"
 
@@ -159,11 +160,7 @@ TEST_CASE("a stop request ends a run before its next step, with no Error; a late
   REQUIRE(trainer.run(60).has_value());
   CHECK(trainer.steps() == 60);
   CHECK(trainer.updates() == uninterrupted.updates());
-  CHECK(sac::nn::bitwise_equal(parts.policy().network().parameters(), whole.policy().network().parameters()));
-  CHECK(sac::nn::bitwise_equal(parts.critic().q1_network().parameters(), whole.critic().q1_network().parameters()));
-  CHECK(sac::nn::bitwise_equal(parts.critic().q2_network().parameters(), whole.critic().q2_network().parameters()));
-  CHECK(sac::nn::bitwise_equal(parts.target_critic().q2_network().parameters(), whole.target_critic().q2_network().parameters()));
-  CHECK(parts.alpha() == whole.alpha());
+  CHECK(sac::test::agent_hash(parts) == sac::test::agent_hash(whole));
 }
 
 TEST_CASE("train() stopped early says so and evaluates at the step reached; a stop from another thread ends a long run") {
@@ -275,7 +272,7 @@ TEST_CASE("a Trainer is moved, not copied: the new one trains on, and the moved-
   CHECK(second.steps() == 30);
   REQUIRE(second.run(60).has_value());
   CHECK(second.updates() == uninterrupted.updates());
-  CHECK(sac::nn::bitwise_equal(parts.policy().network().parameters(), whole.policy().network().parameters()));
+  CHECK(sac::test::agent_hash(parts) == sac::test::agent_hash(whole));
 }
 
 TEST_CASE("a task whose action bounds cannot be rescaled to is refused by the training loop and by evaluate(), before a step") {
