@@ -185,6 +185,9 @@ class Sequential {
   }
   /// All parameters, flat.
   [[nodiscard]] std::span<const Scalar> parameters() const noexcept { return params_.span(); }
+  /// Whether the network was moved from: it holds no parameters or workspaces, so a forward or
+  /// backward would read none (the agents check it at act and update).
+  [[nodiscard]] bool moved_from() const noexcept { return params_.size() == 0; }
   /// All gradients from the last backward, in the layout of parameters().
   [[nodiscard]] std::span<const Scalar> gradients() const noexcept { return grads_.span(); }
   /// Layer l's weight matrix.

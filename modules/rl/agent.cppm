@@ -74,7 +74,7 @@ class Agent {
   /// One action for one observation; allocation-free. An observation with NaN or Inf gives NaN
   /// and changes nothing (the training loop and evaluate() refuse one before it reaches act).
   Action<A> act(const Observation<S>& observation, ActMode mode) {
-    expects(!std::as_const(policy_).network().parameters().empty(), "Agent::act: the agent was moved from (its networks went with it)");
+    expects(!policy_.network().moved_from(), "Agent::act: the agent was moved from (its networks went with it)");
     nn::Vector<S, Scalar> s = observation.template cast<Scalar>();
     if (mode == ActMode::deterministic) {
       return policy_.deterministic(s).col(0).template cast<float>();
@@ -85,7 +85,7 @@ class Agent {
 
   /// One gradient step on every network from `batch` (size options().batch_size); allocation-free.
   UpdateStats update(const Batch& batch) {
-    expects(!std::as_const(policy_).network().parameters().empty(), "Agent::update: the agent was moved from (its networks went with it)");
+    expects(!policy_.network().moved_from(), "Agent::update: the agent was moved from (its networks went with it)");
     expects(batch.size() == options_.batch_size, "Agent::update: the batch size differs from options.batch_size");
     UpdateStats stats;
     // With a wide policy on two cores, a' ~ pi(.|s') for step 1 and a~ ~ pi(.|s) for step 3 are

@@ -301,7 +301,7 @@ class PpoAgent {
   /// for a raw observation (normalised, the statistics unchanged); allocation-free. A NaN in it
   /// gives NaN and changes nothing; +-Inf acts as any huge value (clipped, or saturating tanh).
   Action<A> act(const Observation<S>& observation, ActMode mode) {
-    expects(!std::as_const(actor_).parameters().empty(), "PpoAgent::act: the agent was moved from (its networks went with it)");
+    expects(!actor_.moved_from(), "PpoAgent::act: the agent was moved from (its networks went with it)");
     const nn::Vector<S, Scalar> s = normalize(observation);
     const nn::ConstBatchMap<A, Scalar> mu = actor_.forward(s);
     Action<A> a;
@@ -314,7 +314,7 @@ class PpoAgent {
   }
   /// For the rollout, at a normalised state s: a ~ N(mu(s), sigma^2) (unclipped), log pi(a|s), V(s).
   PpoSample<A, Scalar> sample(const nn::Vector<S, Scalar>& s) {
-    expects(!std::as_const(actor_).parameters().empty(), "PpoAgent::sample: the agent was moved from (its networks went with it)");
+    expects(!actor_.moved_from(), "PpoAgent::sample: the agent was moved from (its networks went with it)");
     const nn::ConstBatchMap<A, Scalar> mu = actor_.forward(s);
     PpoSample<A, Scalar> out;
     for (int j = 0; j < A; ++j) out.action[j] = mu(j, 0) + std::exp(log_std_.data()[j]) * rng_.normal<Scalar>();
@@ -324,7 +324,7 @@ class PpoAgent {
   }
   /// V(s) at a normalised state.
   Scalar value(const nn::Vector<S, Scalar>& s) {
-    expects(!std::as_const(critic_).parameters().empty(), "PpoAgent::value: the agent was moved from (its networks went with it)");
+    expects(!critic_.moved_from(), "PpoAgent::value: the agent was moved from (its networks went with it)");
     return critic_.forward(s)(0, 0);
   }
   /// log N(a; mu, sigma^2) summed over the action's dimensions:
@@ -350,7 +350,7 @@ class PpoAgent {
   /// `epochs` passes over the full rollout (its advantages computed) in shuffled minibatches, one
   /// gradient step each; allocation-free.
   PpoStats update(const Rollout& rollout) {
-    expects(!std::as_const(actor_).parameters().empty(), "PpoAgent::update: the agent was moved from (its networks went with it)");
+    expects(!actor_.moved_from(), "PpoAgent::update: the agent was moved from (its networks went with it)");
     const nn::Index t = rollout.size(), m = options_.minibatch_size;
     expects(t == nn::Index(options_.rollout_steps), "PpoAgent::update: the rollout must hold options.rollout_steps steps");
     expects(rollout.advantages_ready(), "PpoAgent::update: compute the rollout's advantages first");

@@ -106,7 +106,7 @@ class Td3Agent {
   /// mu(s), or clip(mu(s) + N(0, exploration_noise^2), -1, 1) when `mode` is stochastic; allocation-free.
   /// An observation with NaN or Inf gives NaN and changes nothing.
   Action<A> act(const Observation<S>& observation, ActMode mode) {
-    expects(!std::as_const(actor_).parameters().empty(), "Td3Agent::act: the agent was moved from (its networks went with it)");
+    expects(!actor_.moved_from(), "Td3Agent::act: the agent was moved from (its networks went with it)");
     const nn::Vector<S, Scalar> s = observation.template cast<Scalar>();
     const nn::ConstBatchMap<A, Scalar> f = actor_.forward(s);
     Action<A> a;
@@ -122,7 +122,7 @@ class Td3Agent {
   /// options().batch_size); allocation-free. `actor_loss` is the last computed L_mu; the
   /// entropy and temperature fields stay 0.
   UpdateStats update(const Batch& batch) {
-    expects(!std::as_const(actor_).parameters().empty(), "Td3Agent::update: the agent was moved from (its networks went with it)");
+    expects(!actor_.moved_from(), "Td3Agent::update: the agent was moved from (its networks went with it)");
     expects(batch.size() == options_.batch_size, "Td3Agent::update: the batch size differs from options.batch_size");
     UpdateStats stats;
     compute_target(batch);                                      // steps 1 and 2

@@ -99,7 +99,7 @@ TEST_CASE("the same seed gives bitwise-equal outputs and gradients; another seed
   CHECK(sac::nn::hash_bits(a.parameters()) != sac::nn::hash_bits(c.parameters()));
 }
 
-TEST_CASE("a copy is deep and a batch above max_batch is a contract violation") {
+TEST_CASE("a copy is deep, a move leaves the source moved_from(), and a batch above max_batch is a contract violation") {
   sac::Rng rng(4);
   sac::nn::Mlp<2, 1, Hidden<4>> a(rng, 3);
   auto b = a;
@@ -108,6 +108,13 @@ TEST_CASE("a copy is deep and a batch above max_batch is a contract violation") 
   sac::test::ThrowOnContract guard;
   Batch<2> too_big = Batch<2>::Zero(2, 4);
   CHECK_THROWS_AS((void)a.forward(too_big), sac::test::ContractBroken);
+  // A move takes the storage: moved_from() says so (the agents refuse to act on such a network).
+  CHECK_FALSE(a.moved_from());
+  auto c = std::move(b);
+  CHECK(b.moved_from());
+  CHECK_FALSE(c.moved_from());
+  b = a;
+  CHECK_FALSE(b.moved_from());
 }
 
 TEST_CASE("512-wide layers compile, and their weight gradients match central differences") {
