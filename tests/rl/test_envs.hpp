@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <stdexcept>
 
 import sac.rl;
 
@@ -67,12 +68,13 @@ struct Rebounded : Base {
 };
 
 /// What Faulty breaks.
-enum class Fault { none, observation, reward, reset };
+enum class Fault { none, observation, reward, reset, exception };
 
 /// `Base` with one fault, for the loops' checks of what a task returns: the step() call numbered
 /// `at` (from 0, counted across episodes) returns `value` as its last observation entry
 /// (Fault::observation) or as its reward (Fault::reward); with Fault::reset, the first reset after
-/// that step returns it as observation[0], once.
+/// that step returns it as observation[0], once; with Fault::exception, that step() call throws
+/// std::runtime_error (a task whose own code fails).
 template <class Base>
 struct Faulty : Base {
   Fault fault = Fault::none;
@@ -90,6 +92,10 @@ struct Faulty : Base {
     return o;
   }
   Expected<rl::Step<Base::observation_size>> step(const typename Base::ActionType& a) {
+    if (fault == Fault::exception && calls == at) {
+      ++calls;
+      throw std::runtime_error("the task failed");
+    }
     Expected<rl::Step<Base::observation_size>> s = Base::step(a);
     if (s && calls == at) {
       if (fault == Fault::observation) s->observation[Base::observation_size - 1] = float(value);

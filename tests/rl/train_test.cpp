@@ -55,16 +55,6 @@ sac::rl::TrainOptions small_train() {
 
 bool names(const sac::Error& e, const std::string& text) { return e.detail.find(text) != std::string::npos; }
 
-// TargetBandit whose step() call numbered `at` (from 0) throws.
-struct ThrowingBandit : TargetBandit {
-  long long at = -1;
-  long long calls = 0;
-  sac::Expected<sac::rl::Step<2>> step(const ActionType& a) {
-    if (calls++ == at) throw std::runtime_error("the task failed");
-    return TargetBandit::step(a);
-  }
-};
-
 template <class Buffer>
 bool all_finite(const Buffer& b) {
   for (auto column : {b.raw_states(), b.raw_actions(), b.raw_rewards(), b.raw_next_states()}) {
@@ -215,11 +205,14 @@ TEST_CASE("a callback or task that throws leaves its step half done: every later
   for (const Thrower thrower : {Thrower::on_episode, Thrower::on_update, Thrower::task, Thrower::evaluation}) {
     CAPTURE(int(thrower));
     SmallAgent agent = small_agent(8);
-    ThrowingBandit env, eval_env;
-    if (thrower == Thrower::task) env.at = 29;
+    FaultyBandit env, eval_env;
+    if (thrower == Thrower::task) {
+      env.fault = Fault::exception;
+      env.at = 29;
+    }
     sac::rl::TrainOptions t = small_train();
     t.log_interval = 1;
-    sac::rl::Trainer<ThrowingBandit, 2, 1, Hidden<8, 8>> trainer(agent, env, eval_env, t);
+    sac::rl::Trainer<FaultyBandit, 2, 1, Hidden<8, 8>> trainer(agent, env, eval_env, t);
     sac::rl::TrainCallbacks callbacks;
     callbacks.on_episode = [&](const sac::rl::EpisodeRecord& e) {
       if (thrower == Thrower::on_episode && e.step == 30) throw std::runtime_error("the callback failed");
@@ -230,6 +223,7 @@ TEST_CASE("a callback or task that throws leaves its step half done: every later
     long long torn_at = 29;
     if (thrower == Thrower::evaluation) {
       REQUIRE(trainer.run(40, callbacks).has_value());
+      eval_env.fault = Fault::exception;
       eval_env.at = eval_env.calls;  // the evaluation's first step throws, its seeds half drawn
       CHECK_THROWS_AS((void)trainer.evaluate_now(), std::runtime_error);
       torn_at = 40;
