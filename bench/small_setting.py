@@ -5,6 +5,7 @@ Hidden (64, 64), batch 100, 100 random start steps, lr 1e-3, 10,000 steps, one u
 The issue leaves tau open: 0.01 (not the tutorial's 0.005), chosen on seeds 0-39 and checked on
 40-79 (bench/small_returns, docs/benchmarks.md).
 """
+import re
 import subprocess
 
 # `sac train` options of the setting (seed, output folder and threads are the caller's).
@@ -25,4 +26,9 @@ def fixed_start_return(sac, checkpoint):
     (the same for every run): `sac eval --episodes 100 --seed 777`."""
     text = subprocess.run([sac, "eval", "--checkpoint", checkpoint, "--episodes", str(FIXED_STARTS), "--seed", str(FIXED_SEED)],
                           check=True, capture_output=True, text=True).stdout
-    return float(text.split()[2])  # "mean return R +- S over 100 episodes ..."
+    # "pendulum: mean return R +- S over 100 episodes ..." (tests/cli/eval_options.cmake checks
+    # that this reads what `sac eval` prints)
+    found = re.search(r"mean return (-?[0-9.]+) \+- ", text)
+    if found is None:
+        raise RuntimeError(f"sac eval printed no mean return: {text!r}")
+    return float(found.group(1))

@@ -36,6 +36,21 @@ if(PYTHON)
     message(FATAL_ERROR "sac eval of a checkpoint without env: expected a usage error, got ${rc}: ${err}")
   endif()
   expect_eval(${WORK}/no-env.safetensors pendulum float32 --env pendulum)
+  # bench/compare and bench/small_returns read the mean return out of this output through
+  # bench/small_setting.py (they broke when the output began to name the task): it must read the
+  # number `sac eval` prints for the same starts.
+  execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/float32/checkpoint.safetensors --episodes 100 --seed 777
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out)
+  if(rc OR NOT out MATCHES "mean return (-?[0-9.]+) ")
+    message(FATAL_ERROR "sac eval --episodes 100 --seed 777: ${rc}: ${out}")
+  endif()
+  set(printed ${CMAKE_MATCH_1})
+  execute_process(COMMAND ${PYTHON} -c "import sys; sys.path.insert(0, sys.argv[1]); import small_setting; print('%.2f' % small_setting.fixed_start_return(sys.argv[2], sys.argv[3]))"
+                          ${CMAKE_CURRENT_LIST_DIR}/../../bench ${SAC} ${WORK}/float32/checkpoint.safetensors
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE read ERROR_VARIABLE err OUTPUT_STRIP_TRAILING_WHITESPACE)
+  if(rc OR NOT read STREQUAL printed)
+    message(FATAL_ERROR "bench/small_setting.py's fixed_start_return read '${read}' where sac eval printed ${printed}: ${rc} ${err}")
+  endif()
 endif()
 execute_process(COMMAND ${SAC} train ${common} --single-q --out ${WORK}/single-q RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(rc)
