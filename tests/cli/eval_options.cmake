@@ -45,7 +45,7 @@ if(PYTHON)
     message(FATAL_ERROR "sac eval --episodes 100 --seed 777: ${rc}: ${out}")
   endif()
   set(printed ${CMAKE_MATCH_1})
-  execute_process(COMMAND ${PYTHON} -c "import sys; sys.path.insert(0, sys.argv[1]); import small_setting; print('%.2f' % small_setting.fixed_start_return(sys.argv[2], sys.argv[3]))"
+  execute_process(COMMAND ${PYTHON} -B -c "import sys; sys.path.insert(0, sys.argv[1]); import small_setting; print('%.2f' % small_setting.fixed_start_return(sys.argv[2], sys.argv[3]))"
                           ${CMAKE_CURRENT_LIST_DIR}/../../bench ${SAC} ${WORK}/float32/checkpoint.safetensors
                   RESULT_VARIABLE rc OUTPUT_VARIABLE read ERROR_VARIABLE err OUTPUT_STRIP_TRAILING_WHITESPACE)
   if(rc OR NOT read STREQUAL printed)
