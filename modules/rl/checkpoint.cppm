@@ -490,7 +490,9 @@ Expected<void> save_agent(const std::filesystem::path& path, const PpoAgent<S, A
 }
 
 /// Loads what save_agent (or save_checkpoint) wrote, read into `f`, into `agent`; on any error
-/// (another kind of agent, wrong sizes, dtype, unknown version) the agent is left unchanged.
+/// (another kind of agent, wrong sizes, dtype, unknown version) the agent is left unchanged. The
+/// agent keeps its own options (learning rates, alpha mode, products, ...): to act and learn as the
+/// saved agent did, make it from saved_options<SacOptions>(f) first.
 template <int S, int A, class H>
 Expected<void> load_agent(const TensorFile& f, Agent<S, A, H>& agent) {
   return detail::load_agent_from(f, agent);
@@ -498,6 +500,7 @@ Expected<void> load_agent(const TensorFile& f, Agent<S, A, H>& agent) {
 
 /// Loads what save_agent (or save_checkpoint) wrote for a TD3 or DDPG agent, read into `f`, into
 /// `agent`; on any error (a SAC file, another critic count, wrong sizes, ...) the agent is left unchanged.
+/// The agent keeps its own options, as above (saved_options<Td3Options>(f) gives the saved ones).
 template <int S, int A, class H>
 Expected<void> load_agent(const TensorFile& f, Td3Agent<S, A, H>& agent) {
   return detail::load_agent_from(f, agent);
