@@ -87,6 +87,14 @@ if(SAC_BUILD_TESTS)
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-eval-options
             -DPYTHON=$<$<BOOL:${Python3_Interpreter_FOUND}>:${Python3_EXECUTABLE}>
             -P ${PROJECT_SOURCE_DIR}/tests/cli/eval_options.cmake)
+  # Every flag that README.md and docs/ give to sac, compare_algorithms or a bench script must be
+  # one of that command's (a renamed flag would leave commands in the docs that no longer run).
+  if(Python3_Interpreter_FOUND)
+    add_test(NAME cli_documented_flags
+      COMMAND ${Python3_EXECUTABLE} -B ${PROJECT_SOURCE_DIR}/tests/cli/documented_flags.py ${PROJECT_SOURCE_DIR}
+              $<TARGET_FILE:sac_cli> $<TARGET_FILE:compare_algorithms> ${Python3_EXECUTABLE})
+    set_tests_properties(cli_documented_flags PROPERTIES LABELS cli)
+  endif()
   # Usage errors exit with 2 (CTest sees the code through cmake -E's check below).
   foreach(bad "train;--stepz;10" "train;--gamma;1.5" "train;--env;cartpole" "train;--steps;abc" "train;--products;float16" "eval" "frobnicate")
     string(REPLACE ";" "_" id "${bad}")
