@@ -9,19 +9,35 @@ import sac.rl;
 
 namespace sac::test {
 
+// The parts both kinds of agent hold, each folded into h.
+template <class Critic>
+std::uint64_t hash_critics(const Critic& online, const Critic& target, std::uint64_t h) {
+  h = sac::nn::hash_bits(online.q1_network().parameters(), h);
+  h = sac::nn::hash_bits(online.q2_network().parameters(), h);
+  h = sac::nn::hash_bits(target.q1_network().parameters(), h);
+  return sac::nn::hash_bits(target.q2_network().parameters(), h);
+}
+template <class Adam>
+std::uint64_t hash_adam(const Adam& adam, std::uint64_t h) {
+  h = sac::nn::hash_bits(adam.first_moments(), h);
+  h = sac::nn::hash_bits(adam.second_moments(), h);
+  return h * 31 + std::uint64_t(adam.steps());
+}
+inline std::uint64_t hash_rng(const sac::Rng& rng, std::uint64_t h) {
+  for (std::uint64_t w : rng.state()) h = h * 31 + w;
+  return h;
+}
+
 /// A fingerprint of everything a SAC agent holds.
 template <int S, int A, class H>
 std::uint64_t agent_hash(const sac::rl::Agent<S, A, H>& a) {
   std::uint64_t h = sac::nn::hash_bits(a.policy().network().parameters());
-  h = sac::nn::hash_bits(a.critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.actor_optimizer().second_moments(), h);
-  h = sac::nn::hash_bits(a.critic_optimizer().first_moments(), h);
+  h = hash_critics(a.critic(), a.target_critic(), h);
+  h = hash_adam(a.actor_optimizer(), h);
+  h = hash_adam(a.critic_optimizer(), h);
+  h = hash_adam(a.alpha_optimizer(), h);
   h = sac::nn::hash_bits(std::vector<float>{a.log_alpha()}, h);
-  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
-  return h + std::uint64_t(a.actor_optimizer().steps());
+  return hash_rng(a.rng(), h);
 }
 
 /// A fingerprint of everything a TD3 (or DDPG) agent holds.
@@ -29,17 +45,11 @@ template <int S, int A, class H>
 std::uint64_t agent_hash(const sac::rl::Td3Agent<S, A, H>& a) {
   std::uint64_t h = sac::nn::hash_bits(a.actor().parameters());
   h = sac::nn::hash_bits(a.target_actor().parameters(), h);
-  h = sac::nn::hash_bits(a.critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q1_network().parameters(), h);
-  h = sac::nn::hash_bits(a.target_critic().q2_network().parameters(), h);
-  h = sac::nn::hash_bits(a.actor_optimizer().first_moments(), h);
-  h = sac::nn::hash_bits(a.actor_optimizer().second_moments(), h);
-  h = sac::nn::hash_bits(a.critic_optimizer().first_moments(), h);
-  h = sac::nn::hash_bits(a.critic_optimizer().second_moments(), h);
+  h = hash_critics(a.critic(), a.target_critic(), h);
+  h = hash_adam(a.actor_optimizer(), h);
+  h = hash_adam(a.critic_optimizer(), h);
   h = sac::nn::hash_bits(std::vector<float>{a.last_actor_loss()}, h);
-  for (std::uint64_t w : a.rng().state()) h = h * 31 + w;
-  return h + std::uint64_t(a.actor_optimizer().steps()) * 7 + std::uint64_t(a.critic_optimizer().steps()) * 3 + std::uint64_t(a.updates());
+  return hash_rng(a.rng(), h) * 31 + std::uint64_t(a.updates());
 }
 
 }  // namespace sac::test
