@@ -76,10 +76,10 @@ add_test(NAME consumer
 # (It only reads the build tree, so it needs no lock and runs beside the compile-fail checks.)
 set_tests_properties(consumer PROPERTIES LABELS consumer)
 
-# The agents' tests in two units: the files whose tests run two threads (rl_thread_tests below),
-# and the others.
-sac_test_group(rl_tests_threads rl/agent_test.cpp rl/td3_test.cpp rl/policy_test.cpp rl/critic_test.cpp)
-sac_test_group(rl_tests_rest rl/ppo_test.cpp rl/train_test.cpp rl/checkpoint_test.cpp rl/options_text_test.cpp rl/wrappers_test.cpp
+# The agents' tests in two units: the files whose tests run two threads (rl_thread_tests below:
+# the agents' split updates, and train_test's stop requested from another thread), and the others.
+sac_test_group(rl_tests_threads rl/agent_test.cpp rl/td3_test.cpp rl/policy_test.cpp rl/critic_test.cpp rl/train_test.cpp)
+sac_test_group(rl_tests_rest rl/ppo_test.cpp rl/checkpoint_test.cpp rl/options_text_test.cpp rl/wrappers_test.cpp
   rl/replay_buffer_test.cpp rl/normalizer_test.cpp rl/environment_static_test.cpp)
 sac_test(rl_tests LABELS unit SOURCES ${rl_tests_threads} ${rl_tests_rest} LIBS sac::envs)
 if(SAC_BUILD_LEARNING_TESTS)
