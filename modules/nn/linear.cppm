@@ -7,6 +7,7 @@ module;
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <span>
 #include <type_traits>
 
@@ -18,6 +19,16 @@ import :activation;
 import :small_gemm;
 
 export namespace sac::nn {
+
+/// Room for a layer's backward to leave out the rows of dy that are zero in every column (the
+/// units a ReLU switched off for the whole batch): those rows add only exact zeros to the products,
+/// so the products over the others have the same bits (LinearKernel::backward_parameters and
+/// backward_input_relu). Regions of the caller's workspaces, sized for the layer and the batch.
+struct ZeroRowRoom {
+  std::uint64_t* rows = nullptr;  ///< row_set_words(Out) words: the rows of dy kept
+  float* dy = nullptr;            ///< Out x batch floats: the kept rows of dy, gathered
+  float* w = nullptr;             ///< Out x In floats: W's kept rows, gathered (backward_input_relu only)
+};
 
 /// The maths of one Out x In layer over flat parameter storage [W | b] (no storage of its own).
 template <int In, int Out, class Scalar>
@@ -156,11 +167,25 @@ struct LinearKernel {
       }
     }
   }
-  /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array).
-  static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy) {
+  /// Whether backward_parameters() and backward_input_relu() can take a ZeroRowRoom: where the
+  /// tiled kernel computes the product (In a multiple of 16), whose entries are chains over k in
+  /// order, so that leaving out terms that add exact zeros keeps their bits, and W has at least
+  /// 128 x 128 entries: at hidden 64 gathering the rows costs about what leaving them out saves.
+  static constexpr bool skips_zero_rows = tiled_gemm_serves<Scalar, In>() && In * Out >= 128 * 128;
+  /// The fewest zero rows of dy that the products leave out: an eighth of them. Gathering dy's
+  /// other rows and W's, and moving dW's columns into place, costs about what leaving out 10 to 20
+  /// rows of 256 saves.
+  static constexpr Index fewest_zero_rows = Out / 8;
+  /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array). With `room`
+  /// (where skips_zero_rows), dW's rows of units whose row of dy is zero throughout the batch are
+  /// set to +0 and the product runs over the other rows only, when x is finite: the same bits.
+  static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy,
+                                  const ZeroRowRoom* room = nullptr) {
     if constexpr (tiled_gemm_serves<Scalar, In>()) {
       // dW^T = x dy^T: row-major dW is column-major dW^T (In x Out), A = x, B(j, o) = dy(o, j).
-      gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
+      if (room == nullptr || !weight_gradient_of_nonzero_rows(g, x, dy, *room)) {
+        gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
+      }
     } else if constexpr (narrow_input) {
       // An input layer of 3, 4, 17 or 23 features: dW column-major (Out x In) = dy x^T with
       // A = dy, B(j, i) = x(i, j), then stored row-major.
@@ -179,15 +204,70 @@ struct LinearKernel {
       bias(g).noalias() = dy.rowwise().sum();
     }
   }
+  /// backward_parameters()' dW^T = x dy^T over the rows of dy that are not zero throughout the
+  /// batch, when at least fewest_zero_rows are and x is finite (else false, and nothing written but room's). Each entry
+  /// of the full product is a chain of fused multiply-adds from +0 over the batch; a zero row of
+  /// dy makes its column of dW^T a chain of x(i, j) * (+-0) terms, +0 for finite x, and leaves the
+  /// other columns' chains as they are. So the product runs on the kept rows gathered (room.dy),
+  /// into dW^T's first columns, which then move to their own columns, right to left (column t
+  /// goes to o >= t, past every column not yet moved), the others set to +0.
+  static bool weight_gradient_of_nonzero_rows(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy,
+                                              const ZeroRowRoom& room) {
+    const Index n = x.cols();
+    const Index kept = nonzero_rows(Out, dy.data(), n, room.rows);
+    if (Out - kept < fewest_zero_rows || !all_finite(x.data(), Index{In} * n)) return false;
+    gather_rows(Out, dy.data(), n, room.rows, kept, room.dy);
+    gemm_broadcast(In, x.data(), In, room.dy, kept, 1, n, g, kept);
+    Index t = kept;  // kept rows not yet placed
+    for (Index o = Out - 1; o >= 0; --o) {
+      Scalar* column = g + o * Index{In};
+      if (in_row_set(room.rows, o)) {
+        if (--t != o) std::memcpy(column, g + t * Index{In}, sizeof(Scalar) * In);
+      } else {
+        std::fill_n(column, In, Scalar{0});
+      }
+    }
+    return true;
+  }
   /// Whether backward_input_relu() is there: the tiled kernel computes dx (In a multiple of 16).
   static constexpr bool fuses_relu_backward = tiled_gemm_serves<Scalar, In>();
   /// dx = f'(y) * W^T dy for f = ReLU, with f' read off the layer input's activated values y (In x
   /// n', 64-byte aligned; dx's column j goes by y's column columns[j], or by column j when columns
   /// is null): Relu::backward's bits, applied as the tiled kernel stores dx instead of in a second pass.
+  /// With `room`, the product leaves out the rows of dy that are zero throughout the batch (and W's
+  /// rows of those units, where finite): the same bits, as backward_input_relu_of_nonzero_rows says.
   static void backward_input_relu(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
-                                  const Index* columns = nullptr) {
+                                  const Index* columns = nullptr, const ZeroRowRoom* room = nullptr) {
     static_assert(fuses_relu_backward, "backward_input_relu needs the tiled kernel (float, In a multiple of 16, AVX-512 or AVX2)");
+    if (room != nullptr && backward_input_relu_of_nonzero_rows(p, dy, dx, y, columns, *room)) return;
     gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
+  }
+  /// backward_input_relu()'s dx = W^T dy over k, the units, for those whose row of dy is not zero
+  /// throughout the batch or whose row of W is not finite, when at least fewest_zero_rows units
+  /// are left out (else false, and nothing written but room's). Each entry of the full product is a chain of fused
+  /// multiply-adds over k in order; a left-out unit's terms are W(k, i) * (+-0) = +-0 for finite W,
+  /// which leave the chain's sum as it is (from +0 it is never -0), so the chain over the kept
+  /// units, in the same order, has the same bits. A W(k, :) that is not finite keeps its unit: its
+  /// NaN terms are the full product's.
+  static bool backward_input_relu_of_nonzero_rows(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx,
+                                                  const Scalar* y, const Index* columns, const ZeroRowRoom& room) {
+    const Index n = dy.cols();
+    Index kept = nonzero_rows(Out, dy.data(), n, room.rows);
+    if (Out - kept < fewest_zero_rows) return false;
+    for (Index o = 0; o < Out; ++o) {
+      if (!in_row_set(room.rows, o) && !all_finite(p + o * Index{In}, In)) {
+        room.rows[o / 64] |= std::uint64_t{1} << (o % 64);
+        ++kept;
+      }
+    }
+    if (Out - kept < fewest_zero_rows || kept == Out) return false;
+    gather_rows(Out, dy.data(), n, room.rows, kept, room.dy);
+    Index t = 0;
+    for (Index o = 0; o < Out; ++o) {  // A = W^T's kept columns: W's kept rows, in order
+      if (in_row_set(room.rows, o)) std::memcpy(room.w + (t++) * Index{In}, p + o * Index{In}, sizeof(Scalar) * In);
+    }
+    gemm_broadcast(In, room.w, In, room.dy, 1, kept, kept, dx.data(), n, {.mask = y, .mask_columns = columns});
+    return true;
   }
   /// dx = W^T dy.
   static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {

@@ -143,6 +143,11 @@ class Sequential {
         max_batch_(max_batch) {
     expects(max_batch >= 1, "Sequential: max_batch must be at least 1");
     for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(element_count(outs[l], std::size_t(max_batch)));
+    if constexpr (any_skips()) {  // two rooms: the weight step's and the input step's, which may run at once
+      zero_rows_ = AlignedBuffer<std::uint64_t>(2 * std::size_t(row_set_words(widest)));
+      zero_row_dy_ = AlignedBuffer<Scalar>(2 * element_count(widest, std::size_t(max_batch)), Init::undefined);
+      zero_row_w_ = AlignedBuffer<Scalar>(skipped_weights(), Init::undefined);
+    }
     init_layers(rng, std::make_index_sequence<L>{});
   }
 
@@ -332,6 +337,43 @@ class Sequential {
     for (int o : outs) w = o > w ? o : w;
     return w;
   }();
+
+  // Whether layer l's backward leaves out the rows of its output gradient that are zero throughout
+  // the batch (ZeroRowRoom): a hidden layer whose output goes through a ReLU, which switches some
+  // units off for a whole batch (in SAC's Pendulum run, about a quarter of the second hidden
+  // layer's from step 10000 on), where the tiled kernel computes its products (float32 products).
+  template <std::size_t l>
+  static constexpr bool skips_zero_rows() {
+    return l + 1 < L && std::is_same_v<Activation, Relu> && Kernel<l>::skips_zero_rows;
+  }
+  // Whether some layer skips_zero_rows.
+  static constexpr bool any_skips() {
+    return []<std::size_t... I>(std::index_sequence<I...>) { return (skips_zero_rows<I>() || ...); }(std::make_index_sequence<L>{});
+  }
+  // Floats of the input steps' gathered rows of W: the largest W of a layer that skips_zero_rows.
+  static constexpr std::size_t skipped_weights() {
+    return []<std::size_t... I>(std::index_sequence<I...>) {
+      std::size_t most = 0;
+      ((most = skips_zero_rows<I>() && Kernel<I>::weight_count > most ? Kernel<I>::weight_count : most), ...);
+      return most;
+    }(std::make_index_sequence<L>{});
+  }
+  // Layer l's room for its weight step (input = false) or its input step, or null where it does
+  // not skip zero rows or the products are bfloat16 (their kernels take no room).
+  template <std::size_t l>
+  const ZeroRowRoom* zero_row_room(bool input, ZeroRowRoom& room) {
+    if constexpr (skips_zero_rows<l>()) {
+      if (products_ != Products::float32) return nullptr;
+      const std::size_t words = std::size_t(row_set_words(widest)), floats = element_count(widest, std::size_t(max_batch_));
+      room.rows = zero_rows_.data() + (input ? words : 0);
+      room.dy = zero_row_dy_.data() + (input ? floats : 0);
+      room.w = input ? zero_row_w_.data() : nullptr;
+      return &room;
+    } else {
+      (void)input, (void)room;
+      return nullptr;
+    }
+  }
 
   template <std::size_t... I>
   void init_layers(Rng& rng, std::index_sequence<I...>) {
@@ -565,7 +607,9 @@ class Sequential {
         return;
       }
     }
-    Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g);
+    ZeroRowRoom room;
+    Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g,
+                                   zero_row_room<l>(false, room));
   }
   // g_(l-1) = f'(x_l) * W_l^T g_l into the other ping-pong buffer (for l = 0: dL/dx when Input).
   // The gradient buffers hold the batch's columns or, when Gathered, n of them: columns[0..n) in
@@ -587,7 +631,9 @@ class Sequential {
             return;
           }
         }
-        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr);
+        ZeroRowRoom room;
+        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr,
+                                       zero_row_room<l>(true, room));
       } else {
         Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
         if constexpr (Gathered) {
@@ -613,6 +659,11 @@ class Sequential {
   AlignedBuffer<Scalar> grad_b_;
   AlignedBuffer<Scalar> grad_x_;
   AlignedBuffer<Scalar> w_columns_;  // column-major (or lane-major) W of the layers whose forward takes it
+  // The backward's ZeroRowRoom regions (where any_skips): row sets, the output gradient's kept rows
+  // and, for the input step, W's: the weight step's first, then the input step's.
+  AlignedBuffer<std::uint64_t> zero_rows_;
+  AlignedBuffer<Scalar> zero_row_dy_;
+  AlignedBuffer<Scalar> zero_row_w_;
   // Products::bfloat16's workspaces (empty until set_products asks for it): W's pairs per layer
   // (the forward's, then the backward's W^T's), the forward's input columns, the
   // weight gradient's interleaved x and dy columns, the input gradient's dy columns, and W's

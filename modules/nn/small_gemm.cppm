@@ -1278,4 +1278,87 @@ void column_sums(Index m, const float* c, Index n, float* out) {
 #endif
 }
 
+/// Words of the row sets that nonzero_rows and gather_rows take for m rows: one bit per row.
+[[nodiscard]] constexpr Index row_set_words(Index m) noexcept { return (m + 63) / 64; }
+
+/// Whether row i of a row set (bit i % 64 of word i / 64) is in it.
+[[nodiscard]] constexpr bool in_row_set(const std::uint64_t* rows, Index i) noexcept { return (rows[i / 64] >> (i % 64)) & 1u; }
+
+/// Marks in `rows` (row_set_words(m) words) the rows of y (m x n, column-major, leading dimension
+/// m) with an entry other than +0 and -0 (a NaN or an infinity counts), and returns how many.
+/// It stops reading columns once every row is marked: a layer's output gradient with no unit
+/// switched off for the whole batch costs a few columns' reads.
+Index nonzero_rows(Index m, const float* y, Index n, std::uint64_t* rows) {
+  expects(m >= 0 && n >= 0, "nonzero_rows: m and n must not be negative");
+  const Index words = row_set_words(m);
+  std::fill(rows, rows + words, std::uint64_t{0});
+  const auto count = [&] {
+    Index c = 0;
+    for (Index w = 0; w < words; ++w) c += std::popcount(rows[w]);
+    return c;
+  };
+  constexpr Index chunk = 8;  // columns between the checks for "every row marked"
+  for (Index j0 = 0; j0 < n; j0 += chunk) {
+    const Index j1 = j0 + chunk < n ? j0 + chunk : n;
+#if defined(SAC_SIMD_AVX512)
+    if (m % 16 == 0) {  // 16 rows per test: the lanes with a bit set besides the sign
+      const __m512i magnitude = _mm512_set1_epi32(0x7fffffff);
+      for (Index j = j0; j < j1; ++j) {
+        const float* column = y + j * m;
+        for (Index i = 0; i < m; i += 16) {
+          const __mmask16 set = _mm512_test_epi32_mask(_mm512_loadu_si512(column + i), magnitude);
+          rows[i / 64] |= std::uint64_t(set) << (i % 64);
+        }
+      }
+      if (count() == m) return m;
+      continue;
+    }
+#endif
+    for (Index i0 = 0; i0 < m; i0 += 64) {
+      const Index h = m - i0 < 64 ? m - i0 : 64;
+      std::uint64_t bits = rows[i0 / 64];
+      for (Index j = j0; j < j1; ++j) {
+        const float* column = y + j * m + i0;
+        for (Index i = 0; i < h; ++i) bits |= std::uint64_t((std::bit_cast<std::uint32_t>(column[i]) & 0x7fffffffu) != 0) << i;
+      }
+      rows[i0 / 64] = bits;
+    }
+    if (count() == m) return m;
+  }
+  return count();
+}
+
+/// out (count x n, column-major) = the rows of y (m x n, column-major) in the row set `rows`, in
+/// increasing order, where count is the number of rows in the set.
+void gather_rows(Index m, const float* y, Index n, const std::uint64_t* rows, Index count, float* out) {
+  expects(m >= 0 && n >= 0 && count >= 0 && count <= m, "gather_rows: m, n and count must not be negative, count at most m");
+#if defined(SAC_SIMD_AVX512)
+  if (m % 16 == 0) {  // 16 rows at a time: the set's rows of each vector stored side by side (vcompressps)
+    for (Index j = 0; j < n; ++j) {
+      const float* column = y + j * m;
+      float* o = out + j * count;
+      for (Index i = 0; i < m; i += 16) {
+        const auto lanes = __mmask16((rows[i / 64] >> (i % 64)) & 0xffffu);
+        _mm512_mask_compressstoreu_ps(o, lanes, _mm512_loadu_ps(column + i));
+        o += std::popcount(unsigned(lanes));
+      }
+    }
+    return;
+  }
+#endif
+  for (Index j = 0; j < n; ++j) {
+    float* o = out + j * count;
+    for (Index i = 0; i < m; ++i) {
+      if (in_row_set(rows, i)) *o++ = y[j * m + i];
+    }
+  }
+}
+
+/// Whether the `count` floats from p on are all finite (no NaN, no infinity).
+[[nodiscard]] bool all_finite(const float* p, Index count) {
+  std::uint32_t bad = 0;
+  for (Index i = 0; i < count; ++i) bad |= std::uint32_t((std::bit_cast<std::uint32_t>(p[i]) & 0x7f800000u) == 0x7f800000u);
+  return bad == 0;
+}
+
 }  // namespace sac::nn

@@ -1,9 +1,12 @@
 #include <Eigen/Core>
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <vector>
 
 #include "../support/gradcheck.hpp"
@@ -179,6 +182,123 @@ TEST_CASE("LinearKernel's bfloat16 products are float32's to bfloat16's rounding
   check_bf16_kernel<256, 256>(256, 2);
   check_bf16_kernel<32, 64>(7, 3);    // an odd batch: the weight gradient's last pair is half empty
   check_bf16_kernel<256, 64>(33, 4);
+}
+
+namespace {
+// LinearKernel's backward with a ZeroRowRoom against the same calls without one: dy has rows that
+// are zero (+0 or -0) in every column, some at the edges of 16-row vectors and 64-row words; the
+// products then run over the other rows, with the full products' bits (dW, db, dx and the
+// gathered-column dx), unless x is not finite (the weight gradient takes the full product) or a
+// left-out unit's row of W is not (that unit is kept).
+template <int In, int Out>
+void check_zero_rows([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t seed) {
+  using K = sac::nn::LinearKernel<In, Out, float>;
+  if constexpr (K::skips_zero_rows) {
+    using sac::nn::BatchMap;
+    using sac::nn::ConstBatchMap;
+    sac::Rng rng(seed);
+    std::vector<float> p(K::parameter_count);
+    for (float& v : p) v = rng.normal_float();
+    Batch<In, float> x(In, n);  // a ReLU's output: about half zeros
+    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = std::max(rng.normal_float(), 0.0f);
+    Batch<Out, float> dy(Out, n);
+    for (Eigen::Index i = 0; i < dy.size(); ++i) dy.data()[i] = rng.normal_float();
+    std::vector<bool> zero(Out, false);  // fewest_zero_rows of them and more
+    for (const int o : {0, 1, 15, 16, Out / 2, Out - 1}) zero[std::size_t(o)] = true;
+    for (int o = 40; o < 40 + int(K::fewest_zero_rows); ++o) zero[std::size_t(o)] = true;
+    for (int o = 0; o < Out; ++o) {
+      if (!zero[std::size_t(o)]) continue;
+      for (int j = 0; j < n; ++j) dy(o, j) = j % 3 == 0 ? -0.0f : 0.0f;
+    }
+    dy(2, n - 1) = 0.0f;  // a single zero in a kept row
+    std::vector<std::uint64_t> rows(std::size_t(sac::nn::row_set_words(Out)));
+    std::vector<float> room_dy(std::size_t(Out) * std::size_t(n)), room_w(K::weight_count);
+    const sac::nn::ZeroRowRoom room{rows.data(), room_dy.data(), room_w.data()};
+    auto same = [](const auto& a, const auto& b, std::size_t count) { return std::memcmp(a, b, sizeof(float) * count) == 0; };
+
+    auto weight_gradients = [&](const Batch<In, float>& xs, const Batch<Out, float>& dys, const sac::nn::ZeroRowRoom* r) {
+      std::vector<float> g(K::parameter_count, 5.0f);  // every entry overwritten
+      K::backward_parameters(g.data(), ConstBatchMap<In, float>(xs.data(), In, n), ConstBatchMap<Out, float>(dys.data(), Out, n), r);
+      return g;
+    };
+    const std::vector<float> g_full = weight_gradients(x, dy, nullptr), g_room = weight_gradients(x, dy, &room);
+    CHECK(same(g_full.data(), g_room.data(), g_full.size()));
+    std::vector<float> g_direct(K::parameter_count);
+    CHECK(K::weight_gradient_of_nonzero_rows(g_direct.data(), ConstBatchMap<In, float>(x.data(), In, n),
+                                             ConstBatchMap<Out, float>(dy.data(), Out, n), room));  // the rows were left out
+    int kept = 0, zeros = 0;
+    for (int o = 0; o < Out; ++o) {
+      CHECK(sac::nn::in_row_set(rows.data(), o) == !zero[std::size_t(o)]);
+      kept += zero[std::size_t(o)] ? 0 : 1;
+      zeros += zero[std::size_t(o)] ? 1 : 0;
+      if (zero[std::size_t(o)]) {
+        for (int i = 0; i < In; ++i) CHECK(std::bit_cast<std::uint32_t>(g_room[std::size_t(o * In + i)]) == 0u);  // +0
+      }
+    }
+    CHECK(kept == Out - zeros);
+    CHECK(zeros > int(K::fewest_zero_rows));
+
+    auto input_gradient = [&](const float* w, const sac::nn::ZeroRowRoom* r, const std::vector<sac::nn::Index>* columns) {
+      const int cols = columns != nullptr ? int(columns->size()) : n;
+      Batch<Out, float> d(Out, cols);
+      for (int j = 0; j < cols; ++j) d.col(j) = dy.col(columns != nullptr ? int((*columns)[std::size_t(j)]) : j);
+      Batch<In, float> dx(In, cols);
+      K::backward_input_relu(w, ConstBatchMap<Out, float>(d.data(), Out, cols), BatchMap<In, float>(dx.data(), In, cols), x.data(),
+                             columns != nullptr ? columns->data() : nullptr, r);
+      return dx;
+    };
+    const Batch<In, float> dx_full = input_gradient(p.data(), nullptr, nullptr), dx_room = input_gradient(p.data(), &room, nullptr);
+    CHECK(same(dx_full.data(), dx_room.data(), std::size_t(dx_full.size())));
+    CHECK(dx_full.norm() > 0.0f);
+    const std::vector<sac::nn::Index> columns{sac::nn::Index(n - 1), 0, 3};  // gathered columns, masked by x's listed columns
+    const Batch<In, float> some_full = input_gradient(p.data(), nullptr, &columns), some_room = input_gradient(p.data(), &room, &columns);
+    CHECK(same(some_full.data(), some_room.data(), std::size_t(some_full.size())));
+    CHECK(same(some_room.col(1).data(), dx_room.col(0).data(), std::size_t(In)));
+
+    // a left-out unit's W row with an infinity: that unit is kept, and dx has the full product's NaNs
+    std::vector<float> w_bad = p;
+    w_bad[std::size_t(16 * In + 3)] = std::numeric_limits<float>::infinity();
+    const Batch<In, float> bad_full = input_gradient(w_bad.data(), nullptr, nullptr), bad_room = input_gradient(w_bad.data(), &room, nullptr);
+    CHECK(same(bad_full.data(), bad_room.data(), std::size_t(bad_full.size())));
+    CHECK(sac::nn::in_row_set(rows.data(), 16));
+    CHECK(bad_full.hasNaN());
+    // x with an infinity: the weight gradient takes the full product (NaN in the zero rows' dW too)
+    Batch<In, float> x_bad = x;
+    x_bad(1, 2) = std::numeric_limits<float>::infinity();
+    const std::vector<float> gb_full = weight_gradients(x_bad, dy, nullptr), gb_room = weight_gradients(x_bad, dy, &room);
+    CHECK(same(gb_full.data(), gb_room.data(), gb_full.size()));
+    CHECK(std::isnan(gb_full[std::size_t(0 * In + 1)]));  // row 0 of dy is zero: inf * 0
+    // dy zero throughout: dW = +0
+    const Batch<Out, float> dy_zero = Batch<Out, float>::Zero(Out, n);
+    const std::vector<float> gz_full = weight_gradients(x, dy_zero, nullptr), gz_room = weight_gradients(x, dy_zero, &room);
+    CHECK(same(gz_full.data(), gz_room.data(), gz_full.size()));
+    // exactly fewest_zero_rows zero rows: left out; one fewer: the full products
+    for (const int zero_rows : {int(K::fewest_zero_rows), int(K::fewest_zero_rows) - 1}) {
+      Batch<Out, float> dy_some = Batch<Out, float>::Ones(Out, n);
+      for (int o = 0; o < zero_rows; ++o) dy_some.row(3 * o).setZero();  // (3 o < Out: distinct rows, spread)
+      std::vector<float> g_some(K::parameter_count);
+      Batch<In, float> dx_some(In, n);
+      const bool leaves_out = zero_rows == int(K::fewest_zero_rows);
+      CHECK(K::weight_gradient_of_nonzero_rows(g_some.data(), ConstBatchMap<In, float>(x.data(), In, n),
+                                               ConstBatchMap<Out, float>(dy_some.data(), Out, n), room) == leaves_out);
+      CHECK(K::backward_input_relu_of_nonzero_rows(p.data(), ConstBatchMap<Out, float>(dy_some.data(), Out, n),
+                                                   BatchMap<In, float>(dx_some.data(), In, n), x.data(), nullptr, room) == leaves_out);
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("LinearKernel's backward leaves out the rows of dy that are zero in every column, with the full products' bits") {
+  if (!sac::nn::LinearKernel<128, 128, float>::skips_zero_rows) {
+    MESSAGE("built without the tiled kernels: the products are Eigen's, over every row");
+    return;
+  }
+  static_assert(!sac::nn::LinearKernel<3, 256, float>::skips_zero_rows && !sac::nn::LinearKernel<128, 128, double>::skips_zero_rows &&
+                !sac::nn::LinearKernel<64, 64, float>::skips_zero_rows);  // input layers, double, and W too small to pay
+  check_zero_rows<128, 128>(40, 1);
+  check_zero_rows<256, 256>(256, 2);
+  check_zero_rows<128, 144>(7, 3);   // Out not a multiple of 64: a partial last word
+  check_zero_rows<512, 512>(33, 4);  // k over two passes of the tiled kernel
 }
 
 }  // namespace linear_test

@@ -567,6 +567,77 @@ double rounded_sum_error(float c, Index k, A a, B b) {
 }
 }  // namespace
 
+TEST_CASE("nonzero_rows marks the rows with an entry other than +-0, NaN and infinity included; gather_rows gathers them in order") {
+  for (const Index m : {Index{16}, Index{64}, Index{80}, Index{256}, Index{7}, Index{100}}) {  // whole vectors, words, and neither
+    for (const Index n : {Index{1}, Index{9}, Index{40}}) {
+      CAPTURE(m);
+      CAPTURE(n);
+      std::vector<float> y(std::size_t(m * n), 0.0f);
+      std::vector<bool> expected(std::size_t(m), false);
+      sac::Rng rng(std::uint64_t(m * 100 + n));
+      for (Index i = 0; i < m; ++i) {
+        const std::uint64_t kind = rng.next_u64() % 6;  // 0-1: all zeros (some -0), 2: one entry in the last column, 3: NaN, 4: inf, 5: many
+        const Index last = n - 1;
+        if (kind == 1) {
+          for (Index j = 0; j < n; j += 2) y[std::size_t(j * m + i)] = -0.0f;
+        } else if (kind == 2) {
+          y[std::size_t(last * m + i)] = 1e-40f;  // a subnormal is not zero
+        } else if (kind == 3) {
+          y[std::size_t(last * m + i)] = std::numeric_limits<float>::quiet_NaN();
+        } else if (kind == 4) {
+          y[std::size_t(i % n * m + i)] = -std::numeric_limits<float>::infinity();
+        } else if (kind == 5) {
+          for (Index j = 0; j < n; ++j) y[std::size_t(j * m + i)] = rng.normal_float();
+        }
+        expected[std::size_t(i)] = kind >= 2;
+      }
+      std::vector<std::uint64_t> rows(std::size_t(sac::nn::row_set_words(m)), ~std::uint64_t{0});  // cleared by the call
+      const Index count = sac::nn::nonzero_rows(m, y.data(), n, rows.data());
+      Index want = 0;
+      for (Index i = 0; i < m; ++i) {
+        CHECK(sac::nn::in_row_set(rows.data(), i) == expected[std::size_t(i)]);
+        want += expected[std::size_t(i)] ? 1 : 0;
+      }
+      CHECK(count == want);
+      if (m % 64 != 0) CHECK((rows.back() >> (m % 64)) == 0);  // no bit past the last row
+      std::vector<float> gathered(std::size_t(count * n) + 1, 7.0f);  // one float past the end: left alone
+      sac::nn::gather_rows(m, y.data(), n, rows.data(), count, gathered.data());
+      for (Index j = 0; j < n; ++j) {
+        Index t = 0;
+        for (Index i = 0; i < m; ++i) {
+          if (!expected[std::size_t(i)]) continue;
+          CHECK(std::bit_cast<std::uint32_t>(gathered[std::size_t(j * count + t)]) == std::bit_cast<std::uint32_t>(y[std::size_t(j * m + i)]));
+          ++t;
+        }
+      }
+      CHECK(gathered.back() == 7.0f);
+    }
+  }
+  // every row nonzero in the first column: the count is m (the scan stops early) and the set full
+  std::vector<float> full(256 * 64, 0.0f);
+  std::fill_n(full.begin(), 256, 1.0f);
+  std::vector<std::uint64_t> rows(4);
+  CHECK(sac::nn::nonzero_rows(256, full.data(), 64, rows.data()) == 256);
+  for (std::uint64_t w : rows) CHECK(w == ~std::uint64_t{0});
+  CHECK(sac::nn::nonzero_rows(256, full.data() + 256, 63, rows.data()) == 0);  // the other columns: all zero
+}
+
+TEST_CASE("all_finite is false for any NaN or infinity, true for finite values (subnormals, zeros, the largest)") {
+  std::vector<float> v{0.0f, -0.0f, 1e-45f, -std::numeric_limits<float>::max(), std::numeric_limits<float>::max(), 3.0f, -2.5f};
+  for (int extra = 0; extra < 40; ++extra) v.push_back(float(extra) - 20.0f);  // past a vector's length
+  CHECK(sac::nn::all_finite(v.data(), Index(v.size())));
+  CHECK(sac::nn::all_finite(v.data(), 0));
+  for (const float bad : {std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
+                          std::numeric_limits<float>::quiet_NaN(), -std::numeric_limits<float>::quiet_NaN()}) {
+    for (const std::size_t at : {std::size_t{0}, std::size_t{5}, v.size() - 1}) {
+      std::vector<float> w = v;
+      w[at] = bad;
+      CHECK_FALSE(sac::nn::all_finite(w.data(), Index(w.size())));
+      CHECK(sac::nn::all_finite(w.data(), Index(at)));  // the entries before it
+    }
+  }
+}
+
 TEST_CASE("to_bf16 rounds to nearest with ties to even, quiets NaNs and flushes subnormals") {
   using sac::nn::to_bf16;
   CHECK(to_bf16(1.0f) == 0x3f80);
