@@ -169,9 +169,10 @@ struct LinearKernel {
   }
   /// Whether backward_parameters() and backward_input_relu() can take a ZeroRowRoom: where the
   /// tiled kernel computes the product (In a multiple of 16), whose entries are chains over k in
-  /// order, so that leaving out terms that add exact zeros keeps their bits, and W has at least
-  /// 128 x 128 entries: at hidden 64 gathering the rows costs about what leaving them out saves.
-  static constexpr bool skips_zero_rows = tiled_gemm_serves<Scalar, In>() && In * Out >= 128 * 128;
+  /// order, so that leaving out terms that add exact zeros keeps their bits, on AVX-512
+  /// (zero_row_skip_available), and W has at least 128 x 128 entries: at hidden 64 gathering the
+  /// rows costs about what leaving them out saves.
+  static constexpr bool skips_zero_rows = zero_row_skip_available && tiled_gemm_serves<Scalar, In>() && In * Out >= 128 * 128;
   /// The fewest zero rows of dy that the products leave out: an eighth of them. Gathering dy's
   /// other rows and W's, and moving dW's columns into place, costs about what leaving out 10 to 20
   /// rows of 256 saves.

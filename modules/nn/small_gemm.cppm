@@ -92,6 +92,16 @@ inline constexpr bool lane_gemv_available = true;
 inline constexpr bool lane_gemv_available = false;
 #endif
 
+/// True where the layers' backward leaves out the rows of dy that are zero in every column
+/// (LinearKernel::skips_zero_rows): AVX-512F, where nonzero_rows and gather_rows test and gather
+/// 16 rows per instruction and the gain was measured. (They are correct everywhere; an AVX2
+/// build takes the full products, as their scalar loops there were not measured.)
+#if defined(SAC_SIMD_AVX512)
+inline constexpr bool zero_row_skip_available = true;
+#else
+inline constexpr bool zero_row_skip_available = false;
+#endif
+
 /// Whether gemm_broadcast serves a product with M output rows: float, a tiled build and M a
 /// multiple of 16. It does so at every size the networks use (hidden 64 to 512, batch 1 to 1024).
 /// In `nn_bench`'s TiledGemm/EigenGemm rows it ran at 208-221 GFLOP/s against Eigen's 145-198 on

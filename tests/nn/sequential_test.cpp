@@ -635,69 +635,70 @@ namespace {
 // units' rows out of its backward products (LinearKernel::skips_zero_rows) with the same bits,
 // on one thread and two, and for gathered columns.
 template <int H>
-void check_switched_off_units(int batch, std::uint64_t seed) {
+void check_switched_off_units([[maybe_unused]] int batch, [[maybe_unused]] std::uint64_t seed) {
   using Net = sac::nn::Mlp<16, 16, Hidden<H, H>>;
   using K0 = typename Net::template Kernel<0>;
   using K1 = typename Net::template Kernel<1>;
   using K2 = typename Net::template Kernel<2>;
   using sac::nn::BatchMap;
   using sac::nn::ConstBatchMap;
-  sac::Rng rng(seed);
-  Net net(rng, batch);
-  const std::span<float> flat = net.parameters();
-  std::vector<int> off0{0, 3, 17, H - 1}, off1{1, 16, H / 2};  // units switched off: layer 0's, and layer 1's
-  for (int u = 64; u < 64 + H / 8; ++u) off1.push_back(u);    // (at least K1::fewest_zero_rows)
-  for (const int u : off0) flat[Net::offsets[0] + K0::weight_count + std::size_t(u)] = -1000.0f;
-  for (const int u : off1) flat[Net::offsets[1] + K1::weight_count + std::size_t(u)] = -1000.0f;
-  const Batch<16, float> x = Batch<16, float>::Random(16, batch);
-  const Batch<16, float> dy = Batch<16, float>::Random(16, batch);
+  if constexpr (K1::skips_zero_rows) {  // (the kernels' backward_input_relu exists only where the tiled kernel does)
+    sac::Rng rng(seed);
+    Net net(rng, batch);
+    const std::span<float> flat = net.parameters();
+    std::vector<int> off0{0, 3, 17, H - 1}, off1{1, 16, H / 2};  // units switched off: layer 0's, and layer 1's
+    for (int u = 64; u < 64 + H / 8; ++u) off1.push_back(u);    // (at least K1::fewest_zero_rows)
+    for (const int u : off0) flat[Net::offsets[0] + K0::weight_count + std::size_t(u)] = -1000.0f;
+    for (const int u : off1) flat[Net::offsets[1] + K1::weight_count + std::size_t(u)] = -1000.0f;
+    const Batch<16, float> x = Batch<16, float>::Random(16, batch);
+    const Batch<16, float> dy = Batch<16, float>::Random(16, batch);
 
-  // The kernels one by one, as the network calls them for a tiled batch, without rooms.
-  const float* p = std::as_const(net).parameters().data();
-  std::vector<float> c0(K0::weight_count), c1(K1::weight_count), c2(K2::weight_count), g(Net::parameter_count);
-  sac::nn::to_column_major(H, 16, p + Net::offsets[0], c0.data());
-  sac::nn::to_column_major(H, H, p + Net::offsets[1], c1.data());
-  sac::nn::to_column_major(16, H, p + Net::offsets[2], c2.data());
-  Batch<H, float> h1(H, batch), h2(H, batch), d2(H, batch), d1(H, batch);
-  Batch<16, float> y(16, batch), dx(16, batch);
-  K0::template forward<sac::nn::Relu>(p + Net::offsets[0], c0.data(), ConstBatchMap<16, float>(x.data(), 16, batch), BatchMap<H, float>(h1.data(), H, batch));
-  K1::template forward<sac::nn::Relu>(p + Net::offsets[1], c1.data(), ConstBatchMap<H, float>(h1.data(), H, batch), BatchMap<H, float>(h2.data(), H, batch));
-  K2::forward(p + Net::offsets[2], c2.data(), ConstBatchMap<H, float>(h2.data(), H, batch), BatchMap<16, float>(y.data(), 16, batch));
-  const ConstBatchMap<16, float> dym(dy.data(), 16, batch);
-  K2::backward_parameters(g.data() + Net::offsets[2], ConstBatchMap<H, float>(h2.data(), H, batch), dym);
-  K2::backward_input_relu(p + Net::offsets[2], dym, BatchMap<H, float>(d2.data(), H, batch), h2.data());
-  K1::backward_parameters(g.data() + Net::offsets[1], ConstBatchMap<H, float>(h1.data(), H, batch), ConstBatchMap<H, float>(d2.data(), H, batch));
-  K1::backward_input_relu(p + Net::offsets[1], ConstBatchMap<H, float>(d2.data(), H, batch), BatchMap<H, float>(d1.data(), H, batch), h1.data());
-  K0::backward_parameters(g.data() + Net::offsets[0], ConstBatchMap<16, float>(x.data(), 16, batch), ConstBatchMap<H, float>(d1.data(), H, batch));
-  K0::backward_input(p + Net::offsets[0], ConstBatchMap<H, float>(d1.data(), H, batch), BatchMap<16, float>(dx.data(), 16, batch));
-  for (const int u : off1) CHECK(d2.row(u).isZero());  // the switched-off units' rows of dy: zero
-  for (const int u : off0) CHECK(d1.row(u).isZero());
-  REQUIRE(K1::skips_zero_rows);
+    // The kernels one by one, as the network calls them for a tiled batch, without rooms.
+    const float* p = std::as_const(net).parameters().data();
+    std::vector<float> c0(K0::weight_count), c1(K1::weight_count), c2(K2::weight_count), g(Net::parameter_count);
+    sac::nn::to_column_major(H, 16, p + Net::offsets[0], c0.data());
+    sac::nn::to_column_major(H, H, p + Net::offsets[1], c1.data());
+    sac::nn::to_column_major(16, H, p + Net::offsets[2], c2.data());
+    Batch<H, float> h1(H, batch), h2(H, batch), d2(H, batch), d1(H, batch);
+    Batch<16, float> y(16, batch), dx(16, batch);
+    K0::template forward<sac::nn::Relu>(p + Net::offsets[0], c0.data(), ConstBatchMap<16, float>(x.data(), 16, batch), BatchMap<H, float>(h1.data(), H, batch));
+    K1::template forward<sac::nn::Relu>(p + Net::offsets[1], c1.data(), ConstBatchMap<H, float>(h1.data(), H, batch), BatchMap<H, float>(h2.data(), H, batch));
+    K2::forward(p + Net::offsets[2], c2.data(), ConstBatchMap<H, float>(h2.data(), H, batch), BatchMap<16, float>(y.data(), 16, batch));
+    const ConstBatchMap<16, float> dym(dy.data(), 16, batch);
+    K2::backward_parameters(g.data() + Net::offsets[2], ConstBatchMap<H, float>(h2.data(), H, batch), dym);
+    K2::backward_input_relu(p + Net::offsets[2], dym, BatchMap<H, float>(d2.data(), H, batch), h2.data());
+    K1::backward_parameters(g.data() + Net::offsets[1], ConstBatchMap<H, float>(h1.data(), H, batch), ConstBatchMap<H, float>(d2.data(), H, batch));
+    K1::backward_input_relu(p + Net::offsets[1], ConstBatchMap<H, float>(d2.data(), H, batch), BatchMap<H, float>(d1.data(), H, batch), h1.data());
+    K0::backward_parameters(g.data() + Net::offsets[0], ConstBatchMap<16, float>(x.data(), 16, batch), ConstBatchMap<H, float>(d1.data(), H, batch));
+    K0::backward_input(p + Net::offsets[0], ConstBatchMap<H, float>(d1.data(), H, batch), BatchMap<16, float>(dx.data(), 16, batch));
+    for (const int u : off1) CHECK(d2.row(u).isZero());  // the switched-off units' rows of dy: zero
+    for (const int u : off0) CHECK(d1.row(u).isZero());
 
-  const Batch<16, float> out = net.forward(x);
-  CHECK(std::memcmp(out.data(), y.data(), sizeof(float) * std::size_t(y.size())) == 0);
-  const Batch<16, float> net_dx = net.backward_with_input(dy);
-  CHECK(std::memcmp(net.gradients().data(), g.data(), sizeof(float) * g.size()) == 0);
-  CHECK(std::memcmp(net_dx.data(), dx.data(), sizeof(float) * std::size_t(dx.size())) == 0);
-  for (const int u : off1) {
-    for (int i = 0; i < H; ++i) CHECK(std::bit_cast<std::uint32_t>(g[Net::offsets[1] + std::size_t(u * H + i)]) == 0u);
+    const Batch<16, float> out = net.forward(x);
+    CHECK(std::memcmp(out.data(), y.data(), sizeof(float) * std::size_t(y.size())) == 0);
+    const Batch<16, float> net_dx = net.backward_with_input(dy);
+    CHECK(std::memcmp(net.gradients().data(), g.data(), sizeof(float) * g.size()) == 0);
+    CHECK(std::memcmp(net_dx.data(), dx.data(), sizeof(float) * std::size_t(dx.size())) == 0);
+    for (const int u : off1) {
+      for (int i = 0; i < H; ++i) CHECK(std::bit_cast<std::uint32_t>(g[Net::offsets[1] + std::size_t(u * H + i)]) == 0u);
+    }
+    sac::PairRunner two(2);
+    (void)net.forward(x);
+    net.backward(dy, two);
+    CHECK(std::memcmp(net.gradients().data(), g.data(), sizeof(float) * g.size()) == 0);
+    const std::vector<Eigen::Index> columns{5, 0, Eigen::Index(batch - 1)};
+    Batch<16, float> dy_some(16, 3);
+    for (int j = 0; j < 3; ++j) dy_some.col(j) = dy.col(columns[std::size_t(j)]);
+    const Batch<16, float> dx_all = net.backward_input(dy);
+    const Batch<16, float> some = net.backward_input_columns(dy_some, columns);
+    for (int j = 0; j < 3; ++j) CHECK(std::memcmp(some.col(j).data(), dx_all.col(columns[std::size_t(j)]).data(), sizeof(float) * 16) == 0);
   }
-  sac::PairRunner two(2);
-  (void)net.forward(x);
-  net.backward(dy, two);
-  CHECK(std::memcmp(net.gradients().data(), g.data(), sizeof(float) * g.size()) == 0);
-  const std::vector<Eigen::Index> columns{5, 0, Eigen::Index(batch - 1)};
-  Batch<16, float> dy_some(16, 3);
-  for (int j = 0; j < 3; ++j) dy_some.col(j) = dy.col(columns[std::size_t(j)]);
-  const Batch<16, float> dx_all = net.backward_input(dy);
-  const Batch<16, float> some = net.backward_input_columns(dy_some, columns);
-  for (int j = 0; j < 3; ++j) CHECK(std::memcmp(some.col(j).data(), dx_all.col(columns[std::size_t(j)]).data(), sizeof(float) * 16) == 0);
 }
 }  // namespace
 
 TEST_CASE("units a ReLU switches off for the whole batch are left out of the backward products, with the bits of all of them") {
   if (!sac::nn::LinearKernel<128, 128, float>::skips_zero_rows) {
-    MESSAGE("built without the tiled kernels: the products are Eigen's, over every unit");
+    MESSAGE("built without AVX-512: the backward's products run over every unit (zero_row_skip_available)");
     return;
   }
   check_switched_off_units<128>(40, 1);
