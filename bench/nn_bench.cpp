@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <utility>
 #include <vector>
 
@@ -95,6 +96,29 @@ void BM_MlpForwardBackward(benchmark::State& state) {
   // forward 1x, weight gradients 1x, input gradients of all but the first layer
   const double macs = 2.0 * double(PendulumMlp<H>::macs_per_sample) + double(H * H + H * 2);
   state.counters["FLOPS"] = benchmark::Counter(2.0 * macs * double(batch), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// The backward alone (weight gradients, dL/dx of all but the first layer) of a batch in which
+// `off` units of the second hidden layer are switched off by the ReLU for every sample (biases of
+// -1000), as about a quarter are late in SAC's Pendulum run: their rows of dy are left out of that
+// layer's products (LinearKernel::skips_zero_rows, on AVX-512). On `threads` threads (1 or 2).
+template <int H>
+void BM_MlpBackwardSwitchedOff(benchmark::State& state) {
+  const auto batch = Eigen::Index{256};
+  const auto off = static_cast<std::size_t>(state.range(0));
+  sac::Rng rng(1);
+  PendulumMlp<H> net(rng, batch);
+  const std::span<float> flat = net.parameters();
+  using K1 = typename PendulumMlp<H>::template Kernel<1>;
+  for (std::size_t u = 0; u < off; ++u) flat[PendulumMlp<H>::offsets[1] + K1::weight_count + u * (H / off)] = -1000.0f;
+  sac::nn::Batch<3> x = sac::nn::Batch<3>::Random(3, batch);
+  sac::nn::Batch<2> dy = sac::nn::Batch<2>::Random(2, batch);
+  benchmark::DoNotOptimize(net.forward(x).data());
+  sac::PairRunner runner(int(state.range(1)));
+  for (auto _ : state) {
+    net.backward(dy, runner);
+    benchmark::DoNotOptimize(net.gradients().data());
+  }
 }
 
 // The core's fp32 FMA peak: independent accumulators of the build's vector width (16 zmm of 16
@@ -439,6 +463,7 @@ BENCHMARK(BM_MlpForward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForward<256>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<64>)->Arg(1)->Arg(100)->Arg(256);
 BENCHMARK(BM_MlpForwardBackward<256>)->Arg(1)->Arg(100)->Arg(256);
+BENCHMARK(BM_MlpBackwardSwitchedOff<256>)->ArgsProduct({{0, 64, 96}, {1, 2}})->UseRealTime();
 BENCHMARK(BM_TiledGemm)->Apply(layer_shapes);
 BENCHMARK(BM_Bf16Gemm)->Args({256, 256, 256})->Args({256, 256, 100})->Args({64, 64, 100})->Args({512, 512, 256});
 BENCHMARK(BM_MatVec)->ArgsProduct({{32, 64, 128, 256, 512}, {256}, {0, 1, 2}})->ArgsProduct({{64}, {64}, {0, 1, 2}});

@@ -1,5 +1,6 @@
 // Aligned heap storage for weights, gradients, workspaces and replay data: sized once, owned by
-// value (a copy is a deep copy), never resized on a hot path.
+// value (a copy is a deep copy; a ScratchBuffer's copy is room of the same size), never resized
+// on a hot path.
 module;
 #include <algorithm>
 #include <cstddef>
@@ -107,6 +108,40 @@ class AlignedBuffer {
   }
   std::unique_ptr<T[], Free> data_;
   std::size_t size_ = 0;
+};
+
+/// Workspace storage whose contents no one reads across calls (each element is written before it
+/// is read, as with Init::undefined): a copy gets room of the same size but not the contents, so
+/// a copy that never uses it (a target network's backward workspace) leaves its pages untouched.
+template <class T>
+class ScratchBuffer {
+ public:
+  /// An empty buffer.
+  ScratchBuffer() = default;
+  /// Room for `size` elements, not initialised.
+  explicit ScratchBuffer(std::size_t size) : buffer_(size, Init::undefined) {}
+  /// Room of the same size, not initialised.
+  ScratchBuffer(const ScratchBuffer& other) : buffer_(other.size(), Init::undefined) {}
+  /// Room of other's size (the storage kept when the sizes match), not initialised.
+  ScratchBuffer& operator=(const ScratchBuffer& other) {
+    if (size() != other.size()) buffer_ = AlignedBuffer<T>(other.size(), Init::undefined);
+    return *this;
+  }
+  /// Moves the storage; the source becomes empty.
+  ScratchBuffer(ScratchBuffer&&) noexcept = default;
+  /// Moves the storage; the source becomes empty.
+  ScratchBuffer& operator=(ScratchBuffer&&) noexcept = default;
+  ~ScratchBuffer() = default;
+
+  /// Number of elements.
+  [[nodiscard]] std::size_t size() const noexcept { return buffer_.size(); }
+  /// Pointer to the first element (64-byte aligned), or null when empty.
+  [[nodiscard]] T* data() noexcept { return buffer_.data(); }
+  /// Pointer to the first element (64-byte aligned), or null when empty.
+  [[nodiscard]] const T* data() const noexcept { return buffer_.data(); }
+
+ private:
+  AlignedBuffer<T> buffer_;
 };
 
 }  // namespace sac

@@ -23,11 +23,15 @@ export namespace sac::nn {
 /// Room for a layer's backward to leave out the rows of dy that are zero in every column (the
 /// units a ReLU switched off for the whole batch): those rows add only exact zeros to the products,
 /// so the products over the others have the same bits (LinearKernel::backward_parameters and
-/// backward_input_relu). Regions of the caller's workspaces, sized for the layer and the batch.
+/// backward_input_relu). Regions of the caller's workspaces, sized for the layer and the batch;
+/// LinearKernel::leave_out_zero_rows() fills it from one dy, once for both of the layer's steps.
 struct ZeroRowRoom {
   std::uint64_t* rows = nullptr;  ///< row_set_words(Out) words: the rows of dy kept
   float* dy = nullptr;            ///< Out x batch floats: the kept rows of dy, gathered
   float* w = nullptr;             ///< Out x In floats: W's kept rows, gathered (backward_input_relu only)
+  const float* source = nullptr;  ///< the dy the room was filled from (by leave_out_zero_rows)
+  Index columns = 0;              ///< that dy's columns
+  Index kept = 0;                 ///< rows of dy kept: Out when the products take every row
 };
 
 /// The maths of one Out x In layer over flat parameter storage [W | b] (no storage of its own).
@@ -177,14 +181,39 @@ struct LinearKernel {
   /// other rows and W's, and moving dW's columns into place, costs about what leaving out 10 to 20
   /// rows of 256 saves.
   static constexpr Index fewest_zero_rows = Out / 8;
+  /// Fills `room` from dy for this backward's backward_parameters() and backward_input_relu(): the
+  /// rows kept are those of units whose row of dy is not zero throughout the batch or whose row of
+  /// W is not finite (its terms W(k, i) * 0 are NaN in dx). When at least fewest_zero_rows are left
+  /// out, the kept rows of dy are gathered into room.dy and room.kept counts them; else room.kept =
+  /// Out and both steps take the full products. One pass for both steps, which may then run at once.
+  static void leave_out_zero_rows(const Scalar* p, ConstBatchMap<Out, Scalar> dy, ZeroRowRoom& room) {
+    static_assert(skips_zero_rows, "leave_out_zero_rows needs skips_zero_rows (AVX-512, the tiled kernel, W of 128 x 128 or more)");
+    const Index n = dy.cols();
+    room.source = dy.data();
+    room.columns = n;
+    room.kept = Out;
+    Index kept = nonzero_rows(Out, dy.data(), n, room.rows);
+    if (Out - kept < fewest_zero_rows) return;
+    for (Index o = 0; o < Out; ++o) {
+      if (!in_row_set(room.rows, o) && !all_finite(p + o * Index{In}, In)) {
+        room.rows[o / 64] |= std::uint64_t{1} << (o % 64);
+        ++kept;
+      }
+    }
+    if (Out - kept < fewest_zero_rows) return;
+    gather_rows(Out, dy.data(), n, room.rows, kept, room.dy);
+    room.kept = kept;
+  }
   /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array). With `room`
-  /// (where skips_zero_rows), dW's rows of units whose row of dy is zero throughout the batch are
-  /// set to +0 and the product runs over the other rows only, when x is finite: the same bits.
+  /// (filled from this dy by leave_out_zero_rows), dW's rows of the units left out are set to +0
+  /// and the product runs over the kept rows only, when x is finite: the same bits.
   static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy,
                                   const ZeroRowRoom* room = nullptr) {
     if constexpr (tiled_gemm_serves<Scalar, In>()) {
       // dW^T = x dy^T: row-major dW is column-major dW^T (In x Out), A = x, B(j, o) = dy(o, j).
-      if (room == nullptr || !weight_gradient_of_nonzero_rows(g, x, dy, *room)) {
+      if (room != nullptr && leaves_out_rows(*room, dy) && all_finite(x.data(), Index{In} * x.cols())) {
+        weight_gradient_of_kept_rows(g, x, *room);
+      } else {
         gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
       }
     } else if constexpr (narrow_input) {
@@ -205,21 +234,20 @@ struct LinearKernel {
       bias(g).noalias() = dy.rowwise().sum();
     }
   }
-  /// backward_parameters()' dW^T = x dy^T over the rows of dy that are not zero throughout the
-  /// batch, when at least fewest_zero_rows are and x is finite (else false, and nothing written but room's). Each entry
-  /// of the full product is a chain of fused multiply-adds from +0 over the batch; a zero row of
-  /// dy makes its column of dW^T a chain of x(i, j) * (+-0) terms, +0 for finite x, and leaves the
-  /// other columns' chains as they are. So the product runs on the kept rows gathered (room.dy),
-  /// into dW^T's first columns, which then move to their own columns, right to left (column t
-  /// goes to o >= t, past every column not yet moved), the others set to +0.
-  static bool weight_gradient_of_nonzero_rows(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy,
-                                              const ZeroRowRoom& room) {
-    const Index n = x.cols();
-    const Index kept = nonzero_rows(Out, dy.data(), n, room.rows);
-    if (Out - kept < fewest_zero_rows || !all_finite(x.data(), Index{In} * n)) return false;
-    gather_rows(Out, dy.data(), n, room.rows, kept, room.dy);
-    gemm_broadcast(In, x.data(), In, room.dy, kept, 1, n, g, kept);
-    Index t = kept;  // kept rows not yet placed
+  /// Whether `room`, filled from dy by leave_out_zero_rows (a contract), leaves rows out.
+  static bool leaves_out_rows(const ZeroRowRoom& room, ConstBatchMap<Out, Scalar> dy) {
+    expects(room.source == dy.data() && room.columns == dy.cols(), "LinearKernel: the ZeroRowRoom was filled from another dy");
+    return room.kept < Out;
+  }
+  /// backward_parameters()' dW^T = x dy^T over the kept rows of dy (room.dy), for finite x. Each
+  /// entry of the full product is a chain of fused multiply-adds from +0 over the batch; a zero row
+  /// of dy makes its column of dW^T a chain of x(i, j) * (+-0) terms, +0 for finite x, and leaves
+  /// the other columns' chains as they are. So the product runs on the kept rows gathered, into
+  /// dW^T's first columns, which then move to their own columns, right to left (column t goes to
+  /// o >= t, past every column not yet moved), the others set to +0.
+  static void weight_gradient_of_kept_rows(Scalar* g, ConstBatchMap<In, Scalar> x, const ZeroRowRoom& room) {
+    gemm_broadcast(In, x.data(), In, room.dy, room.kept, 1, x.cols(), g, room.kept);
+    Index t = room.kept;  // kept rows not yet placed
     for (Index o = Out - 1; o >= 0; --o) {
       Scalar* column = g + o * Index{In};
       if (in_row_set(room.rows, o)) {
@@ -228,47 +256,32 @@ struct LinearKernel {
         std::fill_n(column, In, Scalar{0});
       }
     }
-    return true;
   }
   /// Whether backward_input_relu() is there: the tiled kernel computes dx (In a multiple of 16).
   static constexpr bool fuses_relu_backward = tiled_gemm_serves<Scalar, In>();
   /// dx = f'(y) * W^T dy for f = ReLU, with f' read off the layer input's activated values y (In x
   /// n', 64-byte aligned; dx's column j goes by y's column columns[j], or by column j when columns
   /// is null): Relu::backward's bits, applied as the tiled kernel stores dx instead of in a second pass.
-  /// With `room`, the product leaves out the rows of dy that are zero throughout the batch (and W's
-  /// rows of those units, where finite): the same bits, as backward_input_relu_of_nonzero_rows says.
+  /// With `room` (filled from this dy by leave_out_zero_rows), the product runs over the kept
+  /// units only: the same bits, as input_gradient_of_kept_rows says.
   static void backward_input_relu(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx, const Scalar* y,
                                   const Index* columns = nullptr, const ZeroRowRoom* room = nullptr) {
     static_assert(fuses_relu_backward, "backward_input_relu needs the tiled kernel (float, In a multiple of 16, AVX-512 or AVX2)");
-    if (room != nullptr && backward_input_relu_of_nonzero_rows(p, dy, dx, y, columns, *room)) return;
+    if (room != nullptr && leaves_out_rows(*room, dy)) return input_gradient_of_kept_rows(p, dx, y, columns, *room);
     gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
   }
-  /// backward_input_relu()'s dx = W^T dy over k, the units, for those whose row of dy is not zero
-  /// throughout the batch or whose row of W is not finite, when at least fewest_zero_rows units
-  /// are left out (else false, and nothing written but room's). Each entry of the full product is a chain of fused
-  /// multiply-adds over k in order; a left-out unit's terms are W(k, i) * (+-0) = +-0 for finite W,
-  /// which leave the chain's sum as it is (from +0 it is never -0), so the chain over the kept
-  /// units, in the same order, has the same bits. A W(k, :) that is not finite keeps its unit: its
-  /// NaN terms are the full product's.
-  static bool backward_input_relu_of_nonzero_rows(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx,
-                                                  const Scalar* y, const Index* columns, const ZeroRowRoom& room) {
-    const Index n = dy.cols();
-    Index kept = nonzero_rows(Out, dy.data(), n, room.rows);
-    if (Out - kept < fewest_zero_rows) return false;
-    for (Index o = 0; o < Out; ++o) {
-      if (!in_row_set(room.rows, o) && !all_finite(p + o * Index{In}, In)) {
-        room.rows[o / 64] |= std::uint64_t{1} << (o % 64);
-        ++kept;
-      }
-    }
-    if (Out - kept < fewest_zero_rows || kept == Out) return false;
-    gather_rows(Out, dy.data(), n, room.rows, kept, room.dy);
+  /// backward_input_relu()'s dx = W^T dy over k, the kept units (room.dy's rows, whose rows of W
+  /// it gathers into room.w). Each entry of the full product is a chain of fused multiply-adds over
+  /// k in order; a left-out unit's terms are W(k, i) * (+-0) = +-0 for its finite W, which leave
+  /// the chain's sum as it is (from +0 it is never -0), so the chain over the kept units, in the
+  /// same order, has the same bits.
+  static void input_gradient_of_kept_rows(const Scalar* p, BatchMap<In, Scalar> dx, const Scalar* y, const Index* columns,
+                                          const ZeroRowRoom& room) {
     Index t = 0;
     for (Index o = 0; o < Out; ++o) {  // A = W^T's kept columns: W's kept rows, in order
       if (in_row_set(room.rows, o)) std::memcpy(room.w + (t++) * Index{In}, p + o * Index{In}, sizeof(Scalar) * In);
     }
-    gemm_broadcast(In, room.w, In, room.dy, 1, kept, kept, dx.data(), n, {.mask = y, .mask_columns = columns});
-    return true;
+    gemm_broadcast(In, room.w, In, room.dy, 1, room.kept, room.kept, dx.data(), room.columns, {.mask = y, .mask_columns = columns});
   }
   /// dx = W^T dy.
   static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {

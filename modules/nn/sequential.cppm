@@ -143,10 +143,10 @@ class Sequential {
         max_batch_(max_batch) {
     expects(max_batch >= 1, "Sequential: max_batch must be at least 1");
     for (std::size_t l = 0; l < L; ++l) acts_[l] = AlignedBuffer<Scalar>(element_count(outs[l], std::size_t(max_batch)));
-    if constexpr (any_skips()) {  // two rooms: the weight step's and the input step's, which may run at once
-      zero_rows_ = AlignedBuffer<std::uint64_t>(2 * std::size_t(row_set_words(widest)));
-      zero_row_dy_ = AlignedBuffer<Scalar>(2 * element_count(widest, std::size_t(max_batch)), Init::undefined);
-      zero_row_w_ = AlignedBuffer<Scalar>(skipped_weights(), Init::undefined);
+    if constexpr (any_skips()) {  // two rooms: the second for a weight step on the helper thread
+      zero_rows_ = ScratchBuffer<std::uint64_t>(2 * std::size_t(row_set_words(widest)));
+      zero_row_dy_ = ScratchBuffer<Scalar>(2 * element_count(widest, std::size_t(max_batch)));
+      zero_row_w_ = ScratchBuffer<Scalar>(skipped_weights());
     }
     init_layers(rng, std::make_index_sequence<L>{});
   }
@@ -358,21 +358,31 @@ class Sequential {
       return most;
     }(std::make_index_sequence<L>{});
   }
-  // Layer l's room for its weight step (input = false) or its input step, or null where it does
-  // not skip zero rows or the products are bfloat16 (their kernels take no room).
-  template <std::size_t l>
-  const ZeroRowRoom* zero_row_room(bool input, ZeroRowRoom& room) {
-    if constexpr (skips_zero_rows<l>()) {
+  // Layer l's room for this backward's weight and input steps (the first of the two rooms) or,
+  // when `helper`, for a weight step on the helper thread only (the second: its row set and dy's
+  // rows, no W). Filled from the layer's output gradient (n columns: the batch's, or the gathered
+  // ones); null where the layer does not skip zero rows, the products are bfloat16 (their kernels
+  // take no room) or no step would read it (layer 0's input step takes none). The steps only read
+  // it (the input step writes W's kept rows into room.w, which the weight step never reads).
+  template <std::size_t l, bool WeightStep>
+  const ZeroRowRoom* fill_zero_row_room(Index n, ZeroRowRoom& room, bool helper = false) {
+    if constexpr (skips_zero_rows<l>() && (WeightStep || l > 0)) {
       if (products_ != Products::float32) return nullptr;
       const std::size_t words = std::size_t(row_set_words(widest)), floats = element_count(widest, std::size_t(max_batch_));
-      room.rows = zero_rows_.data() + (input ? words : 0);
-      room.dy = zero_row_dy_.data() + (input ? floats : 0);
-      room.w = input ? zero_row_w_.data() : nullptr;
+      room = {.rows = zero_rows_.data() + (helper ? words : 0),
+              .dy = zero_row_dy_.data() + (helper ? floats : 0),
+              .w = helper ? nullptr : zero_row_w_.data()};
+      Kernel<l>::leave_out_zero_rows(params_.data() + offsets[l], output_gradient<l>(n), room);
       return &room;
     } else {
-      (void)input, (void)room;
+      (void)n, (void)room, (void)helper;
       return nullptr;
     }
+  }
+  // Layer l's output gradient in the backward's buffers: n columns (the batch's, or gathered).
+  template <std::size_t l>
+  ConstBatchMap<outs[l], Scalar> output_gradient(Index n) const {
+    return batch_map<outs[l]>(grad_buffer_c<l>(), n);
   }
 
   template <std::size_t... I>
@@ -573,7 +583,8 @@ class Sequential {
   // backward_input_columns' layers, top down: the input steps on n gathered columns.
   template <std::size_t... I>
   void input_layers(Index n, const Index* columns, std::index_sequence<I...>) {
-    (backward_input_step<L - 1 - I, true, true>(n, columns), ...);
+    ZeroRowRoom room;
+    (backward_input_step<L - 1 - I, true, true>(fill_zero_row_room<L - 1 - I, false>(n, room), n, columns), ...);
   }
   template <bool Params, bool Input, std::size_t... I>
   void backward_layers(std::index_sequence<I...>) {
@@ -586,20 +597,32 @@ class Sequential {
   template <std::size_t l>
   void pipelined_layer(PairRunner& runner) {
     if constexpr (l > 0) {
-      runner.run([this] { backward_input_step<l, false>(); }, [this] { backward_weight_step<l>(); });
+      // Each thread fills a room of its own (the same rows), in its own core's cache: one room
+      // filled before both steps costs the helper the transfer of the gathered rows from the other
+      // core, more than the second scan and gather (docs/benchmarks.md, forty-second session).
+      runner.run([this] {
+        ZeroRowRoom room;
+        backward_input_step<l, false>(fill_zero_row_room<l, false>(batch_, room));
+      }, [this] {
+        ZeroRowRoom room;
+        backward_weight_step<l>(fill_zero_row_room<l, true>(batch_, room, true));
+      });
     } else {
-      backward_weight_step<0>();  // nothing left to overlap with
+      ZeroRowRoom room;
+      backward_weight_step<0>(fill_zero_row_room<0, true>(batch_, room));  // nothing left to overlap with
     }
   }
   template <std::size_t l, bool Params, bool Input>
   void backward_layer() {
-    if constexpr (Params) backward_weight_step<l>();
-    backward_input_step<l, Input>();
+    ZeroRowRoom filled;
+    const ZeroRowRoom* const room = fill_zero_row_room<l, Params>(batch_, filled);
+    if constexpr (Params) backward_weight_step<l>(room);
+    backward_input_step<l, Input>(room);
   }
-  // dW_l = g_l x_l^T and db_l = sum of g_l's columns.
+  // dW_l = g_l x_l^T and db_l = sum of g_l's columns (over the rows `room` keeps, when not null).
   template <std::size_t l>
-  void backward_weight_step() {
-    ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), batch_);
+  void backward_weight_step(const ZeroRowRoom* room) {
+    ConstBatchMap<outs[l], Scalar> g = output_gradient<l>(batch_);
     if constexpr (Kernel<l>::takes_bf16) {
       if (products_ == Products::bfloat16) {
         Kernel<l>::backward_parameters_bf16(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g, dw_x_pairs_.data(),
@@ -607,17 +630,16 @@ class Sequential {
         return;
       }
     }
-    ZeroRowRoom room;
-    Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g,
-                                   zero_row_room<l>(false, room));
+    Kernel<l>::backward_parameters(grads_.data() + offsets[l], batch_map<ins[l]>(layer_input<l>(), batch_), g, room);
   }
   // g_(l-1) = f'(x_l) * W_l^T g_l into the other ping-pong buffer (for l = 0: dL/dx when Input).
   // The gradient buffers hold the batch's columns or, when Gathered, n of them: columns[0..n) in
-  // that order (backward_input_columns), whose activations f' is read from.
+  // that order (backward_input_columns), whose activations f' is read from. Over the units `room`
+  // keeps, when not null.
   template <std::size_t l, bool Input, bool Gathered = false>
-  void backward_input_step(Index n = 0, const Index* columns = nullptr) {
+  void backward_input_step(const ZeroRowRoom* room, Index n = 0, const Index* columns = nullptr) {
     if constexpr (!Gathered) n = batch_;
-    ConstBatchMap<outs[l], Scalar> g = batch_map<outs[l]>(std::as_const(*this).template grad_buffer_c<l>(), n);
+    ConstBatchMap<outs[l], Scalar> g = output_gradient<l>(n);
     if constexpr (l > 0) {
       BatchMap<ins[l], Scalar> g_in = batch_map<ins[l]>(grad_buffer<l - 1>(), n);
       const ConstBatchMap<ins[l], Scalar> x = batch_map<ins[l]>(layer_input<l>(), batch_);
@@ -631,9 +653,7 @@ class Sequential {
             return;
           }
         }
-        ZeroRowRoom room;
-        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr,
-                                       zero_row_room<l>(true, room));
+        Kernel<l>::backward_input_relu(params_.data() + offsets[l], g, g_in, x.data(), Gathered ? columns : nullptr, room);
       } else {
         Kernel<l>::backward_input(params_.data() + offsets[l], g, g_in);
         if constexpr (Gathered) {
@@ -659,11 +679,12 @@ class Sequential {
   AlignedBuffer<Scalar> grad_b_;
   AlignedBuffer<Scalar> grad_x_;
   AlignedBuffer<Scalar> w_columns_;  // column-major (or lane-major) W of the layers whose forward takes it
-  // The backward's ZeroRowRoom regions (where any_skips): row sets, the output gradient's kept rows
-  // and, for the input step, W's: the weight step's first, then the input step's.
-  AlignedBuffer<std::uint64_t> zero_rows_;
-  AlignedBuffer<Scalar> zero_row_dy_;
-  AlignedBuffer<Scalar> zero_row_w_;
+  // The backward's ZeroRowRoom regions (where any_skips): row sets and the output gradient's kept
+  // rows, for the two rooms, and W's kept rows, for the first. Scratch: a copy of the network (a
+  // target's) gets room but not the contents, and pages no backward writes stay untouched.
+  ScratchBuffer<std::uint64_t> zero_rows_;
+  ScratchBuffer<Scalar> zero_row_dy_;
+  ScratchBuffer<Scalar> zero_row_w_;
   // Products::bfloat16's workspaces (empty until set_products asks for it): W's pairs per layer
   // (the forward's, then the backward's W^T's), the forward's input columns, the
   // weight gradient's interleaved x and dy columns, the input gradient's dy columns, and W's

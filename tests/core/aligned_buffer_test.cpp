@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <limits>
 #include <new>
+#include <utility>
 
 #include "../support/contract_throw.hpp"
 
@@ -50,4 +51,32 @@ TEST_CASE("a count too large for a size_t is std::bad_array_new_length, never a 
   // The byte count of max / 4 + 1 floats wraps: refused before any allocation is tried.
   CHECK_THROWS_AS(sac::AlignedBuffer<float>(max / sizeof(float) + 1), std::bad_array_new_length);
   CHECK_THROWS_AS(sac::AlignedBuffer<float>(max / sizeof(float) - 1), std::bad_array_new_length);
+}
+
+TEST_CASE("a ScratchBuffer's copy is room of its own of the same size, and a move empties the source") {
+  sac::ScratchBuffer<float> a(300);
+  REQUIRE(a.size() == 300);
+  CHECK(reinterpret_cast<std::uintptr_t>(a.data()) % sac::buffer_alignment == 0);
+  a.data()[0] = 1.0f;
+  sac::ScratchBuffer<float> b = a;
+  CHECK(b.size() == 300);
+  CHECK(b.data() != a.data());
+  CHECK(reinterpret_cast<std::uintptr_t>(b.data()) % sac::buffer_alignment == 0);
+  b.data()[0] = 2.0f;  // (its contents are written before they are read)
+  CHECK(a.data()[0] == 1.0f);
+  sac::ScratchBuffer<float> c(300);
+  const float* before = c.data();
+  c = a;
+  CHECK(c.data() == before);  // equal sizes: the storage is kept
+  sac::ScratchBuffer<float> d(7);
+  d = a;
+  CHECK(d.size() == 300);
+  const float* storage = a.data();
+  sac::ScratchBuffer<float> e = std::move(a);
+  CHECK(e.data() == storage);
+  CHECK(a.size() == 0);  // NOLINT: moved-from is empty by contract
+  CHECK(a.data() == nullptr);
+  sac::ScratchBuffer<float> empty;
+  const sac::ScratchBuffer<float> empty_copy = empty;
+  CHECK(empty_copy.size() == 0);
 }

@@ -9,6 +9,7 @@
 #include <limits>
 #include <vector>
 
+#include "../support/contract_throw.hpp"
 #include "../support/gradcheck.hpp"
 
 import sac.nn;
@@ -213,77 +214,104 @@ void check_zero_rows([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t seed
     dy(2, n - 1) = 0.0f;  // a single zero in a kept row
     std::vector<std::uint64_t> rows(std::size_t(sac::nn::row_set_words(Out)));
     std::vector<float> room_dy(std::size_t(Out) * std::size_t(n)), room_w(K::weight_count);
-    const sac::nn::ZeroRowRoom room{rows.data(), room_dy.data(), room_w.data()};
+    sac::nn::ZeroRowRoom room{rows.data(), room_dy.data(), room_w.data()};
     auto same = [](const auto& a, const auto& b, std::size_t count) { return std::memcmp(a, b, sizeof(float) * count) == 0; };
-
-    auto weight_gradients = [&](const Batch<In, float>& xs, const Batch<Out, float>& dys, const sac::nn::ZeroRowRoom* r) {
+    // room filled from d (cols columns) for a layer of weights w
+    auto filled = [&](const float* w, const float* d, int cols) {
+      K::leave_out_zero_rows(w, ConstBatchMap<Out, float>(d, Out, cols), room);
+      return &room;
+    };
+    auto weight_gradients = [&](const Batch<In, float>& xs, const Batch<Out, float>& dys, bool with_room) {
       std::vector<float> g(K::parameter_count, 5.0f);  // every entry overwritten
-      K::backward_parameters(g.data(), ConstBatchMap<In, float>(xs.data(), In, n), ConstBatchMap<Out, float>(dys.data(), Out, n), r);
+      K::backward_parameters(g.data(), ConstBatchMap<In, float>(xs.data(), In, n), ConstBatchMap<Out, float>(dys.data(), Out, n),
+                             with_room ? filled(p.data(), dys.data(), n) : nullptr);
       return g;
     };
-    const std::vector<float> g_full = weight_gradients(x, dy, nullptr), g_room = weight_gradients(x, dy, &room);
+    const std::vector<float> g_full = weight_gradients(x, dy, false), g_room = weight_gradients(x, dy, true);
     CHECK(same(g_full.data(), g_room.data(), g_full.size()));
-    std::vector<float> g_direct(K::parameter_count);
-    CHECK(K::weight_gradient_of_nonzero_rows(g_direct.data(), ConstBatchMap<In, float>(x.data(), In, n),
-                                             ConstBatchMap<Out, float>(dy.data(), Out, n), room));  // the rows were left out
-    int kept = 0, zeros = 0;
+    int zeros = 0;
     for (int o = 0; o < Out; ++o) {
       CHECK(sac::nn::in_row_set(rows.data(), o) == !zero[std::size_t(o)]);
-      kept += zero[std::size_t(o)] ? 0 : 1;
       zeros += zero[std::size_t(o)] ? 1 : 0;
       if (zero[std::size_t(o)]) {
         for (int i = 0; i < In; ++i) CHECK(std::bit_cast<std::uint32_t>(g_room[std::size_t(o * In + i)]) == 0u);  // +0
       }
     }
-    CHECK(kept == Out - zeros);
+    CHECK(room.kept == Out - zeros);  // the rows were left out
     CHECK(zeros > int(K::fewest_zero_rows));
+    CHECK(room.source == dy.data());
+    CHECK(room.columns == n);
 
-    auto input_gradient = [&](const float* w, const sac::nn::ZeroRowRoom* r, const std::vector<sac::nn::Index>* columns) {
+    auto input_gradient = [&](const float* w, bool with_room, const std::vector<sac::nn::Index>* columns) {
       const int cols = columns != nullptr ? int(columns->size()) : n;
       Batch<Out, float> d(Out, cols);
       for (int j = 0; j < cols; ++j) d.col(j) = dy.col(columns != nullptr ? int((*columns)[std::size_t(j)]) : j);
       Batch<In, float> dx(In, cols);
       K::backward_input_relu(w, ConstBatchMap<Out, float>(d.data(), Out, cols), BatchMap<In, float>(dx.data(), In, cols), x.data(),
-                             columns != nullptr ? columns->data() : nullptr, r);
+                             columns != nullptr ? columns->data() : nullptr, with_room ? filled(w, d.data(), cols) : nullptr);
       return dx;
     };
-    const Batch<In, float> dx_full = input_gradient(p.data(), nullptr, nullptr), dx_room = input_gradient(p.data(), &room, nullptr);
+    const Batch<In, float> dx_full = input_gradient(p.data(), false, nullptr), dx_room = input_gradient(p.data(), true, nullptr);
     CHECK(same(dx_full.data(), dx_room.data(), std::size_t(dx_full.size())));
+    CHECK(room.kept == Out - zeros);
     CHECK(dx_full.norm() > 0.0f);
     const std::vector<sac::nn::Index> columns{sac::nn::Index(n - 1), 0, 3};  // gathered columns, masked by x's listed columns
-    const Batch<In, float> some_full = input_gradient(p.data(), nullptr, &columns), some_room = input_gradient(p.data(), &room, &columns);
+    const Batch<In, float> some_full = input_gradient(p.data(), false, &columns), some_room = input_gradient(p.data(), true, &columns);
     CHECK(same(some_full.data(), some_room.data(), std::size_t(some_full.size())));
     CHECK(same(some_room.col(1).data(), dx_room.col(0).data(), std::size_t(In)));
+    CHECK(room.kept == Out - zeros);  // (row 2's zero is in column n - 1, among the gathered ones: still a kept row)
+    CHECK(room.columns == 3);
 
     // a left-out unit's W row with an infinity: that unit is kept, and dx has the full product's NaNs
     std::vector<float> w_bad = p;
     w_bad[std::size_t(16 * In + 3)] = std::numeric_limits<float>::infinity();
-    const Batch<In, float> bad_full = input_gradient(w_bad.data(), nullptr, nullptr), bad_room = input_gradient(w_bad.data(), &room, nullptr);
+    const Batch<In, float> bad_full = input_gradient(w_bad.data(), false, nullptr), bad_room = input_gradient(w_bad.data(), true, nullptr);
     CHECK(same(bad_full.data(), bad_room.data(), std::size_t(bad_full.size())));
     CHECK(sac::nn::in_row_set(rows.data(), 16));
+    CHECK(room.kept == Out - zeros + 1);
     CHECK(bad_full.hasNaN());
+    // ... and the weight gradient, with that unit kept, has the bits of the full product still
+    std::vector<float> g_bad_w(K::parameter_count, 5.0f);
+    K::backward_parameters(g_bad_w.data(), ConstBatchMap<In, float>(x.data(), In, n), ConstBatchMap<Out, float>(dy.data(), Out, n),
+                           filled(w_bad.data(), dy.data(), n));
+    CHECK(room.kept == Out - zeros + 1);
+    CHECK(same(g_full.data(), g_bad_w.data(), g_full.size()));
     // x with an infinity: the weight gradient takes the full product (NaN in the zero rows' dW too)
     Batch<In, float> x_bad = x;
     x_bad(1, 2) = std::numeric_limits<float>::infinity();
-    const std::vector<float> gb_full = weight_gradients(x_bad, dy, nullptr), gb_room = weight_gradients(x_bad, dy, &room);
+    const std::vector<float> gb_full = weight_gradients(x_bad, dy, false), gb_room = weight_gradients(x_bad, dy, true);
     CHECK(same(gb_full.data(), gb_room.data(), gb_full.size()));
     CHECK(std::isnan(gb_full[std::size_t(0 * In + 1)]));  // row 0 of dy is zero: inf * 0
-    // dy zero throughout: dW = +0
+    // dy zero throughout: every row left out, dW = +0 and dx = +0
     const Batch<Out, float> dy_zero = Batch<Out, float>::Zero(Out, n);
-    const std::vector<float> gz_full = weight_gradients(x, dy_zero, nullptr), gz_room = weight_gradients(x, dy_zero, &room);
+    const std::vector<float> gz_full = weight_gradients(x, dy_zero, false), gz_room = weight_gradients(x, dy_zero, true);
+    CHECK(room.kept == 0);
     CHECK(same(gz_full.data(), gz_room.data(), gz_full.size()));
-    // exactly fewest_zero_rows zero rows: left out; one fewer: the full products
+    Batch<In, float> dxz_full(In, n), dxz_room(In, n);
+    K::backward_input_relu(p.data(), ConstBatchMap<Out, float>(dy_zero.data(), Out, n), BatchMap<In, float>(dxz_full.data(), In, n), x.data());
+    K::backward_input_relu(p.data(), ConstBatchMap<Out, float>(dy_zero.data(), Out, n), BatchMap<In, float>(dxz_room.data(), In, n), x.data(),
+                           nullptr, filled(p.data(), dy_zero.data(), n));
+    CHECK(same(dxz_full.data(), dxz_room.data(), std::size_t(dxz_full.size())));
+    // exactly fewest_zero_rows zero rows: left out; one fewer, or one of them with a W row not
+    // finite: kept (room.kept = Out), and the full products
     for (const int zero_rows : {int(K::fewest_zero_rows), int(K::fewest_zero_rows) - 1}) {
-      Batch<Out, float> dy_some = Batch<Out, float>::Ones(Out, n);
-      for (int o = 0; o < zero_rows; ++o) dy_some.row(3 * o).setZero();  // (3 o < Out: distinct rows, spread)
-      std::vector<float> g_some(K::parameter_count);
-      Batch<In, float> dx_some(In, n);
-      const bool leaves_out = zero_rows == int(K::fewest_zero_rows);
-      CHECK(K::weight_gradient_of_nonzero_rows(g_some.data(), ConstBatchMap<In, float>(x.data(), In, n),
-                                               ConstBatchMap<Out, float>(dy_some.data(), Out, n), room) == leaves_out);
-      CHECK(K::backward_input_relu_of_nonzero_rows(p.data(), ConstBatchMap<Out, float>(dy_some.data(), Out, n),
-                                                   BatchMap<In, float>(dx_some.data(), In, n), x.data(), nullptr, room) == leaves_out);
+      for (const bool bad_w : {false, true}) {
+        Batch<Out, float> dy_some = Batch<Out, float>::Ones(Out, n);
+        for (int o = 0; o < zero_rows; ++o) dy_some.row(3 * o).setZero();  // (3 o < Out: distinct rows, spread)
+        std::vector<float> w = p;
+        if (bad_w) w[std::size_t(3 * In)] = std::numeric_limits<float>::quiet_NaN();  // unit 3's W row
+        (void)filled(w.data(), dy_some.data(), n);
+        CHECK((room.kept < Out) == (zero_rows == int(K::fewest_zero_rows) && !bad_w));
+      }
     }
+    // a room filled from another dy is a contract violation
+    sac::test::ThrowOnContract guard;
+    (void)filled(p.data(), dy.data(), n);
+    const Batch<Out, float> dy_copy = dy;
+    std::vector<float> g_other(K::parameter_count);
+    CHECK_THROWS_AS(K::backward_parameters(g_other.data(), ConstBatchMap<In, float>(x.data(), In, n),
+                                           ConstBatchMap<Out, float>(dy_copy.data(), Out, n), &room),
+                    sac::test::ContractBroken);
   }
 }
 }  // namespace

@@ -686,6 +686,10 @@ void check_switched_off_units([[maybe_unused]] int batch, [[maybe_unused]] std::
     (void)net.forward(x);
     net.backward(dy, two);
     CHECK(std::memcmp(net.gradients().data(), g.data(), sizeof(float) * g.size()) == 0);
+    Net copy = net;  // its backward workspaces are room of its own (ScratchBuffer), filled as it runs
+    (void)copy.forward(x);
+    copy.backward(dy, two);
+    CHECK(std::memcmp(copy.gradients().data(), g.data(), sizeof(float) * g.size()) == 0);
     const std::vector<Eigen::Index> columns{5, 0, Eigen::Index(batch - 1)};
     Batch<16, float> dy_some(16, 3);
     for (int j = 0; j < 3; ++j) dy_some.col(j) = dy.col(columns[std::size_t(j)]);
