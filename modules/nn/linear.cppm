@@ -239,24 +239,6 @@ struct LinearKernel {
     expects(room.source == dy.data() && room.columns == dy.cols(), "LinearKernel: the ZeroRowRoom was filled from another dy");
     return room.kept < Out;
   }
-  /// backward_parameters()' dW^T = x dy^T over the kept rows of dy (room.dy), for finite x. Each
-  /// entry of the full product is a chain of fused multiply-adds from +0 over the batch; a zero row
-  /// of dy makes its column of dW^T a chain of x(i, j) * (+-0) terms, +0 for finite x, and leaves
-  /// the other columns' chains as they are. So the product runs on the kept rows gathered, into
-  /// dW^T's first columns, which then move to their own columns, right to left (column t goes to
-  /// o >= t, past every column not yet moved), the others set to +0.
-  static void weight_gradient_of_kept_rows(Scalar* g, ConstBatchMap<In, Scalar> x, const ZeroRowRoom& room) {
-    gemm_broadcast(In, x.data(), In, room.dy, room.kept, 1, x.cols(), g, room.kept);
-    Index t = room.kept;  // kept rows not yet placed
-    for (Index o = Out - 1; o >= 0; --o) {
-      Scalar* column = g + o * Index{In};
-      if (in_row_set(room.rows, o)) {
-        if (--t != o) std::memcpy(column, g + t * Index{In}, sizeof(Scalar) * In);
-      } else {
-        std::fill_n(column, In, Scalar{0});
-      }
-    }
-  }
   /// Whether backward_input_relu() is there: the tiled kernel computes dx (In a multiple of 16).
   static constexpr bool fuses_relu_backward = tiled_gemm_serves<Scalar, In>();
   /// dx = f'(y) * W^T dy for f = ReLU, with f' read off the layer input's activated values y (In x
@@ -269,19 +251,6 @@ struct LinearKernel {
     static_assert(fuses_relu_backward, "backward_input_relu needs the tiled kernel (float, In a multiple of 16, AVX-512 or AVX2)");
     if (room != nullptr && leaves_out_rows(*room, dy)) return input_gradient_of_kept_rows(p, dx, y, columns, *room);
     gemm_broadcast(In, p, In, dy.data(), 1, Out, Out, dx.data(), dy.cols(), {.mask = y, .mask_columns = columns});
-  }
-  /// backward_input_relu()'s dx = W^T dy over k, the kept units (room.dy's rows, whose rows of W
-  /// it gathers into room.w). Each entry of the full product is a chain of fused multiply-adds over
-  /// k in order; a left-out unit's terms are W(k, i) * (+-0) = +-0 for its finite W, which leave
-  /// the chain's sum as it is (from +0 it is never -0), so the chain over the kept units, in the
-  /// same order, has the same bits.
-  static void input_gradient_of_kept_rows(const Scalar* p, BatchMap<In, Scalar> dx, const Scalar* y, const Index* columns,
-                                          const ZeroRowRoom& room) {
-    Index t = 0;
-    for (Index o = 0; o < Out; ++o) {  // A = W^T's kept columns: W's kept rows, in order
-      if (in_row_set(room.rows, o)) std::memcpy(room.w + (t++) * Index{In}, p + o * Index{In}, sizeof(Scalar) * In);
-    }
-    gemm_broadcast(In, room.w, In, room.dy, 1, room.kept, room.kept, dx.data(), room.columns, {.mask = y, .mask_columns = columns});
   }
   /// dx = W^T dy.
   static void backward_input(const Scalar* p, ConstBatchMap<Out, Scalar> dy, BatchMap<In, Scalar> dx) {
@@ -379,6 +348,38 @@ struct LinearKernel {
   // copy of W on the stack (at most 32 KB): its products go through the tiled kernels on a copy.
   static constexpr bool narrow_input =
       !tiled_gemm_serves<Scalar, In>() && tiled_gemm_serves<Scalar, Out>() && weight_count <= 8192;
+  // backward_parameters()' dW^T = x dy^T over the kept rows of dy (room.dy), for finite x. Each
+  // entry of the full product is a chain of fused multiply-adds from +0 over the batch; a zero row
+  // of dy makes its column of dW^T a chain of x(i, j) * (+-0) terms, +0 for finite x, and leaves
+  // the other columns' chains as they are. So the product runs on the kept rows gathered, into
+  // dW^T's first columns, which then move to their own columns, right to left (column t goes to
+  // o >= t, past every column not yet moved), the others set to +0.
+  static void weight_gradient_of_kept_rows(Scalar* g, ConstBatchMap<In, Scalar> x, const ZeroRowRoom& room) {
+    gemm_broadcast(In, x.data(), In, room.dy, room.kept, 1, x.cols(), g, room.kept);
+    Index t = room.kept;  // kept rows not yet placed
+    for (Index o = Out - 1; o >= 0; --o) {
+      Scalar* column = g + o * Index{In};
+      if (in_row_set(room.rows, o)) {
+        if (--t != o) std::memcpy(column, g + t * Index{In}, sizeof(Scalar) * In);
+      } else {
+        std::fill_n(column, In, Scalar{0});
+      }
+    }
+  }
+  // backward_input_relu()'s dx = W^T dy over k, the kept units (room.dy's rows, whose rows of W
+  // it gathers into room.w). Each entry of the full product is a chain of fused multiply-adds over
+  // k in order; a left-out unit's terms are W(k, i) * (+-0) = +-0 for its finite W, which leave
+  // the chain's sum as it is (from +0 it is never -0), so the chain over the kept units, in the
+  // same order, has the same bits.
+  static void input_gradient_of_kept_rows(const Scalar* p, BatchMap<In, Scalar> dx, const Scalar* y, const Index* columns,
+                                          const ZeroRowRoom& room) {
+    expects(room.w != nullptr, "LinearKernel::backward_input_relu: the ZeroRowRoom has no room for W's kept rows");
+    Index t = 0;
+    for (Index o = 0; o < Out; ++o) {  // A = W^T's kept columns: W's kept rows, in order
+      if (in_row_set(room.rows, o)) std::memcpy(room.w + (t++) * Index{In}, p + o * Index{In}, sizeof(Scalar) * In);
+    }
+    gemm_broadcast(In, room.w, In, room.dy, 1, room.kept, room.kept, dx.data(), room.columns, {.mask = y, .mask_columns = columns});
+  }
 };
 
 /// Checks at compile time that a batch expression has `Rows` rows, naming the mistake.

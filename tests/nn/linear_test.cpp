@@ -312,6 +312,14 @@ void check_zero_rows([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t seed
     CHECK_THROWS_AS(K::backward_parameters(g_other.data(), ConstBatchMap<In, float>(x.data(), In, n),
                                            ConstBatchMap<Out, float>(dy_copy.data(), Out, n), &room),
                     sac::test::ContractBroken);
+    // ... and so is an input gradient from a room without room for W's rows (a weight step's)
+    sac::nn::ZeroRowRoom weight_room{rows.data(), room_dy.data(), nullptr};
+    K::leave_out_zero_rows(p.data(), ConstBatchMap<Out, float>(dy.data(), Out, n), weight_room);
+    REQUIRE(weight_room.kept < Out);
+    Batch<In, float> dx_other(In, n);
+    CHECK_THROWS_AS(K::backward_input_relu(p.data(), ConstBatchMap<Out, float>(dy.data(), Out, n),
+                                           BatchMap<In, float>(dx_other.data(), In, n), x.data(), nullptr, &weight_room),
+                    sac::test::ContractBroken);
   }
 }
 }  // namespace
