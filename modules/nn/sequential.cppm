@@ -598,8 +598,9 @@ class Sequential {
   void pipelined_layer(PairRunner& runner) {
     if constexpr (l > 0) {
       // Each thread fills a room of its own (the same rows), in its own core's cache: one room
-      // filled before both steps costs the helper the transfer of the gathered rows from the other
-      // core, more than the second scan and gather (docs/benchmarks.md, forty-second session).
+      // filled before both steps made this backward slower than the second scan and gather cost,
+      // likely as the helper reads rows gathered in the other core's cache (docs/benchmarks.md,
+      // forty-second session).
       runner.run([this] {
         ZeroRowRoom room;
         backward_input_step<l, false>(fill_zero_row_room<l, false>(batch_, room));
