@@ -206,14 +206,13 @@ struct LinearKernel {
   }
   /// dW = dy x^T and db = sum over columns of dy (overwriting the gradient array). With `room`
   /// (filled from this dy by leave_out_zero_rows), dW's rows of the units left out are set to +0
-  /// and the product runs over the kept rows only, when x is finite: the same bits.
+  /// and the product runs over the kept rows only, when x is finite: the same bits (a non-finite x
+  /// takes the full product, as weight_gradient_of_kept_rows says).
   static void backward_parameters(Scalar* g, ConstBatchMap<In, Scalar> x, ConstBatchMap<Out, Scalar> dy,
                                   const ZeroRowRoom* room = nullptr) {
     if constexpr (tiled_gemm_serves<Scalar, In>()) {
       // dW^T = x dy^T: row-major dW is column-major dW^T (In x Out), A = x, B(j, o) = dy(o, j).
-      if (room != nullptr && leaves_out_rows(*room, dy) && all_finite(x.data(), Index{In} * x.cols())) {
-        weight_gradient_of_kept_rows(g, x, *room);
-      } else {
+      if (room == nullptr || !leaves_out_rows(*room, dy) || !weight_gradient_of_kept_rows(g, x, *room)) {
         gemm_broadcast(In, x.data(), In, dy.data(), Out, 1, x.cols(), g, Out);
       }
     } else if constexpr (narrow_input) {
@@ -354,8 +353,20 @@ struct LinearKernel {
   // the other columns' chains as they are. So the product runs on the kept rows gathered, into
   // dW^T's first columns, which then move to their own columns, right to left (column t goes to
   // o >= t, past every column not yet moved), the others set to +0.
-  static void weight_gradient_of_kept_rows(Scalar* g, ConstBatchMap<In, Scalar> x, const ZeroRowRoom& room) {
-    gemm_broadcast(In, x.data(), In, room.dy, room.kept, 1, x.cols(), g, room.kept);
+  // Whether x is finite is read off the product, not off x: an infinite or NaN x(i, j) puts a
+  // term dy(o, j) x(i, j), infinite or NaN (0 x inf is NaN, in a fused multiply-add too), into
+  // the chain of dW(o, i) for every kept unit o, and a chain that meets one never becomes finite
+  // again. So x is finite if the first kept unit's row of dW is, a check of In entries instead of
+  // x's In x batch. (A finite x whose sums overflow fails the check as well, and takes the full
+  // product, the same bits.) With every row left out there is no such row and x itself is read.
+  // Returns false, writing nothing that the full product will not overwrite, when x is not finite.
+  [[nodiscard]] static bool weight_gradient_of_kept_rows(Scalar* g, ConstBatchMap<In, Scalar> x, const ZeroRowRoom& room) {
+    if (room.kept == 0) {
+      if (!all_finite(x.data(), Index{In} * x.cols())) return false;
+    } else {
+      gemm_broadcast(In, x.data(), In, room.dy, room.kept, 1, x.cols(), g, room.kept);
+      if (!all_finite(g, In)) return false;
+    }
     Index t = room.kept;  // kept rows not yet placed
     for (Index o = Out - 1; o >= 0; --o) {
       Scalar* column = g + o * Index{In};
@@ -365,6 +376,7 @@ struct LinearKernel {
         std::fill_n(column, In, Scalar{0});
       }
     }
+    return true;
   }
   // backward_input_relu()'s dx = W^T dy over k, the kept units (room.dy's rows, whose rows of W
   // it gathers into room.w). Each entry of the full product is a chain of fused multiply-adds over

@@ -282,11 +282,33 @@ void check_zero_rows([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t seed
     const std::vector<float> gb_full = weight_gradients(x_bad, dy, false), gb_room = weight_gradients(x_bad, dy, true);
     CHECK(same(gb_full.data(), gb_room.data(), gb_full.size()));
     CHECK(std::isnan(gb_full[std::size_t(0 * In + 1)]));  // row 0 of dy is zero: inf * 0
+    // ... and so does a NaN in x's last entry (the check is read off the first kept unit's row of
+    // dW, whose chains all meet x's bad entry)
+    Batch<In, float> x_nan = x;
+    x_nan(In - 1, n - 1) = std::numeric_limits<float>::quiet_NaN();
+    const std::vector<float> gn_full = weight_gradients(x_nan, dy, false), gn_room = weight_gradients(x_nan, dy, true);
+    CHECK(same(gn_full.data(), gn_room.data(), gn_full.size()));
+    CHECK(std::isnan(gn_full[std::size_t(0 * In + In - 1)]));
+    // finite x and dy whose sums overflow, in the first kept unit's row (the check fails: the full
+    // product) and in a later one (the check passes: the kept rows' product), with the full bits
+    for (const int big_row : {2, Out - 2}) {
+      Batch<Out, float> dy_big = dy;
+      REQUIRE(!zero[std::size_t(big_row)]);
+      dy_big.row(big_row).setConstant(3.0e38f);
+      const std::vector<float> go_full = weight_gradients(x, dy_big, false), go_room = weight_gradients(x, dy_big, true);
+      CHECK(room.kept == Out - zeros);
+      CHECK(same(go_full.data(), go_room.data(), go_full.size()));
+      CHECK(std::isinf(*std::max_element(go_full.begin() + big_row * In, go_full.begin() + (big_row + 1) * In)));
+    }
     // dy zero throughout: every row left out, dW = +0 and dx = +0
     const Batch<Out, float> dy_zero = Batch<Out, float>::Zero(Out, n);
     const std::vector<float> gz_full = weight_gradients(x, dy_zero, false), gz_room = weight_gradients(x, dy_zero, true);
     CHECK(room.kept == 0);
     CHECK(same(gz_full.data(), gz_room.data(), gz_full.size()));
+    const std::vector<float> gzb_full = weight_gradients(x_bad, dy_zero, false), gzb_room = weight_gradients(x_bad, dy_zero, true);
+    CHECK(room.kept == 0);  // no kept row to read x's finiteness off: x itself is read
+    CHECK(same(gzb_full.data(), gzb_room.data(), gzb_full.size()));
+    CHECK(std::isnan(gzb_full[std::size_t(5 * In + 1)]));
     Batch<In, float> dxz_full(In, n), dxz_room(In, n);
     K::backward_input_relu(p.data(), ConstBatchMap<Out, float>(dy_zero.data(), Out, n), BatchMap<In, float>(dxz_full.data(), In, n), x.data());
     K::backward_input_relu(p.data(), ConstBatchMap<Out, float>(dy_zero.data(), Out, n), BatchMap<In, float>(dxz_room.data(), In, n), x.data(),
