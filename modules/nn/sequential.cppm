@@ -217,21 +217,24 @@ class Sequential {
     return output();
   }
   /// Copies the batch x (in x B, B <= max_batch) into the input workspace, for forward_columns().
+  /// With a two-thread runner the copies of W that a tiled batch's forward reads are made on both
+  /// threads, each writing half of a wide layer's rows (the same copies; stage_split says which).
   template <class X>
-  void load(const MatrixBase<X>& x) {
+  void load(const MatrixBase<X>& x, PairRunner* runner = nullptr) {
     require_rows<in, X>();
     const Index batch = x.cols();
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
     batch_map<in>(input_.data(), batch) = x;
     batch_ = batch;
     loaded_ = batch;
-    stage_weights();
+    stage_weights(runner);
   }
   /// Loads two batches side by side: x (B columns) at column 0 and x2 at column pair_offset(B),
   /// for forward_columns() on each (at once on two threads). The batch is then x's: output() and
   /// backward() refer to it; output_columns() reads x2's outputs. Needs pair_offset(B) + B2 <= max_batch.
+  /// A two-thread runner shares the copies of W between its threads, as load() says.
   template <class X, class X2>
-  void load_pair(const MatrixBase<X>& x, const MatrixBase<X2>& x2) {
+  void load_pair(const MatrixBase<X>& x, const MatrixBase<X2>& x2, PairRunner* runner = nullptr) {
     require_rows<in, X>();
     require_rows<in, X2>();
     const Index b = x.cols(), b2 = x2.cols(), second = pair_offset(b);
@@ -240,7 +243,7 @@ class Sequential {
     batch_map<in>(input_.data() + std::size_t(in) * std::size_t(second), b2) = x2;
     batch_ = b;
     loaded_ = second + b2;
-    stage_weights();
+    stage_weights(runner);
   }
   /// Where load_pair() puts the second batch after a first of b columns: the next multiple of column_alignment.
   [[nodiscard]] static constexpr Index pair_offset(Index b) noexcept {
@@ -439,12 +442,12 @@ class Sequential {
   // float copy, until the lane-major copy takes its room), and made only when it is not there: in
   // an update the critics' copies made for the actor step serve the next update's critic step,
   // and on one thread the policy's copies for step 1's s' serve step 3's s.
-  void stage_weights() {
+  void stage_weights(PairRunner* runner = nullptr) {
     const bool checked = check_unchanged();
     staged_bf16_ = products_ == Products::bfloat16;
     const bool dots = staged_bf16_ && !dot_pairs_fresh_ && (batch_ == 1 || second_batch() == 1);
     const bool tiled = batch_ >= tiled_batch || second_batch() >= tiled_batch;
-    stage_layers(tiled, dots, std::make_index_sequence<L>{});
+    stage_layers(tiled, dots, runner, std::make_index_sequence<L>{});
     narrow_columns_fresh_ = true;
     dot_pairs_fresh_ = dot_pairs_fresh_ || dots;
     if (tiled) (staged_bf16_ ? forward_pairs_fresh_ : tiled_columns_fresh_) = true;
@@ -535,15 +538,43 @@ class Sequential {
   }
   // Columns of load_pair()'s second batch (0 after load()).
   [[nodiscard]] Index second_batch() const noexcept { return loaded_ > batch_ ? loaded_ - pair_offset(batch_) : 0; }
+  // Which rows of a layer's W one stage_layer() call copies: all, or on two threads each half.
+  enum class RowHalf { all, first, second };
+  // Whether layer l's column-major copy for tiled batches is made half on each thread: a layer
+  // whose rows split into halves of whole 16 x 16 blocks. Each thread then reads the rows that its
+  // half of an optimiser step (Adam::apply on two halves of the parameters) has just written, in
+  // its own core's cache. In a profile of the two-thread update, one thread copying the policy's
+  // 256 x 256 W took about 47 us, where a copy on one thread takes about 8 (docs/benchmarks.md,
+  // forty-third session). Same copies, bit for bit.
+  template <std::size_t l>
+  static constexpr bool stage_split() {
+    return Kernel<l>::stages_columns && !Kernel<l>::columns_at_any_batch && outs[l] % 32 == 0 && ins[l] % 16 == 0;
+  }
   template <std::size_t... I>
-  void stage_layers(bool tiled, bool dots, std::index_sequence<I...>) {
-    (stage_layer<I>(tiled, dots), ...);
+  void stage_layers(bool tiled, bool dots, PairRunner* runner, std::index_sequence<I...>) {
+    if (runner != nullptr && runner->threads() == 2 && tiled && !staged_bf16_ && !tiled_columns_fresh_ && (stage_split<I>() || ...)) {
+      runner->run([&] { (stage_layer<I>(tiled, dots, RowHalf::first), ...); },
+                  [&] { (stage_layer<I>(tiled, dots, RowHalf::second), ...); });
+      return;
+    }
+    (stage_layer<I>(tiled, dots, RowHalf::all), ...);
   }
   // Layer l's copies for the loaded batches, those not already there: the column-major float copy,
   // or with bfloat16 products the forward's pairs (`tiled`) and the one-column forward's row-major
-  // pairs (`dots`; stage_weights asks only when they are out of date).
+  // pairs (`dots`; stage_weights asks only when they are out of date). With `half` first, the
+  // stage_split layers' copies get their first half of rows and every other copy is made whole;
+  // with second, only the stage_split layers' second halves.
   template <std::size_t l>
-  void stage_layer(bool tiled, bool dots) {
+  void stage_layer(bool tiled, bool dots, RowHalf half) {
+    if constexpr (stage_split<l>()) {
+      if (half != RowHalf::all) {  // (stage_layers asks for halves of a tiled float copy that is not fresh)
+        const Index rows = outs[l] / 2;
+        to_column_major_rows(outs[l], ins[l], params_.data() + offsets[l], w_columns_.data() + column_offsets[l],
+                             half == RowHalf::first ? 0 : rows, rows);
+        return;
+      }
+    }
+    if (half == RowHalf::second) return;
     if constexpr (Kernel<l>::stages_columns) {  // (to_column_major is float-only: not named for other layers)
       if constexpr (Kernel<l>::takes_bf16) {
         if (staged_bf16_) {  // the forward of a tiled batch takes the pairs, never the float copy

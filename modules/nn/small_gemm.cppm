@@ -1166,6 +1166,37 @@ void gemm_under_four_rows(Index m, const float* a, const float* b, Index k, floa
 #endif
 }
 
+/// Rows [first, first + count) of to_column_major(rows, cols, in, out): those rows' entries of the
+/// column-major copy are written, the others left as they are, so two threads may each write a
+/// range (a staged W, each thread the rows its half of the optimiser step just wrote). Every size
+/// a multiple of 16: whole 16 x 16 blocks in registers (four 8 x 8 on AVX2), as to_column_major.
+void to_column_major_rows(Index rows, Index cols, const float* in, float* out, Index first, Index count) {
+  expects(rows % 16 == 0 && cols % 16 == 0 && first % 16 == 0 && count % 16 == 0 && first >= 0 && count >= 0 &&
+              first + count <= rows,
+          "to_column_major_rows: every size must be a multiple of 16, and the rows must lie in the matrix");
+  const Index last = first + count;
+#if defined(SAC_SIMD_AVX512)
+  for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns
+    for (Index i = first; i < last; i += 16) tiled::transpose16<true>(in + i * cols + j, cols, out + j * rows + i, rows);
+  }
+#elif defined(SAC_SIMD_AVX2)
+  // (The 8 x 8 loop of to_column_major's edges, down strips of 16 columns instead of 8, visits the
+  // same blocks in the same order, but its per-block bounds cost it the gain: nn_bench
+  // ToColumnMajor, 10 alternations, fastest 13.2 against 11.4 us at 256 x 256, 0.47 against 0.28 at 64 x 64.)
+  for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns
+    for (Index i = first; i < last; i += 16) {
+      for (Index ii = i; ii < i + 16; ii += 8) {
+        for (Index jj = j; jj < j + 16; jj += 8) tiled::transpose8(in + ii * cols + jj, cols, out + jj * rows + ii, rows);
+      }
+    }
+  }
+#else
+  for (Index i = first; i < last; ++i) {
+    for (Index j = 0; j < cols; ++j) out[j * rows + i] = in[i * cols + j];
+  }
+#endif
+}
+
 /// Writes the rows x cols row-major matrix at `in` into `out` column-major (the same matrix in the
 /// other storage order): when rows is a multiple of 16 and cols 2 to 8 (the input layers of 3 and 4
 /// features), by permutes of 16 rows in registers; otherwise by 16 x 16 blocks in registers, the
@@ -1180,9 +1211,7 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
   }
 #if defined(SAC_SIMD_AVX512)
   if (rows % 16 == 0 && cols % 16 == 0) {  // whole blocks only: this loop of its own runs 64 x 64 twice as fast
-    for (Index j = 0; j < cols; j += 16) {
-      for (Index i = 0; i < rows; i += 16) tiled::transpose16<true>(in + i * cols + j, cols, out + j * rows + i, rows);
-    }
+    to_column_major_rows(rows, cols, in, out, 0, rows);
     return;
   }
   if (rows % 16 == 0) {
@@ -1210,18 +1239,9 @@ void to_column_major(Index rows, Index cols, const float* in, float* out) {
   }
   return;
 #elif defined(SAC_SIMD_AVX2)
-  // 16 x 16 blocks, four of 8 x 8 in registers: each line read and written whole. (The 8 x 8 loop
-  // below, down strips of 16 columns instead of 8, visits the same blocks in the same order, but its
-  // per-block bounds cost it the gain: nn_bench ToColumnMajor, 10 alternations, fastest 13.2
-  // against 11.4 us at 256 x 256, 0.47 against 0.28 at 64 x 64.)
+  // 16 x 16 blocks, four of 8 x 8 in registers: each line read and written whole.
   if (rows % 16 == 0 && cols % 16 == 0) {
-    for (Index j = 0; j < cols; j += 16) {  // down each strip of 16 columns
-      for (Index i = 0; i < rows; i += 16) {
-        for (Index ii = i; ii < i + 16; ii += 8) {
-          for (Index jj = j; jj < j + 16; jj += 8) tiled::transpose8(in + ii * cols + jj, cols, out + jj * rows + ii, rows);
-        }
-      }
-    }
+    to_column_major_rows(rows, cols, in, out, 0, rows);
     return;
   }
   if (rows >= 8 && cols >= 8) {  // else no whole block (an input layer's 3 or 4 rows of dW): entry by entry below

@@ -69,7 +69,7 @@ class SquashedGaussianPolicy {
   template <class X>
   void sample(const nn::MatrixBase<X>& states, Rng& rng, PairRunner* runner = nullptr) {
     expects_batch(states.cols());
-    net_.load(states);
+    net_.load(states, runner);  // (a two-thread runner makes the copies of W on both threads, too)
     batch_ = states.cols();
     // eps in the order of the samples, then each sample's maths: draws do not depend on the split.
     for (std::size_t k = 0; k < std::size_t(A) * std::size_t(batch_); ++k) eps_.data()[k] = rng.normal<Scalar>();
@@ -88,7 +88,7 @@ class SquashedGaussianPolicy {
                    PairRunner* runner = nullptr) {
     expects_batch(states.cols());
     expects_batch(next_states.cols());
-    net_.load_pair(states, next_states);
+    net_.load_pair(states, next_states, runner);
     batch_ = states.cols();
     next_batch_ = next_states.cols();
     next_begin_ = Network::pair_offset(batch_);

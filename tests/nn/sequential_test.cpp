@@ -233,6 +233,52 @@ TEST_CASE("a forward after the parameters change uses the new weights, on both k
 }
 
 namespace {
+// load() and load_pair() with a two-thread runner make the tiled batch's copies of W on both
+// threads, each writing half of a layer's rows where they split into 16 x 16 blocks (hidden 64),
+// the whole copy on one thread where they do not (hidden 48). After each change of the
+// parameters, every forward gives the bits of a network that loads on one thread: a thread
+// that left its half unwritten would leave the old weights in it.
+template <class H>
+void check_two_thread_staging() {
+  using Net = sac::nn::Mlp<3, 2, H>;
+  sac::Rng rng(21);
+  Net net(rng, 2 * Net::tiled_batch + 32), reference = net;
+  sac::PairRunner two(2);
+  sac::Rng data(5);
+  Batch<3> x(3, Net::tiled_batch + 3), x2(3, Net::tiled_batch);
+  const auto bits = [](const auto& m) { return std::span<const float>(m.data(), std::size_t(m.size())); };
+  for (int round = 0; round < 3; ++round) {
+    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = data.normal_float();
+    for (Eigen::Index i = 0; i < x2.size(); ++i) x2.data()[i] = data.normal_float();
+    for (std::size_t i = 0; i < Net::parameter_count; ++i) {  // a step that moves every entry, as Adam's does
+      const float step = 0.01f * data.normal_float();
+      net.parameters()[i] += step;
+      reference.parameters()[i] += step;
+    }
+    INFO("round " << round);
+    const Batch<2> y = reference.forward(x), y2 = reference.forward(x2);
+    net.load_pair(x, x2, &two);
+    const Eigen::Index second = Net::pair_offset(x.cols());
+    two.run([&] { net.forward_columns(0, x.cols()); }, [&] { net.forward_columns(second, x2.cols()); });
+    CHECK(sac::nn::bitwise_equal(bits(net.output()), bits(y)));
+    CHECK(sac::nn::bitwise_equal(bits(net.output_columns(second, x2.cols())), bits(y2)));
+    for (float& p : net.parameters()) p *= 0.75f;  // and load() on its own, after another change
+    for (float& p : reference.parameters()) p *= 0.75f;
+    const Batch<2> y_single = reference.forward(x);
+    net.load(x, &two);
+    Net::split_columns(x.cols(), &two, [&](Eigen::Index begin, Eigen::Index count) { net.forward_columns(begin, count); });
+    CHECK(sac::nn::bitwise_equal(bits(net.output()), bits(y_single)));
+  }
+}
+}  // namespace
+
+TEST_CASE("loads with a two-thread runner copy W on both threads, with the bits of a one-thread load") {
+  check_two_thread_staging<Hidden<64, 64>>();  // halves of 32 rows
+  check_two_thread_staging<Hidden<48, 48>>();  // 48 rows: one thread copies them all
+  check_two_thread_staging<Hidden<256, 256>>();
+}
+
+namespace {
 // A one-column forward of `net` against that of a copy of `pristine` (which never ran a forward,
 // so its copy reads W as it is): the same bits, NaNs included.
 template <class Net>

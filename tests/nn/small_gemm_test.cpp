@@ -15,6 +15,8 @@
 #include <immintrin.h>  // _mm512_reduce_add_ps, the reduction gemm_dot's sums are checked against
 #endif
 
+#include "../support/contract_throw.hpp"
+
 import sac.nn;
 
 namespace small_gemm_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
@@ -111,6 +113,35 @@ TEST_CASE("to_column_major transposes the storage order exactly") {
     INFO(rows << " x " << cols);
     CHECK(exact);
   }
+}
+
+TEST_CASE("to_column_major_rows writes its rows' entries of the copy and leaves the others") {
+  for (auto [rows, cols, first, count] : {std::array<Index, 4>{256, 256, 0, 128}, {256, 256, 128, 128}, {64, 32, 16, 32},
+                                          {32, 48, 0, 32}, {48, 16, 32, 16}, {16, 16, 0, 0}}) {
+    std::vector<float> in(std::size_t(rows * cols)), out(std::size_t(rows * cols), -1.0f);
+    for (std::size_t i = 0; i < in.size(); ++i) in[i] = float(i);
+    sac::nn::to_column_major_rows(rows, cols, in.data(), out.data(), first, count);
+    bool exact = true;
+    for (Index i = 0; i < rows; ++i) {
+      const bool written = i >= first && i < first + count;
+      for (Index j = 0; j < cols; ++j) {
+        exact = exact && out[std::size_t(j * rows + i)] == (written ? in[std::size_t(i * cols + j)] : -1.0f);
+      }
+    }
+    INFO(rows << " x " << cols << ", rows " << first << " + " << count);
+    CHECK(exact);
+  }
+  // two ranges that cover the rows give to_column_major's copy
+  std::vector<float> in(64 * 48), whole(in.size()), halves(in.size());
+  for (std::size_t i = 0; i < in.size(); ++i) in[i] = float(i) * 0.5f;
+  sac::nn::to_column_major(64, 48, in.data(), whole.data());
+  sac::nn::to_column_major_rows(64, 48, in.data(), halves.data(), 32, 32);
+  sac::nn::to_column_major_rows(64, 48, in.data(), halves.data(), 0, 32);
+  CHECK(whole == halves);
+  sac::test::ThrowOnContract guard;
+  CHECK_THROWS_AS(sac::nn::to_column_major_rows(64, 48, in.data(), halves.data(), 8, 16), sac::test::ContractBroken);
+  CHECK_THROWS_AS(sac::nn::to_column_major_rows(64, 48, in.data(), halves.data(), 48, 32), sac::test::ContractBroken);
+  CHECK_THROWS_AS(sac::nn::to_column_major_rows(24, 48, in.data(), halves.data(), 0, 16), sac::test::ContractBroken);
 }
 
 TEST_CASE("column_sums gives the bits of Eigen's rowwise().sum(), which another order of the same sums does not") {
