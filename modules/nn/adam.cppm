@@ -1,7 +1,6 @@
 // Adam (Kingma and Ba 2015) with PyTorch's arithmetic (torch.optim.Adam, no weight decay, no
 // amsgrad): bias-corrected step size, eps added to sqrt(v_hat).
 module;
-#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -97,20 +96,22 @@ class Adam {
   void apply(const StepCoefficients& c, std::size_t offset, std::span<Scalar> parameters, std::span<const Scalar> gradients) {
     expects(parameters.size() == gradients.size(), "Adam::step: parameters and gradients differ in size");
     expects(offset + parameters.size() <= m_.size(), "Adam::step: more parameters than the optimiser holds");
-    const auto n = static_cast<Eigen::Index>(parameters.size());
-    // Eigen array expressions: vectorised (std::sqrt in a plain loop is not, for errno's sake),
-    // and IEEE sqrt and division give the same bits as the scalar formulas. The three lines run
-    // chunk by chunk so that m, v, p and g come from memory once, not three times.
-    for (Eigen::Index i = 0; i < n; i += kChunk) {
-      const Eigen::Index k = std::min(kChunk, n - i);
-      const std::size_t at = offset + std::size_t(i);
-      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> p(parameters.data() + i, k);
-      Eigen::Map<const Eigen::Array<Scalar, Eigen::Dynamic, 1>> g(gradients.data() + i, k);
-      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> m(m_.data() + at, k);
-      Eigen::Map<Eigen::Array<Scalar, Eigen::Dynamic, 1>> v(v_.data() + at, k);
-      m = m * c.b1 + g * c.one_minus_b1;      // m = beta1 m + (1 - beta1) g
-      v = v * c.b2 + g * g * c.one_minus_b2;  // v = beta2 v + (1 - beta2) g^2
-      p = p + c.neg_step * m / (v.sqrt() / c.bc2_sqrt + c.eps);  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
+    Scalar* __restrict const p = parameters.data();
+    const Scalar* __restrict const g = gradients.data();
+    Scalar* __restrict const m = m_.data() + offset;
+    Scalar* __restrict const v = v_.data() + offset;
+    // One pass, each element on its own, which the compiler vectorises. The square root is IEEE's
+    // (__builtin_elementwise_sqrt: std::sqrt without errno, so a vector instruction), so every
+    // element gets the bits of these scalar formulas wherever it sits: in a vector or in the
+    // tail, in one piece or another. (Eigen's vectorised sqrt, under its default EIGEN_FAST_MATH,
+    // is rsqrt and one Newton step, which differed from std::sqrt in the tail for about a third
+    // of the inputs, so an element's bits depended on its position: docs/benchmarks.md.)
+    for (std::size_t i = 0; i < parameters.size(); ++i) {
+      const Scalar mi = m[i] * c.b1 + g[i] * c.one_minus_b1;         // m = beta1 m + (1 - beta1) g
+      const Scalar vi = v[i] * c.b2 + g[i] * g[i] * c.one_minus_b2;  // v = beta2 v + (1 - beta2) g^2
+      m[i] = mi;
+      v[i] = vi;
+      p[i] = p[i] + c.neg_step * mi / (__builtin_elementwise_sqrt(vi) / c.bc2_sqrt + c.eps);  // p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)
     }
   }
 
@@ -143,7 +144,6 @@ class Adam {
   }
 
  private:
-  static constexpr Eigen::Index kChunk = 1024;  // 4 arrays x 4 KiB: stays in L1 between the lines
   AdamOptions options_;
   AlignedBuffer<Scalar> m_;
   AlignedBuffer<Scalar> v_;

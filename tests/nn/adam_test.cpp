@@ -1,10 +1,15 @@
 #include <doctest/doctest.h>
 
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <cstddef>
+#include <span>
 #include <vector>
 
 #include "../support/contract_throw.hpp"
 
+import sac.core;
 import sac.nn;
 
 namespace adam_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
@@ -45,6 +50,85 @@ TEST_CASE("Adam over several groups equals Adam over their concatenation") {
     joined.step(whole, gwhole);
   }
   CHECK(sac::nn::bitwise_equal(std::vector<float>{a[0], a[1], b[0]}, whole));
+}
+
+// Gradients of every magnitude Adam meets: most of them normal(0, 1) times a scale from 1e-20
+// (v = (1 - beta2) g^2 is then subnormal) to 1e3, some exact zeros and some tiny values.
+std::vector<float> spread_gradients(sac::Rng& rng, std::size_t n) {
+  std::vector<float> g(n);
+  for (float& x : g) {
+    const double kind = rng.uniform_double();
+    const double scale = std::pow(10.0, -20.0 + 23.0 * rng.uniform_double());
+    x = kind < 0.05 ? 0.0f : float(double(rng.normal_float()) * scale);
+  }
+  return g;
+}
+
+// Each element's step against the formulas written out in Scalar, one element at a time, with
+// std::sqrt: the vectorised loop must give every element these bits, wherever it sits.
+TEST_CASE("Adam gives every element the bits of the scalar formulas, in a vector or in the tail") {
+  sac::Rng rng(7);
+  const std::size_t n = 1000 + 13;  // a tail after every vector width
+  std::vector<float> p(n), m(n, 0.0f), v(n, 0.0f);
+  for (float& x : p) x = rng.normal_float() * 1e-4f;  // small against the steps: their last bits show
+  const sac::nn::AdamOptions options{.lr = 0.1, .beta1 = 0.9, .beta2 = 0.999, .eps = 1e-8};
+  sac::nn::Adam<float> adam(n, options);
+  std::vector<float> want = p;
+  std::size_t checked = 0;
+  for (int t = 1; t <= 6; ++t) {
+    const std::vector<float> g = spread_gradients(rng, n);
+    adam.step(p, g);
+    const auto neg_step = float(-(options.lr / (1.0 - std::pow(options.beta1, double(t)))));
+    const auto bc2_sqrt = float(std::sqrt(1.0 - std::pow(options.beta2, double(t))));
+    const auto b1 = float(options.beta1), b2 = float(options.beta2), eps = float(options.eps);
+    const float one_minus_b1 = float(1.0 - options.beta1), one_minus_b2 = float(1.0 - options.beta2);
+    for (std::size_t i = 0; i < n; ++i) {
+      m[i] = m[i] * b1 + g[i] * one_minus_b1;
+      v[i] = v[i] * b2 + g[i] * g[i] * one_minus_b2;
+      want[i] = want[i] + neg_step * m[i] / (std::sqrt(v[i]) / bc2_sqrt + eps);
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      if (std::bit_cast<std::uint32_t>(p[i]) != std::bit_cast<std::uint32_t>(want[i])) {
+        CAPTURE(t);
+        CAPTURE(i);
+        CHECK(p[i] == want[i]);
+        break;
+      }
+      ++checked;
+    }
+  }
+  CHECK(checked == 6 * n);
+  CHECK(sac::nn::bitwise_equal(std::span<const float>(adam.first_moments()), m));
+  CHECK(sac::nn::bitwise_equal(std::span<const float>(adam.second_moments()), v));
+}
+
+// The two-thread update splits the policy's step in two pieces; each piece's bits must not
+// depend on where the split falls (nor on the pieces' alignment).
+TEST_CASE("Adam in two pieces gives the bits of one piece, wherever the split falls") {
+  sac::Rng rng(11);
+  const std::size_t n = 200;
+  // Parameters small against the steps, so that a step's last bit shows in the parameter's.
+  std::vector<float> start(n);
+  for (float& x : start) x = rng.normal_float() * 1e-4f;
+  std::vector<std::vector<float>> gradients;
+  for (int t = 0; t < 4; ++t) gradients.push_back(spread_gradients(rng, n));
+  const sac::nn::AdamOptions options{.lr = 0.1};
+  std::vector<float> whole = start;
+  sac::nn::Adam<float> joined(n, options);
+  for (const std::vector<float>& g : gradients) joined.step(whole, g);
+  for (std::size_t split = 0; split <= n; split += 3) {
+    CAPTURE(split);
+    std::vector<float> p = start;
+    sac::nn::Adam<float> pieces(n, options);
+    for (const std::vector<float>& g : gradients) {
+      const sac::nn::Adam<float>::StepCoefficients c = pieces.begin_step();
+      const std::span<float> ps(p);
+      const std::span<const float> gs(g);
+      pieces.apply(c, split, ps.subspan(split), gs.subspan(split));  // the second piece first
+      pieces.apply(c, 0, ps.first(split), gs.first(split));
+    }
+    CHECK(sac::nn::bitwise_equal(p, whole));
+  }
 }
 
 TEST_CASE("Adam options are validated, and a wrong group size is a contract violation") {
