@@ -1,7 +1,6 @@
 // Adam (Kingma and Ba 2015) with PyTorch's arithmetic (torch.optim.Adam, no weight decay, no
 // amsgrad): bias-corrected step size, eps added to sqrt(v_hat).
 module;
-#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
