@@ -38,7 +38,7 @@ add_library(sac_warnings INTERFACE)
 target_compile_options(sac_warnings INTERFACE -Wall -Wextra -Wpedantic -Werror)
 
 sac_module(core
-  FILES modules/core/core.cppm modules/core/contract.cppm modules/core/expected.cppm
+  FILES modules/core/core.cppm modules/core/contract.cppm modules/core/expected.cppm modules/core/printable.cppm
         modules/core/rng.cppm modules/core/aligned_buffer.cppm modules/core/safetensors.cppm
         modules/core/pair_runner.cppm
   DEPS Threads::Threads)

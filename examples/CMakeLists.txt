@@ -160,6 +160,15 @@ if(SAC_BUILD_TESTS)
                   "ablate;--steps;10;--seeds;1;--out;${CMAKE_BINARY_DIR}/cli-holds-a-table")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-key.ini "steps = 300\nbogus = 1\n")
   sac_cli_refuses(config_unknown_key "cli-bad-key.ini:2: unknown key 'bogus'" "train;--config;${CMAKE_BINARY_DIR}/cli-bad-key.ini")
+  # What a message quotes of a file is printable: an escape sequence in a config's key or value
+  # (ESC [ 2 J clears the screen) reached the terminal as it was.
+  string(ASCII 27 esc)
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-escape-key.ini "bo${esc}[2Jgus = 1\n")
+  sac_cli_refuses(config_escape_key "cli-escape-key.ini:1: unknown key 'bo\\\\x1b\\[2Jgus'"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-escape-key.ini")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-escape-value.ini "steps = 1${esc}[2J\n")
+  sac_cli_refuses(config_escape_value "--steps: 1\\\\x1b\\[2J is not a whole number"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-escape-value.ini")
   # An empty value took the next argument as its value; a repeated key and a file naming another
   # passed unsaid (the last value won, the other file was never read).
   file(WRITE ${CMAKE_BINARY_DIR}/cli-no-value.ini "seed = 1\nsteps =\n")

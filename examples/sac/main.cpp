@@ -105,7 +105,7 @@ bool read_config(const std::string& path, const CLI::App* command, std::vector<s
     const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
     if (command != nullptr && command->get_option_no_throw("--" + key) == nullptr) {
       std::fprintf(stderr, "sac: %s:%d: unknown key '%s' (the keys are sac %s's flags without the dashes)\n", path.c_str(), number,
-                   key.c_str(), command->get_name().c_str());
+                   sac::printable(key).c_str(), command->get_name().c_str());
       return false;
     }
     if (key == "config") {  // its file was never read before: give both files with --config
@@ -113,11 +113,12 @@ bool read_config(const std::string& path, const CLI::App* command, std::vector<s
       return false;
     }
     if (value.empty()) {  // "--steps=" took the next argument as its value before
-      std::fprintf(stderr, "sac: %s:%d: '%s' has no value\n", path.c_str(), number, key.c_str());
+      std::fprintf(stderr, "sac: %s:%d: '%s' has no value\n", path.c_str(), number, sac::printable(key).c_str());
       return false;
     }
     if (const auto [it, fresh] = first_line.emplace(key, number); !fresh) {
-      std::fprintf(stderr, "sac: %s:%d: '%s' given again (first on line %d)\n", path.c_str(), number, key.c_str(), it->second);
+      std::fprintf(stderr, "sac: %s:%d: '%s' given again (first on line %d)\n", path.c_str(), number, sac::printable(key).c_str(),
+                   it->second);
       return false;
     }
     out.push_back("--" + key + "=" + value);  // one argument: flags take `quiet = true` too
@@ -249,7 +250,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::fprintf(stderr, "sac: %s\nRun with --help for usage.\n", e.what());
+    // Whole (no length limit), but quoted: the message repeats values, and a config file's reach it too.
+    std::fprintf(stderr, "sac: %s\nRun with --help for usage.\n", sac::printable(e.what(), std::string::npos).c_str());
     return 2;
   }
 

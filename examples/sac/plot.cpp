@@ -45,7 +45,7 @@ bool read_curve(const fs::path& dir, int smooth, Curve& curve, std::string& why)
     char* end = nullptr;
     const double ret = ec == std::errc{} && comma != last && *comma == ',' ? std::strtod(comma + 1, &end) : NAN;
     if (end == nullptr || end == comma + 1 || (*end != ',' && *end != '\0') || !std::isfinite(ret)) {
-      why = path.string() + ":" + std::to_string(number) + ": not an episode row (step,return,...): " + line;
+      why = path.string() + ":" + std::to_string(number) + ": not an episode row (step,return,...): " + sac::printable(line);
       return false;
     }
     window.push_back(ret);

@@ -131,7 +131,8 @@ int train_on(const RunConfig& c) {
       return 1;
     }
     if (const std::string* trained_on = file->metadata("env"); trained_on != nullptr && *trained_on != c.env) {
-      std::fprintf(stderr, "sac train: %s was trained on %s, not --env %s\n", c.resume.c_str(), trained_on->c_str(), c.env.c_str());
+      std::fprintf(stderr, "sac train: %s was trained on %s, not --env %s\n", c.resume.c_str(), sac::printable(*trained_on).c_str(),
+                   c.env.c_str());
       return 2;
     }
     // Other options than the checkpoint's are the user's to choose (a lower learning rate, say),
@@ -282,7 +283,7 @@ std::optional<int> on_task(const std::string& name, Run&& run) {
 template <class H>
 int train_hidden(const RunConfig& c) {
   if (std::optional<int> rc = on_task(c.env, [&]<class Env>(std::type_identity<Env>) { return train_on<Env, H>(c); })) return *rc;
-  std::fprintf(stderr, "sac: unknown environment '%s' (sac list-envs shows the names)\n", c.env.c_str());
+  std::fprintf(stderr, "sac: unknown environment '%s' (sac list-envs shows the names)\n", sac::printable(c.env).c_str());
   return 2;
 }
 
@@ -318,7 +319,7 @@ int eval_hidden(const EvalConfig& c, const sac::TensorFile& checkpoint) {
   if (std::optional<int> rc = on_task(c.env, [&]<class Env>(std::type_identity<Env>) { return eval_on<Env, H>(c, checkpoint); })) {
     return *rc;
   }
-  std::fprintf(stderr, "sac eval: the checkpoint names an unknown environment '%s'\n", c.env.c_str());
+  std::fprintf(stderr, "sac eval: the checkpoint names an unknown environment '%s'\n", sac::printable(c.env).c_str());
   return 1;
 }
 }  // namespace runs

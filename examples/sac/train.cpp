@@ -106,7 +106,7 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
   if (!products.empty()) e.options.products = sac::nn::parse_products(products).value_or(e.options.products);
   if (*hidden == "256,256") return eval_h256(e, *file);
   if (*hidden == "64,64") return eval_h64(e, *file);
-  std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", hidden->c_str());
+  std::fprintf(stderr, "sac eval: hidden sizes (%s) are not built into this command\n", sac::printable(*hidden).c_str());
   return 1;
 }
 

@@ -1,9 +1,10 @@
-// sac.core: what every layer needs and nothing numerical: errors as values, contract checks,
-// the project's random numbers and aligned heap storage.
+// sac.core: what every layer needs and nothing numerical: errors as values (and printable(), for
+// the file text they quote), contract checks, the project's random numbers and aligned heap storage.
 export module sac.core;
 
 export import :contract;
 export import :expected;
+export import :printable;
 export import :rng;
 export import :aligned_buffer;
 export import :safetensors;

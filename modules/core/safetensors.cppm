@@ -27,6 +27,7 @@ export module sac.core:safetensors;
 
 import :expected;
 import :contract;
+import :printable;
 
 static_assert(std::endian::native == std::endian::little, "safetensors data is little-endian; this build assumes a little-endian host");
 
@@ -242,17 +243,17 @@ class TensorFile {
       // at most its size, so a larger product is corrupt data rather than a number to wrap.
       std::size_t bytes = dtype_size(info.dtype);
       for (std::int64_t d : info.shape) {
-        if (d < 0) return fail(ErrorCode::corrupt_data, where + name + ": negative dimension");
+        if (d < 0) return fail(ErrorCode::corrupt_data, where + printable(name) + ": negative dimension");
         if (d != 0 && bytes > t.data_.size() / std::size_t(d)) {
-          return fail(ErrorCode::corrupt_data, where + name + ": shape larger than the file (truncated?)");
+          return fail(ErrorCode::corrupt_data, where + printable(name) + ": shape larger than the file (truncated?)");
         }
         bytes *= std::size_t(d);
       }
       if (info.end < info.begin || info.end > t.data_.size()) {
-        return fail(ErrorCode::corrupt_data, where + name + ": data outside the file (truncated?)");
+        return fail(ErrorCode::corrupt_data, where + printable(name) + ": data outside the file (truncated?)");
       }
       if (info.end - info.begin != bytes) {
-        return fail(ErrorCode::corrupt_data, where + name + ": byte range does not match dtype and shape");
+        return fail(ErrorCode::corrupt_data, where + printable(name) + ": byte range does not match dtype and shape");
       }
       ranges.emplace_back(info.begin, info.end);
     }
@@ -358,6 +359,8 @@ class TensorFile {
             }
             default: return std::nullopt;
           }
+        } else if (static_cast<unsigned char>(c) < 0x20) {
+          return std::nullopt;  // JSON strings hold control characters only escaped (\n, \u001b)
         } else {
           out += c;
         }
@@ -412,7 +415,7 @@ class TensorFile {
             if (!k || !p.eat(':')) return bad("expected a metadata key");
             auto v = p.string();
             if (!v) return bad("metadata values must be strings");
-            if (!metadata_.emplace(*k, *v).second) return bad("duplicate metadata key " + *k);
+            if (!metadata_.emplace(*k, *v).second) return bad("duplicate metadata key " + printable(*k));
           } while (p.eat(','));
           if (!p.eat('}')) return bad("expected '}'");
         }
@@ -424,7 +427,7 @@ class TensorFile {
         auto field = p.string();
         if (!field || !p.eat(':')) return bad("expected a tensor field");
         if ((*field == "dtype" && has_dtype) || (*field == "shape" && has_shape) || (*field == "data_offsets" && has_offsets)) {
-          return bad("tensor " + *key + " gives " + *field + " twice");
+          return bad("tensor " + printable(*key) + " gives " + *field + " twice");
         }
         if (*field == "dtype") {
           auto d = p.string();
@@ -442,9 +445,9 @@ class TensorFile {
             constexpr std::array<std::string_view, 10> others = {"BOOL", "I8", "U16", "I16", "F16", "BF16",
                                                                  "U32", "I32", "F8_E4M3", "F8_E5M2"};
             if (std::find(others.begin(), others.end(), *d) != others.end()) {
-              return fail(ErrorCode::unsupported, "tensor " + *key + " has dtype " + *d + ", which this reader does not take");
+              return fail(ErrorCode::unsupported, "tensor " + printable(*key) + " has dtype " + *d + ", which this reader does not take");
             }
-            return bad("tensor " + *key + " has unknown dtype " + *d);
+            return bad("tensor " + printable(*key) + " has unknown dtype " + printable(*d));
           }
           has_dtype = true;
         } else if (*field == "shape") {
@@ -459,12 +462,12 @@ class TensorFile {
           info.end = std::size_t((*a)[1]);
           has_offsets = true;
         } else {
-          return bad("unknown tensor field " + *field);
+          return bad("unknown tensor field " + printable(*field));
         }
       } while (p.eat(','));
       if (!p.eat('}')) return bad("expected '}'");
-      if (!has_dtype || !has_shape || !has_offsets) return bad("tensor " + *key + " lacks dtype, shape or data_offsets");
-      if (!tensors_.emplace(*key, std::move(info)).second) return bad("duplicate tensor " + *key);
+      if (!has_dtype || !has_shape || !has_offsets) return bad("tensor " + printable(*key) + " lacks dtype, shape or data_offsets");
+      if (!tensors_.emplace(*key, std::move(info)).second) return bad("duplicate tensor " + printable(*key));
     } while (p.eat(','));
     if (!p.eat('}')) return bad("expected '}' at the end");
     p.ws();

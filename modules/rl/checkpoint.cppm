@@ -262,7 +262,7 @@ inline Expected<std::string> held_kind(const TensorFile& f) {
   if (format == nullptr || *format != "sac.checkpoint") return fail(ErrorCode::mismatch, "not a sac checkpoint");
   const std::string* version = f.metadata("format_version");
   if (version == nullptr || (*version != std::to_string(checkpoint_version) && *version != "1")) {
-    return fail(ErrorCode::unsupported, "checkpoint format version " + (version ? *version : std::string("?")) +
+    return fail(ErrorCode::unsupported, "checkpoint format version " + (version ? printable(*version) : std::string("?")) +
                                             " is not supported (this build reads versions 1 and " + std::to_string(checkpoint_version) + ")");
   }
   // Version 1 held SAC agents and said nothing of the kind or the critics; version 2 names both.
@@ -282,12 +282,12 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
   const Expected<std::string> held = held_kind(f);
   if (!held) return Unexpected<Error>(held.error());
   if (*held != agent_kind<AgentT>()) {
-    return fail(ErrorCode::mismatch, "checkpoint holds a " + *held + " agent, this agent is " + agent_kind<AgentT>());
+    return fail(ErrorCode::mismatch, "checkpoint holds a " + printable(*held) + " agent, this agent is " + agent_kind<AgentT>());
   }
   const std::string* critics = f.metadata("critics");
   const std::string wanted = critic_count(agent);
   if (critics != nullptr && *critics != wanted) {
-    return fail(ErrorCode::mismatch, "checkpoint's agent has " + *critics + " critic(s), this agent " + wanted + " (twin_critics differs)");
+    return fail(ErrorCode::mismatch, "checkpoint's agent has " + printable(*critics) + " critic(s), this agent " + wanted + " (twin_critics differs)");
   }
   if constexpr (is_ppo_agent<AgentT>) {
     // Statistics loaded into an agent that does not normalise (or none into one that does) would
@@ -296,15 +296,15 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
     const std::string mine = agent.options().normalize_observations ? "true" : "false";
     if (normalizes == nullptr) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the normalize_observations entry");
     if (*normalizes != mine) {
-      return fail(ErrorCode::mismatch, "checkpoint's agent has normalize_observations " + *normalizes + ", this agent " + mine);
+      return fail(ErrorCode::mismatch, "checkpoint's agent has normalize_observations " + printable(*normalizes) + ", this agent " + mine);
     }
   }
   const std::string *fs = f.metadata("state_size"), *fa = f.metadata("action_size"), *fh = f.metadata("hidden");
   const std::string* scalar = f.metadata("scalar");
   if (!fs || !fa || !fh || !scalar) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks sizes");
-  if (*scalar != "F32") return fail(ErrorCode::mismatch, "checkpoint holds " + *scalar + " parameters, this agent F32");
+  if (*scalar != "F32") return fail(ErrorCode::mismatch, "checkpoint holds " + printable(*scalar) + " parameters, this agent F32");
   if (*fs != std::to_string(s) || *fa != std::to_string(a) || *fh != hidden) {
-    return fail(ErrorCode::mismatch, "checkpoint is for state size " + *fs + ", action size " + *fa + ", hidden (" + *fh +
+    return fail(ErrorCode::mismatch, "checkpoint is for state size " + printable(*fs) + ", action size " + printable(*fa) + ", hidden (" + printable(*fh) +
                                          "); this agent has " + std::to_string(s) + ", " + std::to_string(a) + ", (" + hidden + ")");
   }
   return ok();
@@ -549,7 +549,7 @@ Expected<O> saved_options(const TensorFile& f) {
   const Expected<std::string> held = detail::held_kind(f);
   if (!held) return Unexpected<Error>(held.error());
   const std::string wanted = detail::options_kind<O>();
-  if (*held != wanted) return fail(ErrorCode::mismatch, "checkpoint holds a " + *held + " agent, not a " + wanted + " one");
+  if (*held != wanted) return fail(ErrorCode::mismatch, "checkpoint holds a " + printable(*held) + " agent, not a " + wanted + " one");
   const std::string* text = f.metadata("options");
   if (text == nullptr) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks the options entry");
   Expected<O> o = parse_options_text<O>(*text);

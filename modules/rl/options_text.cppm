@@ -196,7 +196,7 @@ template <detail::SavedOptions O>
     const std::string_view word = text.substr(at, end - at);
     at = end;
     const std::size_t eq = word.find('=');
-    if (eq == std::string_view::npos) return fail(ErrorCode::corrupt_data, "options: '" + std::string(word) + "' is not key=value");
+    if (eq == std::string_view::npos) return fail(ErrorCode::corrupt_data, "options: '" + printable(word) + "' is not key=value");
     const std::string_view key = word.substr(0, eq), value = word.substr(eq + 1);
     bool known = false, read = false;
     detail::for_each_option(o, [&](const char* name, auto& field) {
@@ -205,8 +205,8 @@ template <detail::SavedOptions O>
         read = detail::read_option_word(value, field);
       }
     });
-    if (!known) return fail(ErrorCode::corrupt_data, "options: unknown key '" + std::string(key) + "'");
-    if (!read) return fail(ErrorCode::corrupt_data, "options: " + std::string(key) + " has a bad value '" + std::string(value) + "'");
+    if (!known) return fail(ErrorCode::corrupt_data, "options: unknown key '" + printable(key) + "'");
+    if (!read) return fail(ErrorCode::corrupt_data, "options: " + std::string(key) + " has a bad value '" + printable(value) + "'");
     if (!seen.emplace(key).second) return fail(ErrorCode::corrupt_data, "options: " + std::string(key) + " given twice");
   }
   // Options no agent could be made with are corrupt. Products this build cannot run are not: the

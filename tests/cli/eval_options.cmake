@@ -26,16 +26,37 @@ if(NOT rc EQUAL 1 OR NOT err MATCHES "cannot evaluate on point-reach: mismatch: 
 endif()
 # A checkpoint that names no task (the library's save_checkpoint writes none) needs --env.
 if(PYTHON)
-  execute_process(COMMAND ${PYTHON} ${CMAKE_CURRENT_LIST_DIR}/without_env.py ${WORK}/float32/checkpoint.safetensors
-                          ${WORK}/no-env.safetensors RESULT_VARIABLE rc)
+  execute_process(COMMAND ${PYTHON} ${CMAKE_CURRENT_LIST_DIR}/set_metadata.py ${WORK}/float32/checkpoint.safetensors
+                          ${WORK}/no-env.safetensors env RESULT_VARIABLE rc)
   if(rc)
-    message(FATAL_ERROR "without_env.py failed: ${rc}")
+    message(FATAL_ERROR "set_metadata.py failed: ${rc}")
   endif()
   execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/no-env.safetensors RESULT_VARIABLE rc ERROR_VARIABLE err)
   if(NOT rc EQUAL 2 OR NOT err MATCHES "no-env.safetensors names no task \\(it was not written by `sac train`\\): give --env")
     message(FATAL_ERROR "sac eval of a checkpoint without env: expected a usage error, got ${rc}: ${err}")
   endif()
   expect_eval(${WORK}/no-env.safetensors pendulum float32 --env pendulum)
+  # What the messages quote of a checkpoint's metadata is printable: an escape sequence in a
+  # crafted file's task or sizes went to the terminal as it was (ESC [ 2 J clears the screen).
+  string(ASCII 27 esc)
+  function(expect_quoted key value expect)  # ARGN: the command after `sac`, with FILE for the crafted checkpoint
+    execute_process(COMMAND ${PYTHON} ${CMAKE_CURRENT_LIST_DIR}/set_metadata.py ${WORK}/float32/checkpoint.safetensors
+                            ${WORK}/crafted.safetensors ${key} ${value} RESULT_VARIABLE rc)
+    if(rc)
+      message(FATAL_ERROR "set_metadata.py failed: ${rc}")
+    endif()
+    list(TRANSFORM ARGN REPLACE "^FILE$" ${WORK}/crafted.safetensors)
+    execute_process(COMMAND ${SAC} ${ARGN} RESULT_VARIABLE rc ERROR_VARIABLE err)
+    if(NOT rc OR NOT err MATCHES "${expect}" OR err MATCHES "${esc}")
+      message(FATAL_ERROR "sac ${ARGN} with metadata ${key} crafted: expected '${expect}', quoted, got ${rc}: ${err}")
+    endif()
+  endfunction()
+  expect_quoted(env "pendulum${esc}[2J" "names an unknown environment 'pendulum\\\\x1b\\[2J'" eval --checkpoint FILE)
+  expect_quoted(hidden "64,64${esc}[2J" "hidden sizes \\(64,64\\\\x1b\\[2J\\) are not built" eval --checkpoint FILE)
+  expect_quoted(env "pendulum${esc}[2J" "crafted.safetensors was trained on pendulum\\\\x1b\\[2J, not --env pendulum"
+                train --resume FILE --env pendulum --hidden 64 --batch-size 32 --steps 400 --out ${WORK}/crafted-resume -q)
+  expect_quoted(state_size "3${esc}[2J" "checkpoint is for state size 3\\\\x1b\\[2J, action size 1"
+                eval --checkpoint FILE)
   # bench/compare and bench/small_returns read the mean return out of this output through
   # bench/small_setting.py (they broke when the output began to name the task): it must read the
   # number `sac eval` prints for the same starts.

@@ -1,6 +1,7 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -176,6 +177,8 @@ TEST_CASE("a file whose sizes, offsets, dtypes or checksum do not hold is corrup
     REQUIRE_FALSE(f.has_value());
     CHECK(f.error().code == code);
     CHECK(f.error().detail.find(what) != std::string::npos);
+    const std::string& d = f.error().detail;
+    CHECK(std::all_of(d.begin(), d.end(), [](char c) { return c >= 0x20 && c < 0x7f; }));  // printable ASCII, whatever the file holds
   };
   const auto corrupt = sac::ErrorCode::corrupt_data;
   const std::string meta = "{\"__metadata__\":{" + sum + "}";
@@ -201,6 +204,19 @@ TEST_CASE("a file whose sizes, offsets, dtypes or checksum do not hold is corrup
   expect_error(R"({"__metadata__":{"k":"\u00e9"}})", corrupt, "metadata values must be strings");  // our files are ASCII
   expect_error(R"({"__metadata__":{"k":1}})", corrupt, "metadata values must be strings");
   expect_error("[]", corrupt, "expected '{'");
+  // A raw control character in a string is not JSON (escaped, it is); names the file holds are
+  // quoted with printable(): an escape sequence in a name reached the terminal as it was.
+  expect_error(meta + ",\"a\x1b[2J\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,8]}}", corrupt, "expected a name at byte");
+  expect_error(meta + R"(,"a\u001b[2J":{"dtype":"U8","shape":[8],"data_offsets":[0,8],"e\u001bx":1}})", corrupt,
+               "unknown tensor field e\\x1bx");
+  expect_error(meta + R"(,"a\u001b[2J":{"dtype":"F\u009b32","shape":[8],"data_offsets":[0,8]}})", corrupt,
+               "bad header: expected a dtype string");  // (\u beyond ASCII is refused: our files are ASCII)
+  expect_error(meta + ",\"a\x9b" "2J\":{\"dtype\":\"F32\xc3\xa9\",\"shape\":[8],\"data_offsets\":[0,8]}}", corrupt,
+               "tensor a\\x9b2J has unknown dtype F32\\xc3\\xa9 at byte");
+  expect_error(meta + ",\"a\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,8]},\"\xff\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,4]}}",
+               corrupt, "\\xff: byte range does not match");
+  expect_error(meta + ",\"" + std::string(5000, 'k') + "\":{\"dtype\":\"U8\",\"shape\":[8]}}", corrupt,
+               "tensor " + std::string(sac::printable_bytes, 'k') + "... (5000 bytes) lacks dtype, shape or data_offsets");
 
   // The header length itself: beyond the file, or no room for it.
   {

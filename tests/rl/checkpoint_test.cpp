@@ -192,11 +192,12 @@ std::vector<char> with_value(std::vector<char> bytes, const std::string& name, c
   return bytes;
 }
 
-// Loads `bytes` with each header byte replaced by each character that JSON's structure turns on
-// (and by itself with its low bit flipped), then cut at every length up to 64 bytes past the
-// header. `load(path)` returns the load's result and whether the target is as it was. A refused
-// load must name why and change nothing; a load may succeed only when the byte changed lies in a
-// metadata entry of `unread` (its key or value: text the load does not read).
+// Loads `bytes` with each header byte replaced by each character that JSON's structure turns on,
+// by ESC and by a byte outside ASCII (and by itself with its low bit flipped), then cut at every
+// length up to 64 bytes past the header. `load(path)` returns the load's result and whether the
+// target is as it was. A refused load must name why, in printable ASCII (what it quotes of the
+// file, printable() quotes), and change nothing; a load may succeed only when the byte changed
+// lies in a metadata entry of `unread` (its key or value: text the load does not read).
 template <class Load>
 void sweep_header(const std::vector<char>& bytes, const fs::path& path, const std::vector<std::string>& unread, Load load) {
   std::uint64_t n = 0;
@@ -231,10 +232,14 @@ void sweep_header(const std::vector<char>& bytes, const fs::path& path, const st
       ++refused;
       if (!unchanged) FAIL("a refused load changed the target: " << result.error().message());
       if (result.error().detail.empty()) FAIL("an error without a detail");
+      const std::string& d = result.error().detail;
+      if (!std::all_of(d.begin(), d.end(), [](char c) { return c >= 0x20 && c < 0x7f; })) {
+        FAIL("an error that quotes the file's bytes as they are (a terminal would run an escape sequence): " << sac::printable(d));
+      }
     }
   };
   for (std::size_t i = 0; i < 8 + n; ++i) {
-    for (char c : {'\0', '"', '\\', '{', '}', '[', ']', ',', ':', '9', char(bytes[i] ^ 1)}) {
+    for (char c : {'\0', '"', '\\', '{', '}', '[', ']', ',', ':', '9', '\x1b', '\xc3', char(bytes[i] ^ 1)}) {
       if (c == bytes[i]) continue;
       std::vector<char> file = bytes;
       file[i] = c;
@@ -616,8 +621,8 @@ TEST_CASE("a bad checkpoint is a clear error and changes nothing") {
 }
 
 TEST_CASE("each header byte changed, and each cut through the header, is refused and changes nothing, or changes only text a load does not read") {
-  // A sweep in place of a fuzzer; under AddressSanitizer it is the reader's memory test. Its 95,000
-  // files go to memory where /dev/shm is (16 s on this machine's disk, 6 s there).
+  // A sweep in place of a fuzzer; under AddressSanitizer it is the reader's memory test. Its 114,000
+  // files go to memory where /dev/shm is (7 s there on this machine; 95,000 took 16 s on its disk).
   const fs::path dir = temp_dir();
   const fs::path sweep_file = (fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : dir) /
                               ("sac-ckpt-sweep-" + std::to_string(::getpid()) + ".safetensors");

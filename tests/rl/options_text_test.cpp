@@ -148,6 +148,12 @@ TEST_CASE("a text that options_text would not write is refused, naming the word 
   CHECK(refusal("log_prob=Exact") == "corrupt_data: options: log_prob has a bad value 'Exact'");
   CHECK(refusal("products=fp8") == "corrupt_data: options: products has a bad value 'fp8'");
   CHECK(refusal("tau=0.01 tau=0.02") == "corrupt_data: options: tau given twice");
+  // The text comes from a file: what it quotes of it is printable (an escape sequence reached the terminal).
+  CHECK(refusal("gamma=0.9\x1b[2J") == "corrupt_data: options: gamma has a bad value '0.9\\x1b[2J'");
+  CHECK(refusal("\x1b]0;title\x07=1") == "corrupt_data: options: unknown key '\\x1b]0;title\\x07'");
+  CHECK(refusal("\x9b" "2J") == "corrupt_data: options: '\\x9b2J' is not key=value");
+  CHECK(refusal("twin_critics=" + std::string(1000, 'y')) ==
+        "corrupt_data: options: twin_critics has a bad value '" + std::string(64, 'y') + "... (1000 bytes)'");
   // Well formed, but options no agent could be made with.
   CHECK(refusal("gamma=2") == "corrupt_data: options: gamma must be in [0, 1]");
   CHECK(refusal("tau=nan").find("corrupt_data: options: tau") == 0);
