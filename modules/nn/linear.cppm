@@ -173,7 +173,7 @@ struct LinearKernel {
   }
   /// Whether backward_parameters() and backward_input_relu() can take a ZeroRowRoom: where the
   /// tiled kernel computes the product (In a multiple of 16), whose entries are chains over k in
-  /// order, so that leaving out terms that add exact zeros keeps their bits, on AVX-512
+  /// order, so that leaving out terms that add exact zeros keeps their bits, on AVX-512 or AVX2
   /// (zero_row_skip_available), and W has at least 128 x 128 entries: at hidden 64 gathering the
   /// rows costs about what leaving them out saves.
   static constexpr bool skips_zero_rows = zero_row_skip_available && tiled_gemm_serves<Scalar, In>() && In * Out >= 128 * 128;
@@ -187,7 +187,7 @@ struct LinearKernel {
   /// out, the kept rows of dy are gathered into room.dy and room.kept counts them; else room.kept =
   /// Out and both steps take the full products. One pass for both steps, which may then run at once.
   static void leave_out_zero_rows(const Scalar* p, ConstBatchMap<Out, Scalar> dy, ZeroRowRoom& room) {
-    static_assert(skips_zero_rows, "leave_out_zero_rows needs skips_zero_rows (AVX-512, the tiled kernel, W of 128 x 128 or more)");
+    static_assert(skips_zero_rows, "leave_out_zero_rows needs skips_zero_rows (AVX-512 or AVX2, the tiled kernel, W of 128 x 128 or more)");
     const Index n = dy.cols();
     room.source = dy.data();
     room.columns = n;

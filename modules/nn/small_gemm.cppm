@@ -93,10 +93,10 @@ inline constexpr bool lane_gemv_available = false;
 #endif
 
 /// True where the layers' backward leaves out the rows of dy that are zero in every column
-/// (LinearKernel::skips_zero_rows): AVX-512F, where nonzero_rows and gather_rows test and gather
-/// 16 rows per instruction and the gain was measured. (They are correct everywhere; an AVX2
-/// build takes the full products, as their scalar loops there were not measured.)
-#if defined(SAC_SIMD_AVX512)
+/// (LinearKernel::skips_zero_rows): the tiled builds, AVX-512F and AVX2 with FMA, where
+/// nonzero_rows and gather_rows test and gather 16 or 8 rows at a time. (They are correct
+/// everywhere; a build without the tiled kernels takes Eigen's full products.)
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
 inline constexpr bool zero_row_skip_available = true;
 #else
 inline constexpr bool zero_row_skip_available = false;
@@ -1343,6 +1343,20 @@ Index nonzero_rows(Index m, const float* y, Index n, std::uint64_t* rows) {
       if (count() == m) return m;
       continue;
     }
+#elif defined(SAC_SIMD_AVX2)
+    if (m % 8 == 0) {  // 8 rows per test: the lanes whose bits besides the sign are not all zero
+      const __m256i magnitude = _mm256_set1_epi32(0x7fffffff);
+      for (Index j = j0; j < j1; ++j) {
+        const float* column = y + j * m;
+        for (Index i = 0; i < m; i += 8) {
+          const __m256i bits = _mm256_and_si256(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(column + i)), magnitude);
+          const auto zero = unsigned(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(bits, _mm256_setzero_si256()))));
+          rows[i / 64] |= std::uint64_t(~zero & 0xffu) << (i % 64);
+        }
+      }
+      if (count() == m) return m;
+      continue;
+    }
 #endif
     for (Index i0 = 0; i0 < m; i0 += 64) {
       const Index h = m - i0 < 64 ? m - i0 : 64;
@@ -1371,6 +1385,41 @@ void gather_rows(Index m, const float* y, Index n, const std::uint64_t* rows, In
         const auto lanes = __mmask16((rows[i / 64] >> (i % 64)) & 0xffffu);
         _mm512_mask_compressstoreu_ps(o, lanes, _mm512_loadu_ps(column + i));
         o += std::popcount(unsigned(lanes));
+      }
+    }
+    return;
+  }
+#elif defined(SAC_SIMD_AVX2)
+  if (m % 8 == 0 && m <= 1024) {  // 8 rows at a time: each vector's set rows moved to its front (vpermps)
+    // The set is the same for every column, so each group's permutation is made once. A group's
+    // store writes all 8 lanes, the set's rows first: past the column's end it writes into the
+    // next column's place, which that column then overwrites; the columns with fewer than 8 floats
+    // of the output after them are gathered one float at a time, so nothing is written past it.
+    alignas(32) std::int32_t order[1024];
+    int taken[1024 / 8];
+    for (Index g = 0; g < m / 8; ++g) {
+      const unsigned lanes = unsigned(rows[g / 8] >> (g % 8 * 8)) & 0xffu;
+      int t = 0;
+      for (int lane = 0; lane < 8; ++lane) {
+        if ((lanes >> lane) & 1u) order[g * 8 + t++] = lane;
+      }
+      for (int rest = t; rest < 8; ++rest) order[g * 8 + rest] = 0;  // lanes past the set's: written over or past the end
+      taken[g] = t;
+    }
+    Index j = 0;
+    for (; j < n && (n - 1 - j) * count >= 8; ++j) {
+      const float* column = y + j * m;
+      float* o = out + j * count;
+      for (Index g = 0; g < m / 8; ++g) {
+        const __m256i lanes = _mm256_load_si256(reinterpret_cast<const __m256i*>(order + g * 8));
+        _mm256_storeu_ps(o, _mm256_permutevar8x32_ps(_mm256_loadu_ps(column + g * 8), lanes));
+        o += taken[g];
+      }
+    }
+    for (; j < n; ++j) {
+      float* o = out + j * count;
+      for (Index i = 0; i < m; ++i) {
+        if (in_row_set(rows, i)) *o++ = y[j * m + i];
       }
     }
     return;

@@ -348,7 +348,7 @@ void check_zero_rows([[maybe_unused]] int n, [[maybe_unused]] std::uint64_t seed
 
 TEST_CASE("LinearKernel's backward leaves out the rows of dy that are zero in every column, with the full products' bits") {
   if (!sac::nn::LinearKernel<128, 128, float>::skips_zero_rows) {
-    MESSAGE("built without AVX-512: the backward's products run over every row (zero_row_skip_available)");
+    MESSAGE("built without AVX-512 or AVX2: the backward's products run over every row (zero_row_skip_available)");
     return;
   }
   static_assert(!sac::nn::LinearKernel<3, 256, float>::skips_zero_rows && !sac::nn::LinearKernel<128, 128, double>::skips_zero_rows &&

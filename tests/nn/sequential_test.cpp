@@ -748,7 +748,7 @@ void check_switched_off_units([[maybe_unused]] int batch, [[maybe_unused]] std::
 
 TEST_CASE("units a ReLU switches off for the whole batch are left out of the backward products, with the bits of all of them") {
   if (!sac::nn::LinearKernel<128, 128, float>::skips_zero_rows) {
-    MESSAGE("built without AVX-512: the backward's products run over every unit (zero_row_skip_available)");
+    MESSAGE("built without AVX-512 or AVX2: the backward's products run over every unit (zero_row_skip_available)");
     return;
   }
   check_switched_off_units<128>(40, 1);
