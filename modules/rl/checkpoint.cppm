@@ -287,7 +287,8 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
   const std::string* critics = f.metadata("critics");
   const std::string wanted = critic_count(agent);
   if (critics != nullptr && *critics != wanted) {
-    return fail(ErrorCode::mismatch, "checkpoint's agent has " + printable(*critics) + " critic(s), this agent " + wanted + " (twin_critics differs)");
+    return fail(ErrorCode::mismatch,
+                "checkpoint's agent has " + printable(*critics) + " critic(s), this agent " + wanted + " (twin_critics differs)");
   }
   if constexpr (is_ppo_agent<AgentT>) {
     // Statistics loaded into an agent that does not normalise (or none into one that does) would
@@ -304,8 +305,9 @@ Expected<void> check_header(const TensorFile& f, const AgentT& agent) {
   if (!fs || !fa || !fh || !scalar) return fail(ErrorCode::corrupt_data, "checkpoint metadata lacks sizes");
   if (*scalar != "F32") return fail(ErrorCode::mismatch, "checkpoint holds " + printable(*scalar) + " parameters, this agent F32");
   if (*fs != std::to_string(s) || *fa != std::to_string(a) || *fh != hidden) {
-    return fail(ErrorCode::mismatch, "checkpoint is for state size " + printable(*fs) + ", action size " + printable(*fa) + ", hidden (" + printable(*fh) +
-                                         "); this agent has " + std::to_string(s) + ", " + std::to_string(a) + ", (" + hidden + ")");
+    return fail(ErrorCode::mismatch, "checkpoint is for state size " + printable(*fs) + ", action size " + printable(*fa) + ", hidden (" +
+                                         printable(*fh) + "); this agent has " + std::to_string(s) + ", " + std::to_string(a) + ", (" +
+                                         hidden + ")");
   }
   return ok();
 }

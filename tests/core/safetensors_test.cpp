@@ -213,7 +213,8 @@ TEST_CASE("a file whose sizes, offsets, dtypes or checksum do not hold is corrup
                "bad header: expected a dtype string");  // (\u beyond ASCII is refused: our files are ASCII)
   expect_error(meta + ",\"a\x9b" "2J\":{\"dtype\":\"F32\xc3\xa9\",\"shape\":[8],\"data_offsets\":[0,8]}}", corrupt,
                "tensor a\\x9b2J has unknown dtype F32\\xc3\\xa9 at byte");
-  expect_error(meta + ",\"a\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,8]},\"\xff\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,4]}}",
+  expect_error(meta + ",\"a\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,8]}," +
+                   "\"\xff\":{\"dtype\":\"U8\",\"shape\":[8],\"data_offsets\":[0,4]}}",
                corrupt, "\\xff: byte range does not match");
   expect_error(meta + ",\"" + std::string(5000, 'k') + "\":{\"dtype\":\"U8\",\"shape\":[8]}}", corrupt,
                "tensor " + std::string(sac::printable_bytes, 'k') + "... (5000 bytes) lacks dtype, shape or data_offsets");

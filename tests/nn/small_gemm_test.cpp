@@ -599,7 +599,8 @@ double rounded_sum_error(float c, Index k, A a, B b) {
 }  // namespace
 
 TEST_CASE("nonzero_rows marks the rows with an entry other than +-0, NaN and infinity included; gather_rows gathers them in order") {
-  for (const Index m : {Index{16}, Index{64}, Index{80}, Index{256}, Index{8}, Index{24}, Index{7}, Index{100}}) {  // whole vectors (16, or 8 on AVX2), words, and neither
+  // Whole vectors (16 rows, or 8 on AVX2), words, and neither.
+  for (const Index m : {Index{16}, Index{64}, Index{80}, Index{256}, Index{8}, Index{24}, Index{7}, Index{100}}) {
     for (const Index n : {Index{1}, Index{9}, Index{40}}) {
       CAPTURE(m);
       CAPTURE(n);
