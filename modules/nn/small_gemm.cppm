@@ -852,6 +852,18 @@ void product(Index m, const T* a, Index lda, const T* b, Index bk, Index bn, Ind
 }
 #endif
 
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+// Bit l set for each of the simd_lanes floats from p on with a bit set besides the sign (not +-0).
+inline unsigned nonzero_lanes(const float* p) {
+#if defined(SAC_SIMD_AVX512)
+  return _mm512_test_epi32_mask(_mm512_loadu_si512(p), _mm512_set1_epi32(0x7fffffff));
+#else
+  const __m256i bits = _mm256_and_si256(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)), _mm256_set1_epi32(0x7fffffff));
+  return ~unsigned(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(bits, _mm256_setzero_si256())))) & 0xffu;
+#endif
+}
+#endif
+
 }  // namespace sac::nn::tiled
 
 export namespace sac::nn {
@@ -1330,29 +1342,11 @@ Index nonzero_rows(Index m, const float* y, Index n, std::uint64_t* rows) {
   constexpr Index chunk = 8;  // columns between the checks for "every row marked"
   for (Index j0 = 0; j0 < n; j0 += chunk) {
     const Index j1 = j0 + chunk < n ? j0 + chunk : n;
-#if defined(SAC_SIMD_AVX512)
-    if (m % 16 == 0) {  // 16 rows per test: the lanes with a bit set besides the sign
-      const __m512i magnitude = _mm512_set1_epi32(0x7fffffff);
+#if defined(SAC_SIMD_AVX512) || defined(SAC_SIMD_AVX2)
+    if (m % simd_lanes == 0) {  // a vector of rows per test (16, or 8 on AVX2)
       for (Index j = j0; j < j1; ++j) {
         const float* column = y + j * m;
-        for (Index i = 0; i < m; i += 16) {
-          const __mmask16 set = _mm512_test_epi32_mask(_mm512_loadu_si512(column + i), magnitude);
-          rows[i / 64] |= std::uint64_t(set) << (i % 64);
-        }
-      }
-      if (count() == m) return m;
-      continue;
-    }
-#elif defined(SAC_SIMD_AVX2)
-    if (m % 8 == 0) {  // 8 rows per test: the lanes whose bits besides the sign are not all zero
-      const __m256i magnitude = _mm256_set1_epi32(0x7fffffff);
-      for (Index j = j0; j < j1; ++j) {
-        const float* column = y + j * m;
-        for (Index i = 0; i < m; i += 8) {
-          const __m256i bits = _mm256_and_si256(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(column + i)), magnitude);
-          const auto zero = unsigned(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(bits, _mm256_setzero_si256()))));
-          rows[i / 64] |= std::uint64_t(~zero & 0xffu) << (i % 64);
-        }
+        for (Index i = 0; i < m; i += simd_lanes) rows[i / 64] |= std::uint64_t(tiled::nonzero_lanes(column + i)) << (i % 64);
       }
       if (count() == m) return m;
       continue;
@@ -1376,9 +1370,10 @@ Index nonzero_rows(Index m, const float* y, Index n, std::uint64_t* rows) {
 /// increasing order, where count is the number of rows in the set.
 void gather_rows(Index m, const float* y, Index n, const std::uint64_t* rows, Index count, float* out) {
   expects(m >= 0 && n >= 0 && count >= 0 && count <= m, "gather_rows: m, n and count must not be negative, count at most m");
+  Index j = 0;  // the columns before j are gathered (by the vector loop of the build)
 #if defined(SAC_SIMD_AVX512)
   if (m % 16 == 0) {  // 16 rows at a time: the set's rows of each vector stored side by side (vcompressps)
-    for (Index j = 0; j < n; ++j) {
+    for (; j < n; ++j) {
       const float* column = y + j * m;
       float* o = out + j * count;
       for (Index i = 0; i < m; i += 16) {
@@ -1387,14 +1382,13 @@ void gather_rows(Index m, const float* y, Index n, const std::uint64_t* rows, In
         o += std::popcount(unsigned(lanes));
       }
     }
-    return;
   }
 #elif defined(SAC_SIMD_AVX2)
   if (m % 8 == 0 && m <= 1024) {  // 8 rows at a time: each vector's set rows moved to its front (vpermps)
     // The set is the same for every column, so each group's permutation is made once. A group's
     // store writes all 8 lanes, the set's rows first: past the column's end it writes into the
     // next column's place, which that column then overwrites; the columns with fewer than 8 floats
-    // of the output after them are gathered one float at a time, so nothing is written past it.
+    // of the output after them are left to the loop below, so nothing is written past it.
     alignas(32) std::int32_t order[1024];
     int taken[1024 / 8];
     for (Index g = 0; g < m / 8; ++g) {
@@ -1406,7 +1400,6 @@ void gather_rows(Index m, const float* y, Index n, const std::uint64_t* rows, In
       for (int rest = t; rest < 8; ++rest) order[g * 8 + rest] = 0;  // lanes past the set's: written over or past the end
       taken[g] = t;
     }
-    Index j = 0;
     for (; j < n && (n - 1 - j) * count >= 8; ++j) {
       const float* column = y + j * m;
       float* o = out + j * count;
@@ -1416,16 +1409,9 @@ void gather_rows(Index m, const float* y, Index n, const std::uint64_t* rows, In
         o += taken[g];
       }
     }
-    for (; j < n; ++j) {
-      float* o = out + j * count;
-      for (Index i = 0; i < m; ++i) {
-        if (in_row_set(rows, i)) *o++ = y[j * m + i];
-      }
-    }
-    return;
   }
 #endif
-  for (Index j = 0; j < n; ++j) {
+  for (; j < n; ++j) {  // one float at a time
     float* o = out + j * count;
     for (Index i = 0; i < m; ++i) {
       if (in_row_set(rows, i)) *o++ = y[j * m + i];
