@@ -208,6 +208,11 @@ if(SAC_BUILD_TESTS)
   add_test(NAME cli_plot_malformed_metrics COMMAND sac_cli plot ${CMAKE_BINARY_DIR}/cli-bad-metrics)
   set_tests_properties(cli_plot_malformed_metrics PROPERTIES LABELS cli
     PASS_REGULAR_EXPRESSION "metrics.csv:2: not an episode row \\(step,return,...\\): episode,200,abc")
+  # Run folders, an --out path and a title whose names hold a newline (gnuplot failed on them).
+  add_test(NAME cli_plot_names
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-plot-names
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/plot_names.cmake)
+  set_tests_properties(cli_plot_names PROPERTIES LABELS cli)
   # sac ablate end to end with tiny budgets: four modes x two seeds, the table and the figure.
   add_test(NAME cli_ablate
     COMMAND sac_cli ablate --env point-reach --hidden 64 --batch-size 32 --steps 300 --start-steps 100 --seeds 2

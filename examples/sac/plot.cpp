@@ -70,10 +70,42 @@ std::string shell_quoted(const std::string& s) {
   for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
   return q + "'";
 }
+// s as a gnuplot string: in single quotes ('' for a '), where gnuplot substitutes nothing; a
+// control character, which a single-quoted string cannot hold (a newline ends the command), is
+// joined in as a double-quoted octal escape: 'a'."\012".'b', in parentheses. So a run folder or
+// --out path whose name holds a newline still names its file exactly.
 std::string gnuplot_quoted(const std::string& s) {
   std::string q = "'";
-  for (char ch : s) q += ch == '\'' ? std::string("''") : std::string(1, ch);
-  return q + "'";
+  bool joined = false;
+  for (char ch : s) {
+    const auto byte = static_cast<unsigned char>(ch);
+    if (byte < 0x20 || byte == 0x7f) {
+      char octal[16];
+      std::snprintf(octal, sizeof octal, "'.\"\\%03o\".'", unsigned(byte));
+      q += octal;
+      joined = true;
+    } else {
+      q += ch == '\'' ? std::string("''") : std::string(1, ch);
+    }
+  }
+  q += "'";
+  return joined ? "(" + q + ")" : q;
+}
+// s on one line, for a comment of the .dat file: a control character becomes \xNN (a newline
+// would end the comment and start a line of data).
+std::string one_line(const std::string& s) {
+  std::string line;
+  for (char ch : s) {
+    const auto byte = static_cast<unsigned char>(ch);
+    if (byte < 0x20 || byte == 0x7f) {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", unsigned(byte));
+      line += hex;
+    } else {
+      line += ch;
+    }
+  }
+  return line;
 }
 
 std::string group_name(const fs::path& dir) {
@@ -104,7 +136,7 @@ int run_plot(const std::vector<std::string>& runs, const std::string& out, int s
     long long last = 0;
     for (const Curve& c : curves) last = std::max(last, c.steps.back());
     const long long grid = std::max<long long>(1, last / 200);
-    dat << "# " << name << " (" << curves.size() << " run" << (curves.size() > 1 ? "s" : "") << ")\n";
+    dat << "# " << one_line(name) << " (" << curves.size() << " run" << (curves.size() > 1 ? "s" : "") << ")\n";
     for (long long s = grid; s <= last; s += grid) {
       std::vector<double> values;
       for (const Curve& c : curves) {
