@@ -4,6 +4,8 @@
 #include <string>
 #include <string_view>
 
+#include "../support/printable_ascii.hpp"
+
 import sac.core;
 
 namespace {
@@ -24,12 +26,6 @@ std::string unquote(std::string_view s) {
   }
   return out;
 }
-bool all_printable_ascii(std::string_view s) {
-  for (char c : s) {
-    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) return false;
-  }
-  return true;
-}
 }  // namespace
 
 TEST_CASE("printable keeps printable ASCII and quotes every other byte as \\xNN, a backslash as \\\\") {
@@ -47,7 +43,7 @@ TEST_CASE("printable's output is printable ASCII for every byte, and reads back 
   std::string every;
   for (int b = 0; b < 256; ++b) every += static_cast<char>(b);
   const std::string q = sac::printable(every, every.size());
-  CHECK(all_printable_ascii(q));
+  CHECK(sac::test::printable_ascii(q));
   CHECK(unquote(q) == every);
   CHECK(q.size() == 94 + 2 + 161 * 4);  // 94 printable bytes kept, the backslash doubled, the 161 others as \xNN
 }

@@ -1,7 +1,6 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -16,6 +15,7 @@
 
 #include "../support/contract_throw.hpp"
 #include "../support/files.hpp"
+#include "../support/printable_ascii.hpp"
 
 import sac.core;
 
@@ -177,8 +177,7 @@ TEST_CASE("a file whose sizes, offsets, dtypes or checksum do not hold is corrup
     REQUIRE_FALSE(f.has_value());
     CHECK(f.error().code == code);
     CHECK(f.error().detail.find(what) != std::string::npos);
-    const std::string& d = f.error().detail;
-    CHECK(std::all_of(d.begin(), d.end(), [](char c) { return c >= 0x20 && c < 0x7f; }));  // printable ASCII, whatever the file holds
+    CHECK(sac::test::printable_ascii(f.error().detail));  // whatever the file holds
   };
   const auto corrupt = sac::ErrorCode::corrupt_data;
   const std::string meta = "{\"__metadata__\":{" + sum + "}";

@@ -23,6 +23,7 @@ import sac.envs;
 
 #include "../support/agent_hash.hpp"
 #include "../support/files.hpp"
+#include "../support/printable_ascii.hpp"
 #include "test_envs.hpp"
 
 namespace checkpoint_test {  // this file's names: tests/CMakeLists.txt compiles the suite's files in groups
@@ -232,9 +233,9 @@ void sweep_header(const std::vector<char>& bytes, const fs::path& path, const st
       ++refused;
       if (!unchanged) FAIL("a refused load changed the target: " << result.error().message());
       if (result.error().detail.empty()) FAIL("an error without a detail");
-      const std::string& d = result.error().detail;
-      if (!std::all_of(d.begin(), d.end(), [](char c) { return c >= 0x20 && c < 0x7f; })) {
-        FAIL("an error that quotes the file's bytes as they are (a terminal would run an escape sequence): " << sac::printable(d));
+      if (!sac::test::printable_ascii(result.error().detail)) {
+        FAIL("an error that quotes the file's bytes as they are (a terminal would run an escape sequence): "
+             << sac::printable(result.error().detail));
       }
     }
   };
