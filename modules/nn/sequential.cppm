@@ -161,10 +161,10 @@ class Sequential {
     if (p == Products::bfloat16 && pair_offsets[L] > 0 && w_pairs_.size() == 0) {
       const std::size_t wide = std::size_t(widest > in ? widest : in), half = std::size_t(max_batch_ + 1) / 2;
       w_pairs_ = AlignedBuffer<std::uint32_t>(pair_offsets[L]);
-      x_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
-      dw_x_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
-      dw_dy_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
-      dy_pairs_ = AlignedBuffer<std::uint32_t>(wide * half);
+      x_pairs_ = ScratchBuffer<std::uint32_t>(wide * half);
+      dw_x_pairs_ = ScratchBuffer<std::uint32_t>(wide * half);
+      dw_dy_pairs_ = ScratchBuffer<std::uint32_t>(wide * half);
+      dy_pairs_ = ScratchBuffer<std::uint32_t>(wide * half);
       dot_pairs_ = AlignedBuffer<std::uint32_t>(pair_offsets[L] / 2);
     }
   }
@@ -707,9 +707,12 @@ class Sequential {
   AlignedBuffer<Scalar> grads_;
   AlignedBuffer<Scalar> input_;
   std::array<AlignedBuffer<Scalar>, L> acts_;
-  AlignedBuffer<Scalar> grad_a_;
-  AlignedBuffer<Scalar> grad_b_;
-  AlignedBuffer<Scalar> grad_x_;
+  // The backward's ping-pong buffers of dL/d(a layer's output), written before they are read in
+  // each backward: scratch, so a copy (a target network's) leaves their pages untouched, as do
+  // columns no backward reaches (the policy's, sized for load_pair's two batches).
+  ScratchBuffer<Scalar> grad_a_;
+  ScratchBuffer<Scalar> grad_b_;
+  AlignedBuffer<Scalar> grad_x_;  // (kept by a copy: input_gradient() reads it across calls)
   AlignedBuffer<Scalar> w_columns_;  // column-major (or lane-major) W of the layers whose forward takes it
   // The backward's ZeroRowRoom regions (where any_skips): row sets and the output gradient's kept
   // rows, for the two rooms, and W's kept rows, for the first. Scratch: a copy of the network (a
@@ -720,12 +723,12 @@ class Sequential {
   // Products::bfloat16's workspaces (empty until set_products asks for it): W's pairs per layer
   // (the forward's, then the backward's W^T's), the forward's input columns, the
   // weight gradient's interleaved x and dy columns, the input gradient's dy columns, and W's
-  // row-major pairs for a forward of one column.
+  // row-major pairs for a forward of one column. The column workspaces are scratch, as grad_a_.
   AlignedBuffer<std::uint32_t> w_pairs_;
-  AlignedBuffer<std::uint32_t> x_pairs_;
-  AlignedBuffer<std::uint32_t> dw_x_pairs_;
-  AlignedBuffer<std::uint32_t> dw_dy_pairs_;
-  AlignedBuffer<std::uint32_t> dy_pairs_;
+  ScratchBuffer<std::uint32_t> x_pairs_;
+  ScratchBuffer<std::uint32_t> dw_x_pairs_;
+  ScratchBuffer<std::uint32_t> dw_dy_pairs_;
+  ScratchBuffer<std::uint32_t> dy_pairs_;
   AlignedBuffer<std::uint32_t> dot_pairs_;  // W's row-major pairs per layer for one-column forwards, valid while dot_pairs_fresh_
   Products products_ = Products::float32;
   bool dot_pairs_fresh_ = false;  // whether dot_pairs_ holds the parameters' W (cleared by handing them out for writing)
