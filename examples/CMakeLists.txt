@@ -169,6 +169,17 @@ if(SAC_BUILD_TESTS)
   file(WRITE ${CMAKE_BINARY_DIR}/cli-escape-value.ini "steps = 1${esc}[2J\n")
   sac_cli_refuses(config_escape_value "--steps: 1\\\\x1b\\[2J is not a whole number"
                   "train;--config;${CMAKE_BINARY_DIR}/cli-escape-value.ini")
+  # A config file's value that CLI11 refuses is named by its file and line, a flag's value that
+  # overrides it too (the message named only the flag, even when the command line's value was good).
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-products.ini "seed = 1\nproducts = x\n")
+  sac_cli_refuses(config_bad_value_overridden "cli-bad-products.ini:2: --products: x not in \\{float32,bfloat16\\}"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-bad-products.ini;--products;float32")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-gamma.ini "gamma = abc\n")
+  sac_cli_refuses(config_unconvertible_value "cli-bad-gamma.ini:1: Could not convert: --gamma = abc"
+                  "ablate;--config;${CMAKE_BINARY_DIR}/cli-bad-gamma.ini")
+  # A bad flag after a good config file names no file.
+  sac_cli_refuses(flag_bad_after_config "sac: --products: x not in"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-gamma-ok.ini;--products;x")
   # An empty value took the next argument as its value; a repeated key and a file naming another
   # passed unsaid (the last value won, the other file was never read).
   file(WRITE ${CMAKE_BINARY_DIR}/cli-no-value.ini "seed = 1\nsteps =\n")

@@ -79,10 +79,10 @@ void add_run_options(CLI::App& cmd, sac_cli::RunConfig& c, std::string& alpha_mo
 }
 
 // Appends the `--key=value` arguments of config file `path` (key = value lines; #, ; and [section]
-// lines skipped) to `out`. Returns false with a message on a file that cannot be read, a line
-// without '=', a key that is not one of `command`'s flags, a key without a value, a key given twice
-// and a key naming another config file.
-bool read_config(const std::string& path, const CLI::App* command, std::vector<std::string>& out) {
+// lines skipped) to `out`, and where each came from ("path:line") to `origins`. Returns false with
+// a message on a file that cannot be read, a line without '=', a key that is not one of
+// `command`'s flags, a key without a value, a key given twice and a key naming another config file.
+bool read_config(const std::string& path, const CLI::App* command, std::vector<std::string>& out, std::vector<std::string>& origins) {
   std::ifstream in(path);
   if (!in) {
     std::fprintf(stderr, "sac: cannot read config file %s\n", path.c_str());
@@ -122,6 +122,7 @@ bool read_config(const std::string& path, const CLI::App* command, std::vector<s
       return false;
     }
     out.push_back("--" + key + "=" + value);  // one argument: flags take `quiet = true` too
+    origins.push_back(path + ":" + std::to_string(number));
   }
   if (in.bad()) {  // a directory opens, then fails its first read: it read as an empty file before
     std::fprintf(stderr, "sac: cannot read config file %s%s\n", path.c_str(), std::filesystem::is_directory(path) ? ": a directory" : "");
@@ -133,9 +134,10 @@ bool read_config(const std::string& path, const CLI::App* command, std::vector<s
 // Replaces each `--config FILE` (or `--config=FILE`) by its file's `--key=value` arguments, all
 // placed before the rest of the command line, files in the order given: with the options' TakeLast
 // policy a later file overrides an earlier one, and flags given explicitly override both (a second
-// file was ignored before). Returns false (with a message) on a bad file.
-bool expand_config(std::vector<std::string>& args, const CLI::App* command) {
-  std::vector<std::string> from_files;
+// file was ignored before). Those arguments are also left in `from_files`, where each came from in
+// `origins`. Returns false (with a message) on a bad file.
+bool expand_config(std::vector<std::string>& args, const CLI::App* command, std::vector<std::string>& from_files,
+                   std::vector<std::string>& origins) {
   for (std::size_t i = 2; i < args.size();) {
     std::string path;
     std::size_t consumed = 0;
@@ -149,7 +151,7 @@ bool expand_config(std::vector<std::string>& args, const CLI::App* command) {
       ++i;
       continue;
     }
-    if (!read_config(path, command, from_files)) return false;
+    if (!read_config(path, command, from_files, origins)) return false;
     args.erase(args.begin() + std::ptrdiff_t(i), args.begin() + std::ptrdiff_t(i + consumed));
   }
   args.insert(args.begin() + 2, from_files.begin(), from_files.end());
@@ -240,7 +242,8 @@ int main(int argc, char** argv) {
 
   std::vector<std::string> args(argv, argv + argc);
   const CLI::App* takes_config = args.size() > 1 && args[1] == "train" ? train : args.size() > 1 && args[1] == "ablate" ? ablate : nullptr;
-  if (!expand_config(args, takes_config)) return 2;
+  std::vector<std::string> config_args, config_origins;
+  if (!expand_config(args, takes_config, config_args, config_origins)) return 2;
   std::vector<const char*> expanded;
   for (const std::string& a : args) expanded.push_back(a.c_str());
   try {
@@ -250,8 +253,22 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
+    // CLI11 checks every value given, a config file's too when a flag overrides it, and names only
+    // the flag: when a config file's value fails on its own, the message names its file and line.
+    std::string message = e.what(), origin;
+    for (std::size_t i = 0; takes_config != nullptr && i < config_args.size(); ++i) {
+      const char* const lone[] = {args[0].c_str(), args[1].c_str(), config_args[i].c_str()};
+      try {
+        app.parse(3, lone);  // (the process exits below: what this parse sets is never used)
+      } catch (const CLI::Success&) {  // a config's `help = true`: no error of its own
+      } catch (const CLI::ParseError& own) {
+        message = own.what();
+        origin = config_origins[i] + ": ";
+        break;
+      }
+    }
     // Whole (no length limit), but quoted: the message repeats values, and a config file's reach it too.
-    std::fprintf(stderr, "sac: %s\nRun with --help for usage.\n", sac::printable(e.what(), std::string::npos).c_str());
+    std::fprintf(stderr, "sac: %s%s\nRun with --help for usage.\n", origin.c_str(), sac::printable(message, std::string::npos).c_str());
     return 2;
   }
 
