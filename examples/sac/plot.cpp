@@ -70,42 +70,40 @@ std::string shell_quoted(const std::string& s) {
   for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
   return q + "'";
 }
+// Whether c is an ASCII control character (a newline, a tab, DEL, ...).
+bool is_control(char c) {
+  const auto byte = static_cast<unsigned char>(c);
+  return byte < 0x20 || byte == 0x7f;
+}
+// s with each control character written by `format` (one conversion of its code) and each other
+// character by other(c).
+template <class Other>
+std::string replace_controls(const std::string& s, const char* format, Other other) {
+  std::string r;
+  for (char ch : s) {
+    if (is_control(ch)) {
+      char code[16];
+      std::snprintf(code, sizeof code, format, unsigned(static_cast<unsigned char>(ch)));
+      r += code;
+    } else {
+      r += other(ch);
+    }
+  }
+  return r;
+}
 // s as a gnuplot string: in single quotes ('' for a '), where gnuplot substitutes nothing; a
 // control character, which a single-quoted string cannot hold (a newline ends the command), is
 // joined in as a double-quoted octal escape: 'a'."\012".'b', in parentheses. So a run folder or
 // --out path whose name holds a newline still names its file exactly.
 std::string gnuplot_quoted(const std::string& s) {
-  std::string q = "'";
-  bool joined = false;
-  for (char ch : s) {
-    const auto byte = static_cast<unsigned char>(ch);
-    if (byte < 0x20 || byte == 0x7f) {
-      char octal[16];
-      std::snprintf(octal, sizeof octal, "'.\"\\%03o\".'", unsigned(byte));
-      q += octal;
-      joined = true;
-    } else {
-      q += ch == '\'' ? std::string("''") : std::string(1, ch);
-    }
-  }
-  q += "'";
-  return joined ? "(" + q + ")" : q;
+  const std::string q =
+      "'" + replace_controls(s, "'.\"\\%03o\".'", [](char ch) { return ch == '\'' ? std::string("''") : std::string(1, ch); }) + "'";
+  return std::any_of(s.begin(), s.end(), is_control) ? "(" + q + ")" : q;
 }
 // s on one line, for a comment of the .dat file: a control character becomes \xNN (a newline
 // would end the comment and start a line of data).
 std::string one_line(const std::string& s) {
-  std::string line;
-  for (char ch : s) {
-    const auto byte = static_cast<unsigned char>(ch);
-    if (byte < 0x20 || byte == 0x7f) {
-      char hex[8];
-      std::snprintf(hex, sizeof hex, "\\x%02x", unsigned(byte));
-      line += hex;
-    } else {
-      line += ch;
-    }
-  }
-  return line;
+  return replace_controls(s, "\\x%02x", [](char ch) { return std::string(1, ch); });
 }
 
 std::string group_name(const fs::path& dir) {
