@@ -192,8 +192,20 @@ if(SAC_BUILD_TESTS)
   # Two files: the second is read, and it overrides the first (a second --config was ignored before).
   file(WRITE ${CMAKE_BINARY_DIR}/cli-gamma-ok.ini "gamma = 0.9\n")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-gamma-bad.ini "gamma = 1.5\n")
-  sac_cli_refuses(config_second_file "gamma must be in \\[0, 1\\]"
+  sac_cli_refuses(config_second_file "sac train: [^\n]*cli-gamma-bad.ini:1: bad value: gamma must be in \\[0, 1\\]"
                   "train;--config;${CMAKE_BINARY_DIR}/cli-gamma-ok.ini;--config=${CMAKE_BINARY_DIR}/cli-gamma-bad.ini;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
+  # A value that the options' checks refuse is named by its file and line too: the first line
+  # without which the command line is refused otherwise or not at all (it named only the field).
+  # A check of two options names the file's line when the other is the command line's.
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-log-std.ini "seed = 3\nlog-std-max = -30\n")
+  sac_cli_refuses(config_bad_pair "sac ablate: [^\n]*cli-log-std.ini:2: bad value: policy.log_std_min must be < policy.log_std_max"
+                  "ablate;--config;${CMAKE_BINARY_DIR}/cli-log-std.ini;--log-std-min;-25")
+  file(WRITE ${CMAKE_BINARY_DIR}/cli-batch.ini "batch-size = 512\n")
+  sac_cli_refuses(config_batch_over_buffer "cli-batch.ini:1: bad value: buffer_capacity \\(100\\) must hold one batch \\(batch_size 512\\)"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-batch.ini;--buffer-size;100")
+  # A flag's bad value over a good file's names no file.
+  sac_cli_refuses(flag_bad_value_after_config "sac train: bad value: gamma must be in"
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-gamma-ok.ini;--gamma;1.5")
   sac_cli_refuses(eval_episodes_fraction "--episodes: 1.5 is not a whole number" "eval;--checkpoint;x;--episodes;1.5")
   if(EXISTS /dev/full)
     add_test(NAME cli_full_disk

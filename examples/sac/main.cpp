@@ -9,6 +9,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -158,133 +159,180 @@ bool expand_config(std::vector<std::string>& args, const CLI::App* command, std:
   return true;
 }
 
-bool finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, const std::string& log_prob, bool single_q,
-                        CLI::App& cmd, double target_entropy) {
+// Finishes a run's options after parsing (the strings and flags that CLI11 holds apart) and checks
+// them: the check's message, empty when the options are good.
+std::string finish_run_options(sac_cli::RunConfig& c, const std::string& alpha_mode, const std::string& log_prob, bool single_q,
+                               CLI::App& cmd, double target_entropy) {
   c.sac.alpha_mode = alpha_mode == "fixed" ? sac::rl::AlphaMode::fixed : sac::rl::AlphaMode::automatic;
   c.sac.policy.log_prob = log_prob == "exact" ? sac::rl::LogProbForm::exact : sac::rl::LogProbForm::tutorial;
   c.sac.products = sac::nn::parse_products(c.products).value_or(sac::nn::Products::float32);  // CLI11 let through only the two names
   if (single_q) c.sac.twin_critics = false;
   if (cmd.count("--target-entropy") > 0) c.sac.target_entropy = target_entropy;
-  if (c.out.empty()) {  // "cannot create : Invalid argument" before
-    std::fprintf(stderr, "sac %s: bad value: --out is empty (a run folder is needed)\n", cmd.get_name().c_str());
-    return false;
-  }
+  if (c.out.empty()) return "--out is empty (a run folder is needed)";  // "cannot create : Invalid argument" before
   for (auto valid : {c.sac.validate(), c.train.validate_with(c.sac.batch_size)}) {
-    if (!valid) {
-      std::fprintf(stderr, "sac %s: bad value: %s\n", cmd.get_name().c_str(), valid.error().detail.c_str());
-      return false;
-    }
+    if (!valid) return valid.error().detail;
   }
-  return true;
+  return {};
 }
 
-}  // namespace
+// Why a command line is refused: who says so ("sac", or "sac train" for a bad value) and what.
+struct Refusal {
+  std::string who, what;
+  bool usage_hint = false;  // CLI11's errors end with "Run with --help for usage."
+  bool operator==(const Refusal&) const = default;
+};
 
-int main(int argc, char** argv) {
+// Every command and option of `sac`, and the variables they parse into. A Cli is parsed once:
+// CLI11 leaves a variable that a second parse does not mention as the first parse set it.
+struct Cli {
   CLI::App app{"sac: Soft Actor-Critic on continuous-control tasks (the tutorial's algorithm)"};
-  app.require_subcommand(1);
 
   sac_cli::RunConfig run;
-  run.sac.threads = sac_cli::default_train_threads();  // both cores when there are two: the same bits as one
   std::string alpha_mode = "auto", log_prob = "tutorial";
   bool single_q = false;
   double target_entropy = 0;
-  CLI::App* train = app.add_subcommand(
-      "train", "train a policy; writes metrics.csv, eval.csv, options.ini, a checkpoint and the plot (Ctrl-C saves the checkpoint and stops)");
-  add_run_options(*train, run, alpha_mode, log_prob, single_q, target_entropy,
-                  "1, or 2 to split each update over two cores (same results); default 2 when this process may use two CPUs, "
-                  "1 for runs side by side");
-  train->add_option("--resume", run.resume, "continue from this checkpoint (exact with its replay buffer)");
-  train->add_option("--checkpoint-every", run.checkpoint_every, "also save every N steps")->check(whole(run.checkpoint_every, 0LL));
-  train->add_flag("!--no-buffer", run.save_buffer, "leave the replay buffer out of the checkpoint (smaller; resume not exact)");
+  CLI::App* train = nullptr;
 
   std::string checkpoint;
   int episodes = 10;
   std::uint64_t eval_seed = 0;
   bool eval_quiet = false;
-  CLI::App* eval = app.add_subcommand("eval", "evaluate a checkpoint's deterministic policy");
-  eval->add_option("--checkpoint", checkpoint, "checkpoint written by sac train")->required();
-  eval->add_option("--episodes", episodes, "episodes")->check(whole(episodes, 1))->capture_default_str();
-  eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->check(whole(eval_seed, std::uint64_t{0}))->capture_default_str();
-  eval->add_flag("--quiet,-q", eval_quiet, "print nothing but errors");
-  std::string eval_env;
-  std::vector<std::string> task_names;
-  for (const auto& task : sac_cli::tasks()) task_names.push_back(task.name);
-  eval->add_option("--env", eval_env,
-                   "task to evaluate on (default: the one the checkpoint was trained on; another of the same sizes tests transfer)")
-      ->check(CLI::IsMember(task_names));
-  std::string eval_products;
-  eval->add_option("--products", eval_products, "act's products: float32 or bfloat16 (default: those the checkpoint was trained with)")
-      ->check(CLI::IsMember({"float32", "bfloat16"}));
+  std::string eval_env, eval_products;
+  CLI::App* eval = nullptr;
 
   std::vector<std::string> plot_runs;
   std::string plot_out = "learning_curve", plot_title = "SAC learning curve";
   int smooth = 10;
-  CLI::App* plot = app.add_subcommand("plot", "plot learning curves of run folders (runs named x-seedK are averaged)");
-  plot->add_option("runs", plot_runs, "run folders")->required()->check(CLI::ExistingDirectory);
-  plot->add_option("--out", plot_out, "output path without extension (.png, .svg, .dat, .gp)")->capture_default_str();
-  plot->add_option("--smooth", smooth, "episodes in the moving average")->check(whole(smooth, 1))->capture_default_str();
-  plot->add_option("--title", plot_title, "figure title");
+  CLI::App* plot = nullptr;
 
   sac_cli::RunConfig ablate_run;
-  ablate_run.out = "runs/ablation";
   std::string ab_alpha_mode = "auto", ab_log_prob = "tutorial";
   bool ab_single_q = false;
   double ab_target_entropy = 0;
   int seeds = 3, jobs = 2;
-  CLI::App* ablate = app.add_subcommand("ablate", "the tutorial's exercise 3: auto alpha, fixed 0.2, alpha 0, single Q over seeds");
-  add_run_options(*ablate, ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, ab_target_entropy,
-                  "threads per run: 1 (its runs go side by side, --jobs of them), or 2 to split each update over two cores");
-  ablate->add_option("--seeds", seeds, "seeds per mode")->check(whole(seeds, 1))->capture_default_str();
-  ablate->add_option("--jobs", jobs, "runs in parallel")->check(whole(jobs, 1))->capture_default_str();
+  CLI::App* ablate = nullptr;
 
-  CLI::App* list = app.add_subcommand("list-envs", "list the tasks");
+  CLI::App* list = nullptr;
 
+  Cli() {
+    app.require_subcommand(1);
+    run.sac.threads = sac_cli::default_train_threads();  // both cores when there are two: the same bits as one
+    train = app.add_subcommand(
+        "train", "train a policy; writes metrics.csv, eval.csv, options.ini, a checkpoint and the plot (Ctrl-C saves the checkpoint and stops)");
+    add_run_options(*train, run, alpha_mode, log_prob, single_q, target_entropy,
+                    "1, or 2 to split each update over two cores (same results); default 2 when this process may use two CPUs, "
+                    "1 for runs side by side");
+    train->add_option("--resume", run.resume, "continue from this checkpoint (exact with its replay buffer)");
+    train->add_option("--checkpoint-every", run.checkpoint_every, "also save every N steps")->check(whole(run.checkpoint_every, 0LL));
+    train->add_flag("!--no-buffer", run.save_buffer, "leave the replay buffer out of the checkpoint (smaller; resume not exact)");
+
+    eval = app.add_subcommand("eval", "evaluate a checkpoint's deterministic policy");
+    eval->add_option("--checkpoint", checkpoint, "checkpoint written by sac train")->required();
+    eval->add_option("--episodes", episodes, "episodes")->check(whole(episodes, 1))->capture_default_str();
+    eval->add_option("--seed", eval_seed, "seed of the episodes' starts")->check(whole(eval_seed, std::uint64_t{0}))->capture_default_str();
+    eval->add_flag("--quiet,-q", eval_quiet, "print nothing but errors");
+    std::vector<std::string> task_names;
+    for (const auto& task : sac_cli::tasks()) task_names.push_back(task.name);
+    eval->add_option("--env", eval_env,
+                     "task to evaluate on (default: the one the checkpoint was trained on; another of the same sizes tests transfer)")
+        ->check(CLI::IsMember(task_names));
+    eval->add_option("--products", eval_products, "act's products: float32 or bfloat16 (default: those the checkpoint was trained with)")
+        ->check(CLI::IsMember({"float32", "bfloat16"}));
+
+    plot = app.add_subcommand("plot", "plot learning curves of run folders (runs named x-seedK are averaged)");
+    plot->add_option("runs", plot_runs, "run folders")->required()->check(CLI::ExistingDirectory);
+    plot->add_option("--out", plot_out, "output path without extension (.png, .svg, .dat, .gp)")->capture_default_str();
+    plot->add_option("--smooth", smooth, "episodes in the moving average")->check(whole(smooth, 1))->capture_default_str();
+    plot->add_option("--title", plot_title, "figure title");
+
+    ablate_run.out = "runs/ablation";
+    ablate = app.add_subcommand("ablate", "the tutorial's exercise 3: auto alpha, fixed 0.2, alpha 0, single Q over seeds");
+    add_run_options(*ablate, ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, ab_target_entropy,
+                    "threads per run: 1 (its runs go side by side, --jobs of them), or 2 to split each update over two cores");
+    ablate->add_option("--seeds", seeds, "seeds per mode")->check(whole(seeds, 1))->capture_default_str();
+    ablate->add_option("--jobs", jobs, "runs in parallel")->check(whole(jobs, 1))->capture_default_str();
+
+    list = app.add_subcommand("list-envs", "list the tasks");
+  }
+  Cli(const Cli&) = delete;  // the options hold references to the fields
+  Cli& operator=(const Cli&) = delete;
+
+  // Parses `args` (program name first) and finishes train's or ablate's options: why they are
+  // refused, or nothing. Throws CLI::Success (CLI::CallForHelp and its kin) for main to print.
+  std::optional<Refusal> take(const std::vector<std::string>& args) {
+    std::vector<const char*> argv;
+    for (const std::string& a : args) argv.push_back(a.c_str());
+    try {
+      app.parse(int(argv.size()), argv.data());
+    } catch (const CLI::Success&) {
+      throw;
+    } catch (const CLI::ParseError& e) {
+      // Whole (no length limit), but quoted: the message repeats values, a config file's too.
+      return Refusal{"sac", sac::printable(e.what(), std::string::npos), true};
+    }
+    std::string bad;
+    if (train->parsed()) bad = finish_run_options(run, alpha_mode, log_prob, single_q, *train, target_entropy);
+    if (ablate->parsed()) bad = finish_run_options(ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, *ablate, ab_target_entropy);
+    if (bad.empty()) return std::nullopt;
+    return Refusal{"sac " + std::string(train->parsed() ? "train" : "ablate"), "bad value: " + bad, false};
+  }
+};
+
+// The "PATH:LINE: " of the config file line that `refused` comes from, empty when it is the command
+// line's own. `args` holds the config files' arguments at 2, 3, ..., their origins in `origins`:
+// the first of them without which the command line is refused otherwise, or not at all. So a
+// value that CLI11 or the options' checks refuse is named even when a flag overrides it (CLI11
+// checks every value given), and a check of two options (log_std_min < log_std_max) names a line
+// of either when it comes from a file.
+std::string config_origin(const std::vector<std::string>& args, const std::vector<std::string>& origins, const Refusal& refused) {
+  for (std::size_t i = 0; i < origins.size(); ++i) {
+    std::vector<std::string> without = args;
+    without.erase(without.begin() + std::ptrdiff_t(2 + i));
+    Cli trial;
+    std::optional<Refusal> other;
+    try {
+      other = trial.take(without);
+    } catch (const CLI::Success&) {  // a config's `help = true` is no refusal of its own
+    }
+    if (!other || *other != refused) return origins[i] + ": ";
+  }
+  return {};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Cli cli;
   std::vector<std::string> args(argv, argv + argc);
-  const CLI::App* takes_config = args.size() > 1 && args[1] == "train" ? train : args.size() > 1 && args[1] == "ablate" ? ablate : nullptr;
+  const CLI::App* takes_config = args.size() > 1 && args[1] == "train"    ? cli.train
+                                 : args.size() > 1 && args[1] == "ablate" ? cli.ablate
+                                                                           : nullptr;
   std::vector<std::string> config_args, config_origins;
   if (!expand_config(args, takes_config, config_args, config_origins)) return 2;
-  std::vector<const char*> expanded;
-  for (const std::string& a : args) expanded.push_back(a.c_str());
+  std::optional<Refusal> refused;
   try {
-    app.parse(int(expanded.size()), expanded.data());
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    // CLI11 checks every value given, a config file's too when a flag overrides it, and names only
-    // the flag: when a config file's value fails on its own, the message names its file and line.
-    std::string message = e.what(), origin;
-    for (std::size_t i = 0; takes_config != nullptr && i < config_args.size(); ++i) {
-      const char* const lone[] = {args[0].c_str(), args[1].c_str(), config_args[i].c_str()};
-      try {
-        app.parse(3, lone);  // (the process exits below: what this parse sets is never used)
-      } catch (const CLI::Success&) {  // a config's `help = true`: no error of its own
-      } catch (const CLI::ParseError& own) {
-        message = own.what();
-        origin = config_origins[i] + ": ";
-        break;
-      }
-    }
-    // Whole (no length limit), but quoted: the message repeats values, and a config file's reach it too.
-    std::fprintf(stderr, "sac: %s%s\nRun with --help for usage.\n", origin.c_str(), sac::printable(message, std::string::npos).c_str());
+    refused = cli.take(args);
+  } catch (const CLI::Success& e) {
+    return cli.app.exit(e);
+  }
+  if (refused) {
+    const std::string origin = config_origin(args, config_origins, *refused);
+    std::fprintf(stderr, "%s: %s%s\n%s", refused->who.c_str(), origin.c_str(), refused->what.c_str(),
+                 refused->usage_hint ? "Run with --help for usage.\n" : "");
     return 2;
   }
 
-  if (train->parsed()) {
-    if (!finish_run_options(run, alpha_mode, log_prob, single_q, *train, target_entropy)) return 2;
+  if (cli.train->parsed()) {
     sac_cli::stop_runs_on_signals();
-    return sac_cli::run_train(run);
+    return sac_cli::run_train(cli.run);
   }
-  if (eval->parsed()) return sac_cli::run_eval(checkpoint, episodes, eval_seed, eval_quiet, eval_products, eval_env);
-  if (plot->parsed()) return sac_cli::run_plot(plot_runs, plot_out, smooth, plot_title);
-  if (ablate->parsed()) {
-    if (!finish_run_options(ablate_run, ab_alpha_mode, ab_log_prob, ab_single_q, *ablate, ab_target_entropy)) return 2;
+  if (cli.eval->parsed()) return sac_cli::run_eval(cli.checkpoint, cli.episodes, cli.eval_seed, cli.eval_quiet, cli.eval_products, cli.eval_env);
+  if (cli.plot->parsed()) return sac_cli::run_plot(cli.plot_runs, cli.plot_out, cli.smooth, cli.plot_title);
+  if (cli.ablate->parsed()) {
     sac_cli::stop_runs_on_signals();
-    return sac_cli::run_ablate(ablate_run, seeds, jobs);
+    return sac_cli::run_ablate(cli.ablate_run, cli.seeds, cli.jobs);
   }
-  if (list->parsed()) {
+  if (cli.list->parsed()) {
     for (const auto& t : sac_cli::tasks()) {
       std::printf("%-15s %s\n  observation %s\n  action      %s\n  episode     %s\n", t.name.c_str(), t.what.c_str(), t.observation.c_str(),
                   t.action.c_str(), t.episode.c_str());
