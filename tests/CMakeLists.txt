@@ -95,8 +95,8 @@ if(SAC_BUILD_LEARNING_TESTS)
   sac_test(point_reach_learning_tests LABELS learning SOURCES envs/point_reach_learning_test.cpp LIBS sac::envs)
 endif()
 
-# The examples' flag table and shell words (headers of theirs; no library).
-sac_test(examples_tests LABELS unit SOURCES examples/flags_test.cpp examples/shell_word_test.cpp LIBS)
+# The examples' flag table, shell words and `sac train`'s log trimming (headers of theirs).
+sac_test(examples_tests LABELS unit SOURCES examples/flags_test.cpp examples/shell_word_test.cpp examples/logs_test.cpp LIBS sac::core)
 target_include_directories(examples_tests PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 
 # Under ThreadSanitizer (the tsan preset, which builds these and core_tests): the network and agent

@@ -12,12 +12,14 @@
 #include <fstream>
 #include <string>
 #include <system_error>
-#include <type_traits>
 #include <optional>
+#include <type_traits>
+#include <utility>
 
 #include "../shell_word.hpp"
 #include "config.hpp"
 #include "interrupt.hpp"
+#include "logs.hpp"
 
 import sac;
 
@@ -173,6 +175,21 @@ int train_on(const RunConfig& c) {
   // run, or a resumed one in another folder, whose files got no header before and were appended
   // to another run's) begin with their header.
   const bool in_place = resumes_in_place(c, out);
+  if (in_place) {  // rows past the checkpoint's step are the resumed run's to write (again)
+    std::size_t dropped = 0;
+    for (const auto& [name, column] : {std::pair{"metrics.csv", 1}, std::pair{"eval.csv", 0}}) {
+      const sac::Expected<std::size_t> d = trim_log(out / name, column, trainer.steps());
+      if (!d) {
+        std::fprintf(stderr, "sac train: cannot resume in %s: %s\n", out.c_str(), d.error().message().c_str());
+        return 1;
+      }
+      dropped += *d;
+    }
+    if (dropped > 0 && !c.quiet) {
+      std::fprintf(stderr, "sac train: dropped %zu log lines past the checkpoint's step %lld (a run that stopped after its last save); "
+                           "the resumed run writes those steps again\n", dropped, static_cast<long long>(trainer.steps()));
+    }
+  }
   auto starts_here = [&](const char* name) {
     std::error_code e;
     return !in_place || !fs::exists(out / name, e) || fs::file_size(out / name, e) == 0;
@@ -217,6 +234,24 @@ int train_on(const RunConfig& c) {
   auto next_save = [&] {
     return c.checkpoint_every > 0 ? std::min(c.train.total_steps, trainer.steps() + c.checkpoint_every) : c.train.total_steps;
   };
+  // The final evaluation. At a step that the periodic evaluations reach, it stands for theirs: it
+  // comes before the last save, so the checkpoint holds its draws of the evaluation seeds as a
+  // longer run's checkpoint of that step holds the periodic one's, and the run continued
+  // evaluates as the longer run does (it drew the seeds of the evaluation again, and every later
+  // evaluation differed). At another step no longer run evaluates: it comes after the save.
+  const bool final_eval_saved = c.train.eval_interval > 0 && c.train.total_steps % c.train.eval_interval == 0;
+  sac::Expected<sac::rl::EvalRecord> final_eval = sac::fail(sac::ErrorCode::invalid_argument, "not evaluated");
+  auto evaluate_final = [&] {
+    progress.show(trainer.steps(), true);
+    progress.done();
+    final_eval = trainer.evaluate_now();
+    if (!final_eval) {
+      std::fprintf(stderr, "sac train: evaluation failed: %s\n", final_eval.error().message().c_str());
+      return false;
+    }
+    cb.on_eval(*final_eval);
+    return true;
+  };
   // In chunks of interrupt_check_steps, which changes no bit of the run: after each, an interrupt
   // (Ctrl-C, SIGTERM) saves the checkpoint and the logs and stops; it ended the process before,
   // losing every step after the last checkpoint (all of them without --checkpoint-every).
@@ -227,6 +262,11 @@ int train_on(const RunConfig& c) {
       return 1;
     }
     const int stop = trainer.steps() < c.train.total_steps ? stop_signal() : 0;  // a run that is done ends as usual
+    // (A final evaluation that fails still leaves the logs and the checkpoint saved.)
+    const bool eval_failed = trainer.steps() == c.train.total_steps && final_eval_saved && !evaluate_final();
+    // Each chunk's rows reach the files (a `tail -f` follows the run), before the checkpoint they
+    // lead up to: a run stopped after a save has every row up to it (a resume drops the rest).
+    if (!logs_written()) return 1;
     if (trainer.steps() == save_at || stop != 0) {
       if (auto r = sac::rl::save_checkpoint(checkpoint, trainer, c.save_buffer, {{"env", c.env}}); !r) {
         progress.done();
@@ -235,7 +275,7 @@ int train_on(const RunConfig& c) {
       }
       save_at = next_save();
     }
-    if (!logs_written()) return 1;  // each chunk's rows reach the files (a `tail -f` follows the run)
+    if (eval_failed) return 1;
     if (stop != 0) {
       progress.done();
       std::fprintf(stderr,
@@ -247,14 +287,7 @@ int train_on(const RunConfig& c) {
       return exit_code_for(stop);
     }
   }
-  progress.show(trainer.steps(), true);
-  progress.done();
-  auto final_eval = trainer.evaluate_now();
-  if (!final_eval) {
-    std::fprintf(stderr, "sac train: evaluation failed: %s\n", final_eval.error().message().c_str());
-    return 1;
-  }
-  cb.on_eval(*final_eval);
+  if (!final_eval_saved && !evaluate_final()) return 1;
   if (!logs_written()) return 1;
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!c.quiet) {

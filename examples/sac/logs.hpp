@@ -1,0 +1,91 @@
+// A run's logs cut back to its checkpoint's step, for a run resumed in its own folder: a run
+// stopped without its last save (killed, out of power, a crash) has logged rows past the
+// checkpoint it resumes from, and perhaps a last line cut short. Resumed, it writes those steps
+// again: appended, they stood twice, the cut line ran into the next row and `sac plot` refused it.
+#pragma once
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstddef>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <ios>
+#include <iterator>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "../whole_number.hpp"
+
+import sac.core;
+
+namespace sac_cli {
+
+/// The step that a log row gives in its comma-separated field `column` (0-based), if it reads
+/// as a whole number.
+inline std::optional<long long> row_step(std::string_view row, int column) {
+  for (int i = 0; i < column; ++i) {
+    const std::size_t comma = row.find(',');
+    if (comma == std::string_view::npos) return std::nullopt;
+    row.remove_prefix(comma + 1);
+  }
+  long long step = 0;
+  if (!sac_examples::parse_whole(row.substr(0, row.find(',')), step)) return std::nullopt;
+  return step;
+}
+
+/// Log file `path` (a header line, then rows whose field `column` is the step) without its rows
+/// past `last_step` and without a last line that lacks its newline (a write cut short cannot be
+/// told from a whole row), rewritten atomically (a temporary file beside it, renamed over it)
+/// when there is any to drop. Rows whose step does not read stay as they are. Returns how many
+/// lines were dropped (0 for a file that does not exist), or an io Error.
+inline sac::Expected<std::size_t> trim_log(const std::filesystem::path& path, int column, long long last_step) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return std::size_t{0};
+  if (std::filesystem::is_directory(path, ec)) return sac::fail(sac::ErrorCode::io, "cannot read " + path.string() + ": a directory");
+  std::ifstream in(path, std::ios::binary);
+  std::string text;
+  try {  // libstdc++'s filebuf throws out of a failed read
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  } catch (const std::ios_base::failure& e) {
+    return sac::fail(sac::ErrorCode::io, "cannot read " + path.string() + ": " + e.what());
+  }
+  if (!in.is_open() || in.bad()) return sac::fail(sac::ErrorCode::io, "cannot read " + path.string());
+  std::string kept;
+  std::size_t dropped = 0;
+  for (std::size_t begin = 0, line = 0; begin < text.size(); ++line) {
+    const std::size_t newline = text.find('\n', begin);
+    if (newline == std::string::npos) {  // cut short
+      ++dropped;
+      break;
+    }
+    const std::string_view row(text.data() + begin, newline - begin);
+    const std::optional<long long> step = line == 0 ? std::nullopt : row_step(row, column);
+    if (step && *step > last_step) {
+      ++dropped;
+    } else {
+      kept.append(row).push_back('\n');
+    }
+    begin = newline + 1;
+  }
+  if (dropped == 0) return dropped;
+  const std::filesystem::path tmp = path.string() + ".tmp-" + std::to_string(::getpid());
+  {
+    std::ofstream outfile(tmp, std::ios::binary | std::ios::trunc);
+    if (!(outfile << kept) || !outfile.flush()) {
+      const int saved_errno = errno;
+      std::filesystem::remove(tmp, ec);
+      return sac::fail(sac::ErrorCode::io, "cannot write " + tmp.string() + ": " + std::strerror(saved_errno));
+    }
+  }
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    const std::string why = ec.message();
+    std::filesystem::remove(tmp, ec);
+    return sac::fail(sac::ErrorCode::io, "cannot rename " + tmp.string() + " to " + path.string() + ": " + why);
+  }
+  return dropped;
+}
+
+}  // namespace sac_cli
