@@ -9,12 +9,7 @@
 set(common --env pendulum --hidden 64 --batch-size 32 --start-steps 300 --seed 7 --eval-episodes 2 --eval-every 200
            --checkpoint-every 400 -q --no-plot)
 file(REMOVE_RECURSE ${WORK})
-function(must_run what)
-  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc ERROR_VARIABLE err)
-  if(rc)
-    message(FATAL_ERROR "${what} failed: ${rc} ${err}")
-  endif()
-endfunction()
+include(${CMAKE_CURRENT_LIST_DIR}/must_run.cmake)
 must_run("the run never stopped" ${SAC} train ${common} --steps 1000 --out ${WORK}/whole)
 must_run("the first 400 steps" ${SAC} train ${common} --steps 400 --out ${WORK}/first)
 # The checkpoint of step 400 beside the whole run's logs cut at about 70% of their bytes, in the

@@ -5,13 +5,7 @@
 # EXTRA: more options for all the runs (e.g. --products;bfloat16).
 set(common --env pendulum --hidden 64 --batch-size 32 --start-steps 300 --seed 5 --eval-episodes 2 -q --no-plot ${EXTRA})
 file(REMOVE_RECURSE ${WORK})
-# Runs a command (ARGN); `what` failing ends the test.
-function(must_run what)
-  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc ERROR_VARIABLE err)
-  if(rc)
-    message(FATAL_ERROR "${what} failed: ${rc} ${err}")
-  endif()
-endfunction()
+include(${CMAKE_CURRENT_LIST_DIR}/must_run.cmake)
 execute_process(COMMAND ${SAC} train ${common} --steps 1000 --out ${WORK}/whole RESULT_VARIABLE rc ERROR_VARIABLE err)
 if(rc AND err MATCHES "needs a build with AVX512-BF16")
   message(STATUS "skipped: ${err}")  # --products bfloat16 on a build without the instructions: refused, as it must be
