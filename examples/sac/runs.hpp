@@ -203,8 +203,10 @@ int train_on(const RunConfig& c) {
   }
   if (new_metrics) metrics << "kind,step,return,length,critic_loss,actor_loss,alpha,entropy,mean_q\n";
   if (new_evals) evals << "step,mean_return,std_return,success_rate\n";
-  if (std::ofstream options(out / "options.ini"); !(options << config_text(c)) || !options.flush()) {
-    std::fprintf(stderr, "sac train: cannot write %s\n", (out / "options.ini").c_str());
+  // Whole or not at all: a resume reads it back (--config), and a run stopped while writing it
+  // left a part of it, whose missing keys the resume took at their defaults.
+  if (sac::Expected<void> w = replace_file(out / "options.ini", config_text(c)); !w) {
+    std::fprintf(stderr, "sac train: %s\n", w.error().message().c_str());
     return 1;
   }
   // A stream that failed (a full disk) says so here, not after the run has pretended to succeed.
