@@ -81,6 +81,9 @@ if(SAC_BUILD_TESTS)
   add_test(NAME cli_resume_after_stop
     COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-resume-after-stop
             -P ${PROJECT_SOURCE_DIR}/tests/cli/resume_after_stop.cmake)
+  add_test(NAME cli_ablate_resume
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-ablate-resume
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/ablate_resume.cmake)
   add_test(NAME cli_list_envs COMMAND sac_cli list-envs)
   # A run that ends no episode draws no curve, and says nothing of it (sac plot's "has no episodes").
   add_test(NAME cli_short_run COMMAND sac_cli train --steps 10 --quiet --overwrite --out ${CMAKE_BINARY_DIR}/cli-short-run)
@@ -273,7 +276,7 @@ if(SAC_BUILD_TESTS)
   # The runs other tests read: CTest runs these first, even when only the readers are selected.
   set_tests_properties(cli_ablate PROPERTIES FIXTURES_SETUP ablate_runs)
   set_tests_properties(cli_resume_exact PROPERTIES FIXTURES_SETUP resume_runs)
-  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_resume_after_stop cli_list_envs cli_eval_options cli_ablate PROPERTIES LABELS cli)
+  set_tests_properties(cli_resume_exact cli_resume_exact_bf16 cli_resume_after_stop cli_ablate_resume cli_list_envs cli_eval_options cli_ablate PROPERTIES LABELS cli)
 endif()
 
 # The README's C++ snippet is built (not run: it trains for 20k steps), so it cannot go stale.

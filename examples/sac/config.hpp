@@ -24,6 +24,7 @@ struct RunConfig {
   bool plot = true;                   // render the learning curve at the end
   std::string config_file;            // --config (expanded into flags before parsing)
   std::string products = "float32";   // --products, into sac.products (float32 or bfloat16)
+  bool keep_finished = false;         // a resume at --steps already keeps the run (sac ablate --resume), not refused
 };
 
 /// What `sac eval` evaluates, and how.
@@ -72,6 +73,7 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
 /// `sac plot`: renders the runs' learning curves to `out`.png and .svg; 0 on success.
 int run_plot(const std::vector<std::string>& runs, const std::string& out, int smooth, const std::string& title);
 /// `sac ablate`: the tutorial's exercise 3 over `seeds` seeds; table, CSV and figure in c.out.
-int run_ablate(const RunConfig& c, int seeds, int jobs);
+/// With `resume`, each run whose folder holds a checkpoint goes on from it (a finished one is kept).
+int run_ablate(const RunConfig& c, int seeds, int jobs, bool resume);
 
 }  // namespace sac_cli

@@ -96,4 +96,22 @@ inline sac::Expected<std::size_t> trim_log(const std::filesystem::path& path, in
   return dropped;
 }
 
+/// The step of the last whole row of log file `path` (field `column`), if it has one that reads.
+inline std::optional<long long> last_row_step(const std::filesystem::path& path, int column) {
+  std::ifstream in(path, std::ios::binary);
+  std::string line, last;
+  bool header = true;
+  try {
+    while (std::getline(in, line)) {
+      if (in.eof()) break;  // no newline after it: cut short
+      if (!header) last = line;
+      header = false;
+    }
+  } catch (const std::ios_base::failure&) {  // a folder
+    return std::nullopt;
+  }
+  if (last.empty()) return std::nullopt;
+  return row_step(last, column);
+}
+
 }  // namespace sac_cli

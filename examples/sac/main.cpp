@@ -210,6 +210,7 @@ struct Cli {
   bool ab_single_q = false;
   double ab_target_entropy = 0;
   int seeds = 3, jobs = 2;
+  bool ab_resume = false;
   CLI::App* ablate = nullptr;
 
   CLI::App* list = nullptr;
@@ -251,6 +252,8 @@ struct Cli {
                     "threads per run: 1 (its runs go side by side, --jobs of them), or 2 to split each update over two cores");
     ablate->add_option("--seeds", seeds, "seeds per mode")->check(whole(seeds, 1))->capture_default_str();
     ablate->add_option("--jobs", jobs, "runs in parallel")->check(whole(jobs, 1))->capture_default_str();
+    ablate->add_flag("--resume", ab_resume,
+                     "continue a stopped ablation: each run goes on from the checkpoint in its folder (a finished one is kept)");
 
     list = app.add_subcommand("list-envs", "list the tasks");
   }
@@ -330,7 +333,7 @@ int main(int argc, char** argv) {
   if (cli.plot->parsed()) return sac_cli::run_plot(cli.plot_runs, cli.plot_out, cli.smooth, cli.plot_title);
   if (cli.ablate->parsed()) {
     sac_cli::stop_runs_on_signals();
-    return sac_cli::run_ablate(cli.ablate_run, cli.seeds, cli.jobs);
+    return sac_cli::run_ablate(cli.ablate_run, cli.seeds, cli.jobs, cli.ab_resume);
   }
   if (cli.list->parsed()) {
     for (const auto& t : sac_cli::tasks()) {

@@ -39,6 +39,17 @@ inline std::string checkpoint_folder(const std::string& checkpoint) {
   return home.empty() ? std::string(".") : home.string();
 }
 
+/// The flags whose values in `given` differ from `saved` (a checkpoint's options), as "gamma,
+/// actor-lr" (options.ini's keys, the flags' names), empty when none do.
+inline std::string changed_flags(const sac::rl::SacOptions& saved, const sac::rl::SacOptions& given) {
+  std::string changed;
+  for (std::string key : sac::rl::changed_options(saved, given)) {
+    std::replace(key.begin(), key.end(), '_', '-');
+    changed += (changed.empty() ? "" : ", ") + key;
+  }
+  return changed;
+}
+
 /// Whether `c` resumes its checkpoint in the checkpoint's own folder `out`: the run goes on there
 /// and appends to its logs. A resume into any other folder starts its logs there.
 inline bool resumes_in_place(const RunConfig& c, const std::filesystem::path& out) {
@@ -142,10 +153,7 @@ int train_on(const RunConfig& c) {
     // the load refuses (a --single-q run resumed with two critics) names them too.
     std::string changed;
     if (const sac::Expected<sac::rl::SacOptions> saved = sac::rl::saved_options<sac::rl::SacOptions>(*file)) {
-      for (std::string key : sac::rl::changed_options(*saved, c.sac)) {
-        std::replace(key.begin(), key.end(), '_', '-');  // options.ini's key, the flag's name
-        changed += (changed.empty() ? "" : ", ") + key;
-      }
+      changed = changed_flags(*saved, c.sac);
     }
     const std::string which = "options other than the checkpoint's: " + changed + " (--config " +
                               sac_examples::shell_word((fs::path(checkpoint_folder(c.resume)) / "options.ini").string()) +
@@ -158,7 +166,7 @@ int train_on(const RunConfig& c) {
     if (!changed.empty() && !c.quiet) std::fprintf(stderr, "sac train: resuming with %s\n", which.c_str());
     // Nothing to train: the run used to go on as "step 400/300", append its final evaluation to
     // eval.csv again and write --steps over the options.
-    if (trainer.steps() >= c.train.total_steps) {
+    if (trainer.steps() >= c.train.total_steps && !(c.keep_finished && trainer.steps() == c.train.total_steps)) {
       std::fprintf(stderr, "sac train: %s is at step %lld already; --steps %lld would not continue it (give more)\n", c.resume.c_str(),
                    static_cast<long long>(trainer.steps()), c.train.total_steps);
       return 2;
@@ -257,6 +265,12 @@ int train_on(const RunConfig& c) {
   // In chunks of interrupt_check_steps, which changes no bit of the run: after each, an interrupt
   // (Ctrl-C, SIGTERM) saves the checkpoint and the logs and stops; it ended the process before,
   // losing every step after the last checkpoint (all of them without --checkpoint-every).
+  // A finished run kept (sac ablate --resume): its final evaluation is written if a stop after its
+  // last save lost it (only one that came after the save can be lost: it draws the same seeds).
+  if (trainer.steps() == c.train.total_steps) {
+    if (last_row_step(out / "eval.csv", 0) != trainer.steps() && !evaluate_final()) return 1;
+    return logs_written() ? 0 : 1;
+  }
   for (long long save_at = next_save(); trainer.steps() < c.train.total_steps;) {
     if (auto r = trainer.run(std::min(save_at, trainer.steps() + interrupt_check_steps), cb); !r) {
       progress.done();

@@ -134,7 +134,41 @@ std::string config_text(const RunConfig& c) {
   return o.str();
 }
 
-int run_ablate(const RunConfig& base, int seeds, int jobs) {
+// For `sac ablate --resume`: run `c` goes on from the checkpoint in its folder (kept as it is when
+// finished), or starts anew when the folder holds none (the run saved nothing). False, said, for a
+// checkpoint of another task or of other options than the ablation's: the table would mix runs.
+bool resume_in_folder(RunConfig& c) {
+  const fs::path checkpoint = fs::path(c.out) / "checkpoint.safetensors";
+  std::error_code ec;
+  if (!fs::exists(checkpoint, ec)) {
+    c.overwrite = true;
+    return true;
+  }
+  sac::Expected<sac::TensorFile> file = sac::TensorFile::read(checkpoint.string());
+  if (!file) {
+    std::fprintf(stderr, "sac ablate: cannot resume from %s: %s\n", checkpoint.c_str(), file.error().message().c_str());
+    return false;
+  }
+  if (const std::string* env = file->metadata("env"); env == nullptr || *env != c.env) {
+    std::fprintf(stderr, "sac ablate: %s was not trained on --env %s\n", checkpoint.c_str(), c.env.c_str());
+    return false;
+  }
+  const sac::Expected<sac::rl::SacOptions> saved = sac::rl::saved_options<sac::rl::SacOptions>(*file);
+  if (!saved) {
+    std::fprintf(stderr, "sac ablate: cannot resume from %s: %s\n", checkpoint.c_str(), saved.error().message().c_str());
+    return false;
+  }
+  if (const std::string changed = changed_flags(*saved, c.sac); !changed.empty()) {
+    std::fprintf(stderr, "sac ablate: %s was trained with other options than this ablation's: %s (give the ablation's own, or --overwrite)\n",
+                 checkpoint.c_str(), changed.c_str());
+    return false;
+  }
+  c.resume = checkpoint.string();
+  c.keep_finished = true;
+  return true;
+}
+
+int run_ablate(const RunConfig& base, int seeds, int jobs, bool resume) {
   struct Mode {
     std::string name;
     RunConfig config;
@@ -162,7 +196,7 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   };
   // The table and figure of an earlier ablation in --out are not replaced without --overwrite
   // either: with its run folders gone (moved, or removed to save space), they were, unsaid.
-  if (!base.overwrite) {
+  if (!base.overwrite && !resume) {
     const std::string found = files_in(base.out, {"ablation.csv", "ablation.dat", "ablation.svg", "ablation.png"});
     if (!found.empty()) {
       std::fprintf(stderr, "sac ablate: %s already holds an ablation (%s): choose another --out, or pass --overwrite\n",
@@ -178,6 +212,7 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
       c.out = (fs::path(base.out) / (modes[m].name + "-seed" + std::to_string(k))).string();
       c.quiet = true;
       c.plot = false;
+      if (resume && !resume_in_folder(c)) return 2;
       // Every folder is checked before the first run starts, so none is half replaced.
       if (!may_write_run(c, c.out, "sac ablate")) return 2;
       queue.push_back({m, k, c});
@@ -218,7 +253,7 @@ int run_ablate(const RunConfig& base, int seeds, int jobs) {
   if (const int stop = stop_signal(); stop != 0) {
     std::fprintf(stderr,
                  "sac ablate: interrupted by %s: the runs under way saved their checkpoints, the table and figure are not "
-                 "written; a run resumes with sac train --config <run>/options.ini --resume <run>/checkpoint.safetensors --out <run>\n",
+                 "written; the same sac ablate command with --resume continues the ablation\n",
                  signal_name(stop));
     return exit_code_for(stop);
   }
