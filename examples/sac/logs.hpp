@@ -16,6 +16,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <system_error>
 
 #include "../whole_number.hpp"
 
@@ -60,8 +61,9 @@ inline std::optional<long long> row_step(std::string_view row, int column) {
 
 /// Log file `path` (a header line, then rows whose field `column` is the step) without its rows
 /// past `last_step` and without a last line that lacks its newline (a write cut short cannot be
-/// told from a whole row), rewritten by replace_file when there is any to drop. Rows whose step does not read stay as they are. Returns how many
-/// lines were dropped (0 for a file that does not exist), or an io Error.
+/// told from a whole row), rewritten by replace_file when there is any to drop. Rows whose step
+/// does not read stay as they are. Returns how many lines were dropped (0 for a file that does
+/// not exist), or an io Error.
 inline sac::Expected<std::size_t> trim_log(const std::filesystem::path& path, int column, long long last_step) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return std::size_t{0};

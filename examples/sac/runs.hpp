@@ -262,15 +262,15 @@ int train_on(const RunConfig& c) {
     cb.on_eval(*final_eval);
     return true;
   };
-  // In chunks of interrupt_check_steps, which changes no bit of the run: after each, an interrupt
-  // (Ctrl-C, SIGTERM) saves the checkpoint and the logs and stops; it ended the process before,
-  // losing every step after the last checkpoint (all of them without --checkpoint-every).
   // A finished run kept (sac ablate --resume): its final evaluation is written if a stop after its
   // last save lost it (only one that came after the save can be lost: it draws the same seeds).
   if (trainer.steps() == c.train.total_steps) {
     if (last_row_step(out / "eval.csv", 0) != trainer.steps() && !evaluate_final()) return 1;
     return logs_written() ? 0 : 1;
   }
+  // In chunks of interrupt_check_steps, which changes no bit of the run: after each, an interrupt
+  // (Ctrl-C, SIGTERM) saves the checkpoint and the logs and stops; it ended the process before,
+  // losing every step after the last checkpoint (all of them without --checkpoint-every).
   for (long long save_at = next_save(); trainer.steps() < c.train.total_steps;) {
     if (auto r = trainer.run(std::min(save_at, trainer.steps() + interrupt_check_steps), cb); !r) {
       progress.done();
