@@ -1,5 +1,6 @@
-// trim_log and replace_file (examples/sac/logs.hpp): a run's logs cut back to its checkpoint's step
-// when `sac train` resumes in the run's folder, and a run folder's file written whole.
+// trim_log, last_row_step and replace_file (examples/sac/logs.hpp): a run's logs cut back to its
+// checkpoint's step when `sac train` resumes in the run's folder, the step they end at, and a run
+// folder's file written whole.
 #include <doctest/doctest.h>
 
 #include <filesystem>
@@ -114,6 +115,15 @@ TEST_CASE("replace_file writes the whole text over the old file, or fails and le
   REQUIRE_FALSE(nowhere.has_value());
   CHECK(nowhere.error().code == sac::ErrorCode::io);
   CHECK(nowhere.error().detail.find("cannot write") != std::string::npos);
+}
+
+TEST_CASE("last_row_step reads the step of the last whole row") {
+  const std::string header = "step,mean_return,std_return,success_rate\n";
+  CHECK(sac_cli::last_row_step(log_file("last.csv", header + "200,-1.5,0.5,0\n400,-1.2,0.4,0\n"), 0) == 400);
+  CHECK(sac_cli::last_row_step(log_file("last-cut.csv", header + "200,-1.5,0.5,0\n400,-1."), 0) == 200);  // a cut row is no row
+  CHECK_FALSE(sac_cli::last_row_step(log_file("last-header.csv", header), 0).has_value());
+  CHECK_FALSE(sac_cli::last_row_step(log_file("last-odd.csv", header + "4x0,-1.2,0.4,0\n"), 0).has_value());
+  CHECK_FALSE(sac_cli::last_row_step(fs::temp_directory_path() / "sac-logs-test" / "no-such-file.csv", 0).has_value());
 }
 
 }  // namespace logs_test
