@@ -125,16 +125,16 @@ if(SAC_BUILD_TESTS)
   sac_cli_refuses(zero_batch "--batch-size: 0 is not a whole number from 1" "train;--batch-size;0")
   sac_cli_refuses(huge_batch "batch_size must be in \\[1, 65536\\], not 100000" "train;--batch-size;100000")
   sac_cli_refuses(buffer_below_batch "buffer_capacity \\(10\\) must hold one batch \\(batch_size 256\\)"
-                  "train;--buffer-size;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
+                  "train;--buffer-size;10;--out;${CMAKE_BINARY_DIR}/cli-refused-1")
   # A finite double that the float32 agent cannot hold (alpha = exp(1e300)): it trained, then failed
   # as an unsaveable log_alpha, after writing the run's logs.
   sac_cli_refuses(log_alpha_beyond_float32 "initial_log_alpha must be in \\[-88.7, 88.7\\]"
-                  "train;--initial-log-alpha;1e300;--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
+                  "train;--initial-log-alpha;1e300;--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused-2")
   sac_cli_refuses(buffer_size_overflows "out_of_memory: a replay buffer of 18446744073709551615 transitions could not be allocated"
-                  "train;--buffer-size;18446744073709551615;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
+                  "train;--buffer-size;18446744073709551615;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused-3")
   if(NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize=[^ ]*address")  # ASan ends the process on a failed operator new
     sac_cli_refuses(buffer_too_large "out_of_memory: a replay buffer of 1000000000000000 transitions could not be allocated"
-                    "train;--buffer-size;1000000000000000;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
+                    "train;--buffer-size;1000000000000000;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused-4")
   endif()
   # A file that cannot be read is named: a checkpoint or metrics.csv exits with 1, a config file with
   # 2 (a usage error). A directory opened as a stream, then threw out of its first read (a
@@ -150,7 +150,7 @@ if(SAC_BUILD_TESTS)
   sac_cli_cannot_read(missing_checkpoint "io: cannot open [^\n]*no-such-file: No such file" "eval;--checkpoint;${CMAKE_BINARY_DIR}/no-such-file")
   sac_cli_cannot_read(checkpoint_directory "io: cannot open [^\n]*cli-a-directory: a directory" "eval;--checkpoint;${dir}")
   sac_cli_cannot_read(resume_directory "cannot resume from [^\n]*cli-a-directory: io: cannot open [^\n]*: a directory"
-                      "train;--resume;${dir};--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused")
+                      "train;--resume;${dir};--steps;10;--out;${CMAKE_BINARY_DIR}/cli-refused-5")
   sac_cli_cannot_read(metrics_directory "cannot read [^\n]*cli-a-directory/metrics.csv" "plot;${dir}")
   sac_cli_refuses(config_directory "cannot read config file [^\n]*cli-a-directory: a directory" "train;--config;${dir}")
   # A folder that holds a run is not written over without --overwrite (it was, without a word).
@@ -199,7 +199,7 @@ if(SAC_BUILD_TESTS)
   file(WRITE ${CMAKE_BINARY_DIR}/cli-gamma-ok.ini "gamma = 0.9\n")
   file(WRITE ${CMAKE_BINARY_DIR}/cli-gamma-bad.ini "gamma = 1.5\n")
   sac_cli_refuses(config_second_file "sac train: [^\n]*cli-gamma-bad.ini:1: bad value: gamma must be in \\[0, 1\\]"
-                  "train;--config;${CMAKE_BINARY_DIR}/cli-gamma-ok.ini;--config=${CMAKE_BINARY_DIR}/cli-gamma-bad.ini;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused")
+                  "train;--config;${CMAKE_BINARY_DIR}/cli-gamma-ok.ini;--config=${CMAKE_BINARY_DIR}/cli-gamma-bad.ini;--steps;1;--out;${CMAKE_BINARY_DIR}/cli-refused-6")
   # A value that the options' checks refuse is named by its file and line too: the first line
   # without which the command line is refused otherwise or not at all (it named only the field).
   # A check of two options names the file's line when the other is the command line's.
@@ -232,6 +232,10 @@ if(SAC_BUILD_TESTS)
       COMMAND sh ${PROJECT_SOURCE_DIR}/tests/cli/interrupt.sh $<TARGET_FILE:sac_cli> ${CMAKE_BINARY_DIR}/cli-interrupt-${sig} ${sig})
     set_tests_properties(cli_interrupt_${sig} PROPERTIES LABELS cli)
   endforeach()
+  # A run folder takes one run at a time (two wrote the same files at once).
+  add_test(NAME cli_folder_in_use
+    COMMAND sh ${PROJECT_SOURCE_DIR}/tests/cli/folder_in_use.sh $<TARGET_FILE:sac_cli> ${CMAKE_BINARY_DIR}/cli-folder-in-use)
+  set_tests_properties(cli_folder_in_use PROPERTIES LABELS cli)
   # A malformed metrics.csv is named with its line, not an uncaught std::stod exception.
   file(WRITE ${CMAKE_BINARY_DIR}/cli-bad-metrics/metrics.csv "kind,step,return\nepisode,200,abc\n")
   add_test(NAME cli_plot_malformed_metrics COMMAND sac_cli plot ${CMAKE_BINARY_DIR}/cli-bad-metrics)
@@ -270,7 +274,7 @@ if(SAC_BUILD_TESTS)
   # on without a word, with Pendulum's replay buffer).
   add_test(NAME cli_refuses_resume_other_task
     COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:sac_cli> "-DEXPECT=trained on pendulum, not --env box2d-pendulum"
-            "-DARGS=train;--env;box2d-pendulum;--hidden;64;--batch-size;32;--steps;1500;--out;${CMAKE_BINARY_DIR}/cli-refused;--resume;${CMAKE_BINARY_DIR}/cli-resume/whole/checkpoint.safetensors"
+            "-DARGS=train;--env;box2d-pendulum;--hidden;64;--batch-size;32;--steps;1500;--out;${CMAKE_BINARY_DIR}/cli-refused-7;--resume;${CMAKE_BINARY_DIR}/cli-resume/whole/checkpoint.safetensors"
             -P ${PROJECT_SOURCE_DIR}/tests/cli/expect_exit.cmake)
   set_tests_properties(cli_refuses_resume_other_task PROPERTIES FIXTURES_REQUIRED resume_runs LABELS cli)
   # The runs other tests read: CTest runs these first, even when only the readers are selected.

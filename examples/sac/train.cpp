@@ -21,6 +21,7 @@
 #include "../shell_word.hpp"
 #include "../shortest.hpp"
 #include "config.hpp"
+#include "folder_lock.hpp"
 #include "runs.hpp"
 
 import sac;
@@ -68,6 +69,18 @@ bool may_write_run(const RunConfig& c, const fs::path& dir, const char* who) {
 }
 
 int run_train(const RunConfig& c) {
+  // Held before the folder is looked at, and until the run ends: a second run there waits for none.
+  std::string error;
+  const FolderLock lock(c.out, error);
+  if (!error.empty()) {
+    std::fprintf(stderr, "sac train: %s\n", error.c_str());
+    return 1;
+  }
+  if (lock.outcome() == FolderLock::Outcome::in_use) {
+    std::fprintf(stderr, "sac train: %s is in use by another sac train or sac ablate run (two would write the same files)\n",
+                 c.out.c_str());
+    return 2;
+  }
   if (!may_write_run(c, c.out, "sac train")) return 2;
   return c.hidden == 256 ? train_h256(c) : train_h64(c);
 }

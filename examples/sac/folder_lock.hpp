@@ -1,0 +1,74 @@
+// A run folder held by one `sac train` run at a time. Two runs in one folder (a second command
+// with --overwrite, or the same resume started twice) wrote the same logs and checkpoint at once.
+// The hold is an advisory flock(2) on the folder itself: no file is left behind, and the kernel
+// lets go when the process ends, however it ends (kill -9 included).
+#pragma once
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <system_error>
+
+namespace sac_cli {
+
+/// The hold on a run folder, let go when destroyed (move-only).
+class FolderLock {
+ public:
+  /// What trying to hold a folder came to.
+  enum class Outcome {
+    held,     ///< this process holds it
+    in_use,   ///< another process holds it
+    unheld,   ///< the filesystem takes no flock (some network filesystems): the run goes on without
+  };
+  FolderLock() = default;
+  /// Tries to hold folder `dir` (made first, with its parents, if missing); `error` gets why it
+  /// could not be made or opened (then outcome() is unheld and the caller says so).
+  FolderLock(const std::filesystem::path& dir, std::string& error) {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) {
+      error = "cannot create " + dir.string() + ": " + ec.message();
+      return;
+    }
+    fd_ = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd_ < 0) {
+      error = "cannot open " + dir.string() + ": " + std::strerror(errno);
+      return;
+    }
+    if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) {
+      outcome_ = Outcome::held;
+    } else if (errno == EWOULDBLOCK) {
+      outcome_ = Outcome::in_use;
+    }
+  }
+  FolderLock(FolderLock&& other) noexcept : fd_(other.fd_), outcome_(other.outcome_) { other.fd_ = -1; }
+  FolderLock& operator=(FolderLock&& other) noexcept {
+    if (this != &other) {
+      release();
+      fd_ = other.fd_;
+      outcome_ = other.outcome_;
+      other.fd_ = -1;
+    }
+    return *this;
+  }
+  FolderLock(const FolderLock&) = delete;
+  FolderLock& operator=(const FolderLock&) = delete;
+  ~FolderLock() { release(); }
+
+  /// Whether this process holds the folder, another does, or no flock could be taken.
+  [[nodiscard]] Outcome outcome() const noexcept { return outcome_; }
+
+ private:
+  void release() noexcept {
+    if (fd_ >= 0) ::close(fd_);  // closing lets go of the flock
+    fd_ = -1;
+  }
+  int fd_ = -1;
+  Outcome outcome_ = Outcome::unheld;
+};
+
+}  // namespace sac_cli

@@ -1,0 +1,44 @@
+#!/bin/sh
+# Run by CTest: folder_in_use.sh SAC WORK. While a `sac train` runs in a folder, a second run
+# there (with --overwrite, which would write over its files) is refused with exit code 2 and
+# changes nothing; once the first has ended, even by kill -9, the folder takes a run again.
+set -eu
+sac=$1
+work=$2
+rm -rf "$work"
+mkdir -p "$work"
+run="$work/run"
+# Starts a run of a million steps in $run and waits for its first logged episode.
+start_long_run() {
+  "$sac" train --env pendulum --hidden 64 --batch-size 32 --start-steps 100 --threads 1 --steps 1000000 --eval-every 0 \
+    --eval-episodes 1 --no-plot --quiet --out "$run" --overwrite 2>"$work/err.txt" &
+  pid=$!
+  waited=0
+  until grep -q '^episode,' "$run/metrics.csv" 2>/dev/null; do
+    if ! kill -0 "$pid" 2>/dev/null; then
+      echo "sac train ended before the test:"; cat "$work/err.txt"; exit 1
+    fi
+    waited=$((waited + 1))
+    if [ "$waited" -gt 1200 ]; then
+      kill -9 "$pid"; echo "no episode logged in 120 s"; exit 1
+    fi
+    sleep 0.1
+  done
+}
+start_long_run
+rc=0
+"$sac" train --env pendulum --steps 10 --quiet --no-plot --out "$run" --overwrite 2>"$work/second.txt" || rc=$?
+if [ "$rc" -ne 2 ] || ! grep -q "is in use by another sac train or sac ablate run" "$work/second.txt"; then
+  kill -9 "$pid"; echo "a second run in a folder in use: exit code $rc:"; cat "$work/second.txt"; exit 1
+fi
+if ! grep -q '^episode,200,' "$run/metrics.csv"; then
+  kill -9 "$pid"; echo "the refused run changed the first one's metrics.csv"; exit 1
+fi
+kill -INT "$pid"
+wait "$pid" || true
+"$sac" train --env pendulum --steps 10 --quiet --no-plot --out "$run" --overwrite || { echo "a run after the first ended was refused"; exit 1; }
+start_long_run
+kill -9 "$pid"
+wait "$pid" || true
+"$sac" train --env pendulum --steps 10 --quiet --no-plot --out "$run" --overwrite || { echo "a run after kill -9 was refused"; exit 1; }
+echo "a folder in use was refused; free again after the run ended, and after kill -9"
