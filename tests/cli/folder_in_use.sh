@@ -3,6 +3,7 @@
 # there (with --overwrite, which would write over its files) is refused with exit code 2 and
 # changes nothing; once the first has ended, even by kill -9, the folder takes a run again.
 set -eu
+. "$(dirname "$0")/first_episode.sh"
 sac=$1
 work=$2
 rm -rf "$work"
@@ -13,17 +14,7 @@ start_long_run() {
   "$sac" train --env pendulum --hidden 64 --batch-size 32 --start-steps 100 --threads 1 --steps 1000000 --eval-every 0 \
     --eval-episodes 1 --no-plot --quiet --out "$run" --overwrite 2>"$work/err.txt" &
   pid=$!
-  waited=0
-  until grep -q '^episode,' "$run/metrics.csv" 2>/dev/null; do
-    if ! kill -0 "$pid" 2>/dev/null; then
-      echo "sac train ended before the test:"; cat "$work/err.txt"; exit 1
-    fi
-    waited=$((waited + 1))
-    if [ "$waited" -gt 1200 ]; then
-      kill -9 "$pid"; echo "no episode logged in 120 s"; exit 1
-    fi
-    sleep 0.1
-  done
+  wait_for_first_episode "$run/metrics.csv" "$pid" "$work/err.txt"
 }
 start_long_run
 rc=0

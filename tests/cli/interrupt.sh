@@ -5,6 +5,7 @@
 # the message prints, pasted into the shell, to 150 more steps, the run goes on from that step and
 # ends normally. The run's folder has a space and a quote in its name, which that command quotes.
 set -eu
+. "$(dirname "$0")/first_episode.sh"
 sac=$1
 work=$2
 sig=$3
@@ -16,17 +17,7 @@ run="$work/Bob's run"
 pid=$!
 # The first episode (200 steps) is in metrics.csv after the chunk that ends it: the handlers are
 # in place long before that.
-waited=0
-until grep -q '^episode,' "$run/metrics.csv" 2>/dev/null; do
-  if ! kill -0 "$pid" 2>/dev/null; then
-    echo "sac train ended before it was interrupted:"; cat "$work/err.txt"; exit 1
-  fi
-  waited=$((waited + 1))
-  if [ "$waited" -gt 1200 ]; then
-    kill -9 "$pid"; echo "no episode logged in 120 s"; exit 1
-  fi
-  sleep 0.1
-done
+wait_for_first_episode "$run/metrics.csv" "$pid" "$work/err.txt"
 kill "-$sig" "$pid"
 rc=0
 wait "$pid" || rc=$?
