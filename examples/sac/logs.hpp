@@ -1,5 +1,6 @@
-// A run folder's text files written whole (replace_file), and its logs cut back to its
-// checkpoint's step, for a run resumed in its own folder (trim_log): a run
+// A run folder's text files written whole (replace_file), the temporary files a stop during such a
+// write left (remove_stale_temporaries), and its logs cut back to its checkpoint's step, for a run
+// resumed in its own folder (trim_log): a run
 // stopped without its last save (killed, out of power, a crash) has logged rows past the
 // checkpoint it resumes from, and perhaps a last line cut short. Resumed, it writes those steps
 // again: appended, they stood twice, the cut line ran into the next row and `sac plot` refused it.
@@ -44,6 +45,28 @@ inline sac::Expected<void> replace_file(const std::filesystem::path& path, const
     return sac::fail(sac::ErrorCode::io, "cannot rename " + tmp.string() + " to " + path.string() + ": " + why);
   }
   return sac::ok();
+}
+
+/// Removes the temporary files that a run stopped during a write left in run folder `dir`:
+/// `checkpoint.safetensors`, `options.ini`, `metrics.csv` or `eval.csv` + ".tmp-" + a process id
+/// (a checkpoint's can be tens of MB). Call it only while holding the folder (FolderLock): no
+/// other run's write is then under way. Returns how many it removed.
+inline std::size_t remove_stale_temporaries(const std::filesystem::path& dir) {
+  std::size_t removed = 0;
+  std::error_code ec;
+  for (std::filesystem::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string file = it->path().filename().string();
+    for (const std::string_view name : {"checkpoint.safetensors", "options.ini", "metrics.csv", "eval.csv"}) {
+      const std::string prefix = std::string(name) + ".tmp-";
+      unsigned long pid = 0;
+      std::error_code e;
+      if (file.rfind(prefix, 0) == 0 && sac_examples::parse_whole(std::string_view(file).substr(prefix.size()), pid) &&
+          it->is_regular_file(e) && std::filesystem::remove(it->path(), e)) {
+        ++removed;
+      }
+    }
+  }
+  return removed;
 }
 
 /// The step that a log row gives in its comma-separated field `column` (0-based), if it reads

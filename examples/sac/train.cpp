@@ -82,6 +82,7 @@ int run_train(const RunConfig& c) {
     return 2;
   }
   if (!may_write_run(c, c.out, "sac train")) return 2;
+  (void)remove_stale_temporaries(c.out);
   return c.hidden == 256 ? train_h256(c) : train_h64(c);
 }
 

@@ -5,7 +5,7 @@
 # those steps stood twice and the cut line ran into the next row, which `sac plot` refused.
 # The checkpoint comes from a run that ended at step 400, an evaluation step: its final
 # evaluation is in the checkpoint as the periodic one is in the longer run's (every evaluation
-# after a resume drew other seeds before).
+# after a resume drew other seeds before). A temporary file left by a stop during a save goes.
 set(common --env pendulum --hidden 64 --batch-size 32 --start-steps 300 --seed 7 --eval-episodes 2 --eval-every 200
            --checkpoint-every 400 -q --no-plot)
 file(REMOVE_RECURSE ${WORK})
@@ -28,6 +28,10 @@ foreach(f metrics.csv eval.csv)
   endif()
   file(WRITE ${WORK}/stopped/${f} "${text}")
 endforeach()
+# A run killed while saving leaves its temporary file (the checkpoint's can be tens of MB): the
+# resume removes it, and nothing else of the folder's.
+file(WRITE ${WORK}/stopped/checkpoint.safetensors.tmp-4194399 "a part of a checkpoint")
+file(WRITE ${WORK}/stopped/notes.txt "the user's")
 set(loud ${common})
 list(REMOVE_ITEM loud -q)
 execute_process(COMMAND ${SAC} train ${loud} --steps 1000 --out ${WORK}/stopped --resume ${WORK}/stopped/checkpoint.safetensors
@@ -41,6 +45,9 @@ foreach(f metrics.csv eval.csv checkpoint.safetensors)
     message(FATAL_ERROR "${f} differs between the run never stopped and the one stopped near step 700 and resumed")
   endif()
 endforeach()
+if(EXISTS ${WORK}/stopped/checkpoint.safetensors.tmp-4194399 OR NOT EXISTS ${WORK}/stopped/notes.txt)
+  message(FATAL_ERROR "the resume did not remove the stale temporary file, or removed another")
+endif()
 # Logs that end at the checkpoint's step, as after Ctrl-C or a finished run: nothing dropped or said.
 execute_process(COMMAND ${SAC} train ${loud} --steps 1200 --out ${WORK}/whole --resume ${WORK}/whole/checkpoint.safetensors
                 RESULT_VARIABLE rc OUTPUT_QUIET ERROR_VARIABLE err)

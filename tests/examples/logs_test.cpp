@@ -1,12 +1,14 @@
-// trim_log, last_row_step and replace_file (examples/sac/logs.hpp): a run's logs cut back to its
-// checkpoint's step when `sac train` resumes in the run's folder, the step they end at, and a run
-// folder's file written whole.
+// trim_log, last_row_step, replace_file and remove_stale_temporaries (examples/sac/logs.hpp): a
+// run's logs cut back to its checkpoint's step when `sac train` resumes in the run's folder, the
+// step they end at, a run folder's file written whole, and the temporary files a stop left.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
+#include <vector>
 
 #include "sac/logs.hpp"
 
@@ -124,6 +126,24 @@ TEST_CASE("last_row_step reads the step of the last whole row") {
   CHECK_FALSE(sac_cli::last_row_step(log_file("last-header.csv", header), 0).has_value());
   CHECK_FALSE(sac_cli::last_row_step(log_file("last-odd.csv", header + "4x0,-1.2,0.4,0\n"), 0).has_value());
   CHECK_FALSE(sac_cli::last_row_step(fs::temp_directory_path() / "sac-logs-test" / "no-such-file.csv", 0).has_value());
+}
+
+TEST_CASE("remove_stale_temporaries removes a run file's temporary copies and nothing else") {
+  const fs::path dir = fs::temp_directory_path() / "sac-logs-test" / "stale";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  for (const char* name : {"checkpoint.safetensors.tmp-123", "options.ini.tmp-4", "metrics.csv.tmp-56", "eval.csv.tmp-7",  // removed
+                           "checkpoint.safetensors.tmp-", "checkpoint.safetensors.tmp-12a", "notes.tmp-123", "checkpoint.safetensors",
+                           "xcheckpoint.safetensors.tmp-1"}) {
+    log_file("stale/" + std::string(name), "x");
+  }
+  fs::create_directories(dir / "eval.csv.tmp-9");  // a folder of that name is not a file left by a write
+  CHECK(sac_cli::remove_stale_temporaries(dir) == 4);
+  std::vector<std::string> left;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir)) left.push_back(e.path().filename().string());
+  std::sort(left.begin(), left.end());
+  CHECK(left == std::vector<std::string>{"checkpoint.safetensors", "checkpoint.safetensors.tmp-", "checkpoint.safetensors.tmp-12a",
+                                         "eval.csv.tmp-9", "notes.tmp-123", "xcheckpoint.safetensors.tmp-1"});
 }
 
 }  // namespace logs_test
