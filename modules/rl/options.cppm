@@ -15,8 +15,8 @@ import :policy;
 export namespace sac::rl {
 
 /// The largest batch_size SacOptions and Td3Options take. Every network keeps workspaces of
-/// batch_size columns: at hidden 256 on Pendulum about 25 KB a sample in float32 and 37 KB in
-/// bfloat16 (`sac train --batch-size 65536` peaks at 1.6 and 2.4 GB).
+/// batch_size columns: at hidden 256 on Pendulum about 18 KB a sample in float32 and 25 KB in
+/// bfloat16 (`sac train --batch-size 65536` peaks at 1.25 and 1.73 GB).
 inline constexpr int max_batch_size = 65536;
 
 /// The batch_size check of SacOptions and Td3Options: 1 to max_batch_size.
