@@ -62,6 +62,16 @@ class FolderLock {
   /// Whether this process holds the folder, another does, or no flock could be taken.
   [[nodiscard]] Outcome outcome() const noexcept { return outcome_; }
 
+  /// Whether another process holds folder `dir` now (false for a folder that does not exist):
+  /// a look that holds nothing and makes nothing, for `sac ablate` before its first run.
+  [[nodiscard]] static bool in_use(const std::filesystem::path& dir) {
+    const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd < 0) return false;
+    const bool held_elsewhere = ::flock(fd, LOCK_EX | LOCK_NB) != 0 && errno == EWOULDBLOCK;
+    ::close(fd);
+    return held_elsewhere;
+  }
+
  private:
   void release() noexcept {
     if (fd_ >= 0) ::close(fd_);  // closing lets go of the flock

@@ -226,8 +226,12 @@ int run_ablate(const RunConfig& base, int seeds, int jobs, bool resume) {
       c.out = (fs::path(base.out) / (modes[m].name + "-seed" + std::to_string(k))).string();
       c.quiet = true;
       c.plot = false;
-      if (resume && !resume_in_folder(c)) return 2;
       // Every folder is checked before the first run starts, so none is half replaced.
+      if (FolderLock::in_use(c.out)) {
+        std::fprintf(stderr, "sac ablate: %s is in use by another sac train or sac ablate run\n", c.out.c_str());
+        return 2;
+      }
+      if (resume && !resume_in_folder(c)) return 2;
       if (!may_write_run(c, c.out, "sac ablate")) return 2;
       queue.push_back({m, k, c});
     }
