@@ -1,9 +1,9 @@
 // A run folder's text files written whole (replace_file), the temporary files a stop during such a
-// write left (remove_stale_temporaries), and its logs cut back to its checkpoint's step, for a run
-// resumed in its own folder (trim_log): a run
-// stopped without its last save (killed, out of power, a crash) has logged rows past the
-// checkpoint it resumes from, and perhaps a last line cut short. Resumed, it writes those steps
-// again: appended, they stood twice, the cut line ran into the next row and `sac plot` refused it.
+// write left (remove_stale_temporaries), and its logs cut back to its checkpoint's step for a run
+// resumed in its own folder (trim_log, last_row_step). A run stopped without its last save
+// (killed, out of power, a crash) has logged rows past the checkpoint it resumes from, and
+// perhaps a last line cut short. Resumed, it writes those steps again: appended after them, they
+// stood twice, the cut line ran into the next row and `sac plot` refused it.
 #pragma once
 #include <unistd.h>
 

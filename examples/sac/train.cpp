@@ -69,7 +69,7 @@ bool may_write_run(const RunConfig& c, const fs::path& dir, const char* who) {
 }
 
 int run_train(const RunConfig& c) {
-  // Held before the folder is looked at, and until the run ends: a second run there waits for none.
+  // Held before the folder is looked at, and until the run ends: a second run there is refused.
   std::string error;
   const FolderLock lock(c.out, error);
   if (!error.empty()) {
