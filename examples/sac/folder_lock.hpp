@@ -8,7 +8,6 @@
 #include <unistd.h>
 
 #include <cerrno>
-#include <cstring>
 #include <filesystem>
 #include <string>
 #include <system_error>
@@ -22,11 +21,13 @@ class FolderLock {
   enum class Outcome {
     held,     ///< this process holds it
     in_use,   ///< another process holds it
-    unheld,   ///< the filesystem takes no flock (some network filesystems): the run goes on without
+    /// no flock could be taken (a folder this user may not read, some network filesystems): the
+    /// run goes on without
+    unheld,
   };
   FolderLock() = default;
   /// Tries to hold folder `dir` (made first, with its parents, if missing); `error` gets why it
-  /// could not be made or opened (then outcome() is unheld and the caller says so).
+  /// could not be made (then outcome() is unheld and the caller says so).
   FolderLock(const std::filesystem::path& dir, std::string& error) {
     std::error_code ec;
     std::filesystem::create_directories(dir, ec);
@@ -35,10 +36,7 @@ class FolderLock {
       return;
     }
     fd_ = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (fd_ < 0) {
-      error = "cannot open " + dir.string() + ": " + std::strerror(errno);
-      return;
-    }
+    if (fd_ < 0) return;  // (a folder with write but no read permission took runs before)
     if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) {
       outcome_ = Outcome::held;
     } else if (errno == EWOULDBLOCK) {
