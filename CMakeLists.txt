@@ -40,7 +40,7 @@ target_compile_options(sac_warnings INTERFACE -Wall -Wextra -Wpedantic -Werror)
 sac_module(core
   FILES modules/core/core.cppm modules/core/contract.cppm modules/core/expected.cppm modules/core/printable.cppm
         modules/core/rng.cppm modules/core/aligned_buffer.cppm modules/core/safetensors.cppm
-        modules/core/pair_runner.cppm
+        modules/core/pair_runner.cppm modules/core/atomic_file.cppm
   DEPS Threads::Threads)
 sac_module(nn
   FILES modules/nn/nn.cppm modules/nn/eigen.cppm modules/nn/linear.cppm modules/nn/activation.cppm

@@ -33,7 +33,7 @@ endfunction()
 
 sac_test(core_tests LABELS unit
   SOURCES core/expected_test.cpp core/contract_test.cpp core/rng_test.cpp core/aligned_buffer_test.cpp core/pair_runner_test.cpp
-          core/safetensors_test.cpp core/printable_test.cpp
+          core/safetensors_test.cpp core/printable_test.cpp core/atomic_file_test.cpp
   LIBS sac::core)
 set_tests_properties(core_tests PROPERTIES TIMEOUT 120)  # a lost wake-up in PairRunner would hang
 # The networks' tests in two units of about the same compile time; only sequential_test.cpp runs

@@ -1,15 +1,11 @@
-// A run folder's text files written whole (replace_file), the temporary files a stop during such a
-// write left (remove_stale_temporaries), and its logs cut back to its checkpoint's step for a run
-// resumed in its own folder (trim_log, last_row_step). A run stopped without its last save
+// The temporary files that a stop during a write left in a run folder (remove_stale_temporaries;
+// the files are written whole by sac::write_file_atomically), and its logs cut back to its
+// checkpoint's step for a run resumed in its own folder (trim_log, last_row_step). A run stopped without its last save
 // (killed, out of power, a crash) has logged rows past the checkpoint it resumes from, and
 // perhaps a last line cut short. Resumed, it writes those steps again: appended after them, they
 // stood twice, the cut line ran into the next row and `sac plot` refused it.
 #pragma once
-#include <unistd.h>
-
-#include <cerrno>
 #include <cstddef>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <ios>
@@ -24,28 +20,6 @@
 import sac.core;
 
 namespace sac_cli {
-
-/// Writes `text` to `path` whole or not at all: into a temporary file beside it, then renamed over
-/// it (a run stopped during the write leaves the old file, never a part of the new one).
-inline sac::Expected<void> replace_file(const std::filesystem::path& path, const std::string& text) {
-  std::error_code ec;
-  const std::filesystem::path tmp = path.string() + ".tmp-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!(out << text) || !out.flush()) {
-      const int saved_errno = errno;
-      std::filesystem::remove(tmp, ec);
-      return sac::fail(sac::ErrorCode::io, "cannot write " + tmp.string() + ": " + std::strerror(saved_errno));
-    }
-  }
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    const std::string why = ec.message();
-    std::filesystem::remove(tmp, ec);
-    return sac::fail(sac::ErrorCode::io, "cannot rename " + tmp.string() + " to " + path.string() + ": " + why);
-  }
-  return sac::ok();
-}
 
 /// Removes the temporary files that a run stopped during a write left in run folder `dir`:
 /// `checkpoint.safetensors`, `options.ini`, `metrics.csv` or `eval.csv` + ".tmp-" + a process id
@@ -84,7 +58,7 @@ inline std::optional<long long> row_step(std::string_view row, int column) {
 
 /// Log file `path` (a header line, then rows whose field `column` is the step) without its rows
 /// past `last_step` and without a last line that lacks its newline (a write cut short cannot be
-/// told from a whole row), rewritten by replace_file when there is any to drop. Rows whose step
+/// told from a whole row), rewritten whole (sac::write_file_atomically) when there is any to drop. Rows whose step
 /// does not read stay as they are. Returns how many lines were dropped (0 for a file that does
 /// not exist), or an io Error.
 inline sac::Expected<std::size_t> trim_log(const std::filesystem::path& path, int column, long long last_step) {
@@ -117,7 +91,7 @@ inline sac::Expected<std::size_t> trim_log(const std::filesystem::path& path, in
     begin = newline + 1;
   }
   if (dropped == 0) return dropped;
-  if (sac::Expected<void> written = replace_file(path, kept); !written) return sac::Unexpected<sac::Error>(written.error());
+  if (sac::Expected<void> written = sac::write_file_atomically(path, {kept}); !written) return sac::Unexpected<sac::Error>(written.error());
   return dropped;
 }
 

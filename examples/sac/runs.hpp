@@ -213,7 +213,7 @@ int train_on(const RunConfig& c) {
   if (new_evals) evals << "step,mean_return,std_return,success_rate\n";
   // Whole or not at all: a resume reads it back (--config), and a run stopped while writing it
   // left a part of it, whose missing keys the resume took at their defaults.
-  if (sac::Expected<void> w = replace_file(out / "options.ini", config_text(c)); !w) {
+  if (sac::Expected<void> w = sac::write_file_atomically(out / "options.ini", {config_text(c)}); !w) {
     std::fprintf(stderr, "sac train: %s\n", w.error().message().c_str());
     return 1;
   }

@@ -3,13 +3,9 @@
 // NumPy and PyTorch. Writes are atomic (a temporary file, fsync, rename); reads check everything
 // (sizes, offsets, JSON, a checksum of the data) and report a clear Error.
 module;
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <array>
 #include <bit>
-#include <cerrno>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -28,6 +24,7 @@ export module sac.core:safetensors;
 import :expected;
 import :contract;
 import :printable;
+import :atomic_file;
 
 static_assert(std::endian::native == std::endian::little, "safetensors data is little-endian; this build assumes a little-endian host");
 
@@ -106,8 +103,8 @@ class TensorWriter {
   /// Whether a metadata entry of this key has been set.
   [[nodiscard]] bool has_metadata(const std::string& key) const { return metadata_.count(key) != 0; }
 
-  /// Writes `path` atomically: a temporary file beside it, fsync, then rename over the old file,
-  /// so a crash mid-save leaves the previous file intact.
+  /// Writes `path` atomically (write_file_atomically: a temporary file beside it, fsync, then
+  /// renamed over the old file), so a crash mid-save leaves the previous file intact.
   [[nodiscard]] Expected<void> write_atomic(const std::filesystem::path& path) const {
     std::string header = "{\"__metadata__\":{";
     bool first = true;
@@ -128,35 +125,9 @@ class TensorWriter {
     while (header.size() % 8 != 0) header += ' ';  // safetensors pads the header with spaces
     const std::uint64_t n = header.size();
 
-    const std::filesystem::path tmp = path.string() + ".tmp-" + std::to_string(::getpid());
-    const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd < 0) return fail(ErrorCode::io, "cannot create " + tmp.string() + ": " + std::strerror(errno));
-    auto write_all = [fd](const void* p, std::size_t size) {
-      const auto* c = static_cast<const char*>(p);
-      while (size > 0) {
-        const ::ssize_t w = ::write(fd, c, size);
-        if (w < 0 && errno == EINTR) continue;
-        if (w <= 0) return false;
-        c += w;
-        size -= std::size_t(w);
-      }
-      return true;
-    };
-    const bool written = write_all(&n, 8) && write_all(header.data(), header.size()) && write_all(data_.data(), data_.size()) &&
-                         ::fsync(fd) == 0;
-    const int saved_errno = errno;
-    ::close(fd);
-    if (!written) {
-      std::filesystem::remove(tmp);
-      return fail(ErrorCode::io, "cannot write " + tmp.string() + ": " + std::strerror(saved_errno));
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) {
-      std::filesystem::remove(tmp);
-      return fail(ErrorCode::io, "cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message());
-    }
-    return ok();
+    const std::string_view length(reinterpret_cast<const char*>(&n), sizeof n);  // little-endian, asserted above
+    const std::string_view data(reinterpret_cast<const char*>(data_.data()), data_.size());
+    return write_file_atomically(path, {length, header, data});
   }
 
  private:

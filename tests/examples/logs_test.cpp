@@ -1,7 +1,8 @@
-// trim_log, last_row_step, replace_file and remove_stale_temporaries (examples/sac/logs.hpp): a
-// run's logs cut back to its checkpoint's step when `sac train` resumes in the run's folder, the
-// step they end at, a run folder's file written whole, and the temporary files a stop left.
+// trim_log, last_row_step and remove_stale_temporaries (examples/sac/logs.hpp): a run's logs cut
+// back to its checkpoint's step when `sac train` resumes in the run's folder, the step they end
+// at, and the temporary files a stop left. (A file written whole: tests/core/atomic_file_test.cpp.)
 #include <doctest/doctest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -97,26 +98,6 @@ TEST_CASE("trim_log of a folder is an io Error") {
   CHECK(dropped.error().code == sac::ErrorCode::io);
   CHECK(dropped.error().detail.find("cannot read") != std::string::npos);
   CHECK(dropped.error().detail.find(": a directory") != std::string::npos);
-}
-
-TEST_CASE("replace_file writes the whole text over the old file, or fails and leaves it") {
-  const fs::path path = log_file("options.ini", "env = pendulum\nsteps = 300\n");
-  REQUIRE(sac_cli::replace_file(path, "env = pendulum\nsteps = 400\n").has_value());
-  CHECK(contents(path) == "env = pendulum\nsteps = 400\n");
-  CHECK_FALSE(fs::exists(path.string() + ".tmp-" + std::to_string(::getpid())));
-  // A folder in the way: the rename fails, the folder stays and no temporary file is left.
-  const fs::path dir = path.parent_path() / "a-folder.ini";
-  fs::create_directories(dir);
-  const sac::Expected<void> over_dir = sac_cli::replace_file(dir, "x\n");
-  REQUIRE_FALSE(over_dir.has_value());
-  CHECK(over_dir.error().detail.find("cannot rename") != std::string::npos);
-  CHECK(fs::is_directory(dir));
-  CHECK_FALSE(fs::exists(dir.string() + ".tmp-" + std::to_string(::getpid())));
-  // A folder that does not exist: the temporary file cannot be made.
-  const sac::Expected<void> nowhere = sac_cli::replace_file(path.parent_path() / "no-such-folder" / "options.ini", "x\n");
-  REQUIRE_FALSE(nowhere.has_value());
-  CHECK(nowhere.error().code == sac::ErrorCode::io);
-  CHECK(nowhere.error().detail.find("cannot write") != std::string::npos);
 }
 
 TEST_CASE("last_row_step reads the step of the last whole row") {
