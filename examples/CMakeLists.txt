@@ -257,6 +257,11 @@ if(SAC_BUILD_TESTS)
             --jobs 80 --threads 2 --eval-episodes 1 --quiet --overwrite --out ${CMAKE_BINARY_DIR}/cli-ablate-threads)
   set_tests_properties(cli_ablate_threads_warning PROPERTIES LABELS cli
     PASS_REGULAR_EXPRESSION "80 runs at once x 2 threads outnumber the CPUs this process may use \\([0-9]+\\)")
+  # Plain progress lines into a pipe: one per step shown (the last step's stood twice).
+  add_test(NAME cli_progress_lines
+    COMMAND ${CMAKE_COMMAND} -DSAC=$<TARGET_FILE:sac_cli> -DWORK=${CMAKE_BINARY_DIR}/cli-progress-lines
+            -P ${PROJECT_SOURCE_DIR}/tests/cli/progress_lines.cmake)
+  set_tests_properties(cli_progress_lines PROPERTIES LABELS cli)
   # sac train's default thread count follows the CPUs the process may use (taskset, from util-linux).
   find_program(SAC_TASKSET taskset REQUIRED)
   add_test(NAME cli_default_threads

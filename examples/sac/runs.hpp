@@ -70,7 +70,8 @@ int eval_h256(const EvalConfig& e, const sac::TensorFile& checkpoint);
 namespace runs {
 namespace fs = std::filesystem;
 
-// Live progress: a rewritten line on a terminal, plain periodic lines otherwise, nothing if quiet.
+// Live progress: a rewritten line on a terminal, plain periodic lines otherwise (at the first
+// episode's end at or past each 1000th step, and at the run's end; one line per step), nothing if quiet.
 class Progress {
  public:
   Progress(long long total, bool quiet) : total_(total), quiet_(quiet), tty_(::isatty(STDOUT_FILENO) != 0) {}
@@ -88,7 +89,9 @@ class Progress {
     const auto now = std::chrono::steady_clock::now();
     const double since = std::chrono::duration<double>(now - shown_).count();
     if (!force && ((tty_ && since < 0.25) || (!tty_ && step < next_plain_))) return;
+    if (!tty_ && step == shown_step_) return;  // a plain line of this step is printed already
     shown_ = now;
+    shown_step_ = step;
     next_plain_ = (step / 1000 + 1) * 1000;
     const double elapsed = std::chrono::duration<double>(now - start_).count();
     const double rate = double(step - first_step_) / std::max(elapsed, 1e-9);
@@ -112,7 +115,7 @@ class Progress {
   long long total_;
   bool quiet_, tty_;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now(), shown_{};
-  long long next_plain_ = 0, first_step_ = 0, n_ = 0;
+  long long next_plain_ = 0, first_step_ = 0, n_ = 0, shown_step_ = -1;
   double recent_[10] = {};
   double last_ = 0, alpha_ = 0, entropy_ = 0;
 };
