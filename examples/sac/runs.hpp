@@ -332,6 +332,16 @@ std::optional<int> on_task(const std::string& name, Run&& run) {
   return std::nullopt;
 }
 
+/// The observation and action sizes of task `name` (a name of tasks()); nothing for another name.
+inline std::optional<std::pair<int, int>> task_sizes(const std::string& name) {
+  std::optional<std::pair<int, int>> sizes;
+  (void)on_task(name, [&]<class Env>(std::type_identity<Env>) {
+    sizes = std::pair<int, int>(Env::observation_size, Env::action_size);
+    return 0;
+  });
+  return sizes;
+}
+
 template <class H>
 int train_hidden(const RunConfig& c) {
   if (std::optional<int> rc = on_task(c.env, [&]<class Env>(std::type_identity<Env>) { return train_on<Env, H>(c); })) return *rc;

@@ -16,10 +16,12 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "../shell_word.hpp"
 #include "../shortest.hpp"
+#include "../whole_number.hpp"
 #include "config.hpp"
 #include "folder_lock.hpp"
 #include "runs.hpp"
@@ -103,6 +105,22 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
     return 2;
   }
   const std::string* env = env_given.empty() ? trained_on : &env_given;
+  // A task of other sizes than the checkpoint's policy is a bad --env: said with the tasks of the
+  // policy's sizes (sizes that do not read are left to load_agent's checks).
+  int state_size = 0, action_size = 0;
+  const std::optional<std::pair<int, int>> env_sizes = runs::task_sizes(*env);
+  if (const std::string *fs = file->metadata("state_size"), *fa = file->metadata("action_size");
+      env_sizes && fs != nullptr && fa != nullptr && sac_examples::parse_whole(*fs, state_size) &&
+      sac_examples::parse_whole(*fa, action_size) && *env_sizes != std::pair<int, int>(state_size, action_size)) {
+    std::string fits;
+    for (const TaskInfo& t : tasks()) {
+      if (runs::task_sizes(t.name) == std::pair<int, int>(state_size, action_size)) fits += (fits.empty() ? "" : ", ") + t.name;
+    }
+    std::fprintf(stderr, "sac eval: %s has observation size %d and action size %d, the policy in %s %d and %d (%s)\n",
+                 env->c_str(), env_sizes->first, env_sizes->second, checkpoint.c_str(), state_size, action_size,
+                 fits.empty() ? "no task here has those sizes" : ("tasks of those sizes: " + fits).c_str());
+    return 2;
+  }
   const std::string* hidden = file->metadata("hidden");
   if (hidden == nullptr) {
     std::fprintf(stderr, "sac eval: %s has no hidden sizes in its metadata (not a sac checkpoint)\n", checkpoint.c_str());

@@ -21,8 +21,8 @@ expect_eval(${WORK}/float32/checkpoint.safetensors pendulum float32)
 expect_eval(${WORK}/float32/checkpoint.safetensors box2d-pendulum float32 --env box2d-pendulum)
 execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/float32/checkpoint.safetensors --env point-reach
                 RESULT_VARIABLE rc ERROR_VARIABLE err)
-if(NOT rc EQUAL 1 OR NOT err MATCHES "cannot evaluate on point-reach: mismatch: checkpoint is for state size 3, action size 1")
-  message(FATAL_ERROR "sac eval --env point-reach of a Pendulum checkpoint: expected a mismatch, got ${rc}: ${err}")
+if(NOT rc EQUAL 2 OR NOT err MATCHES "sac eval: point-reach has observation size 4 and action size 2, the policy in [^\n]*float32/checkpoint.safetensors 3 and 1 \\(tasks of those sizes: pendulum, box2d-pendulum\\)")
+  message(FATAL_ERROR "sac eval --env point-reach of a Pendulum checkpoint: expected a usage error naming the tasks of its sizes, got ${rc}: ${err}")
 endif()
 # A checkpoint that names no task (the library's save_checkpoint writes none) needs --env.
 if(PYTHON)
@@ -56,6 +56,9 @@ if(PYTHON)
   expect_quoted(env "pendulum${esc}[2J" "crafted.safetensors was trained on pendulum\\\\x1b\\[2J, not --env pendulum"
                 train --resume FILE --env pendulum --hidden 64 --batch-size 32 --steps 400 --out ${WORK}/crafted-resume -q)
   expect_quoted(state_size "3${esc}[2J" "checkpoint is for state size 3\\\\x1b\\[2J, action size 1"
+                eval --checkpoint FILE)
+  # A policy of sizes that no task has (a crafted file) is refused so too.
+  expect_quoted(state_size "7" "pendulum has observation size 3 and action size 1, the policy in [^\n]*crafted.safetensors 7 and 1 \\(no task here has those sizes\\)"
                 eval --checkpoint FILE)
   # bench/compare and bench/small_returns read the mean return out of this output through
   # bench/small_setting.py (they broke when the output began to name the task): it must read the
