@@ -46,7 +46,9 @@ sac_test(nn_allocation_tests LABELS allocation
   LIBS sac::nn)
 
 # Compile-fail checks: each file is a target left out of `all`; the test builds it and passes only
-# when the build fails with the named static_assert (a regression that lets it compile is caught).
+# when the build fails with the named static_assert as its one error (a regression that lets it
+# compile is caught, and so is one that lets the compiler's own errors follow the message: clang
+# then ends with "N errors generated").
 # sac_compile_fail(<name> <source> <regex> <libs...>)
 function(sac_compile_fail name source regex)
   add_executable(${name} EXCLUDE_FROM_ALL ${source})
@@ -54,11 +56,13 @@ function(sac_compile_fail name source regex)
   add_test(NAME ${name}
     COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target ${name})
   set_tests_properties(${name} PROPERTIES LABELS compile_fail PASS_REGULAR_EXPRESSION "${regex}"
-    RESOURCE_LOCK build_tree)
+    FAIL_REGULAR_EXPRESSION "[0-9]+ errors generated" RESOURCE_LOCK build_tree)
 endfunction()
 sac_compile_fail(cf_linear_wrong_rows compile_fail/linear_wrong_rows.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
 sac_compile_fail(cf_layers_do_not_chain compile_fail/layers_do_not_chain.cpp SAC_LAYERS_DO_NOT_CHAIN sac::nn)
 sac_compile_fail(cf_mlp_wrong_input compile_fail/mlp_wrong_input.cpp SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT sac::nn)
+sac_compile_fail(cf_mlp_wrong_gradient_rows compile_fail/mlp_wrong_gradient_rows.cpp SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT sac::nn)
+sac_compile_fail(cf_critic_wrong_action_rows compile_fail/critic_wrong_action_rows.cpp SAC_CRITIC_ACTION_ROWS_MISMATCH sac::rl)
 sac_compile_fail(cf_agent_env_mismatch compile_fail/agent_env_mismatch.cpp SAC_OBSERVATION_SIZE_MISMATCH sac::envs)
 sac_compile_fail(cf_td3_env_mismatch compile_fail/td3_env_mismatch.cpp SAC_ACTION_SIZE_MISMATCH sac::envs)
 sac_compile_fail(cf_ppo_env_mismatch compile_fail/ppo_env_mismatch.cpp SAC_OBSERVATION_SIZE_MISMATCH sac::envs)

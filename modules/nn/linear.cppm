@@ -394,12 +394,15 @@ struct LinearKernel {
   }
 };
 
-/// Checks at compile time that a batch expression has `Rows` rows, naming the mistake.
+/// Checks at compile time that a batch expression has `Rows` rows, naming the mistake, and says
+/// whether it has: code that would give the compiler's own errors for a mismatch goes under
+/// `if constexpr (require_rows<...>())`, so that the message above is the only one.
 template <int Rows, class Derived>
-consteval void require_rows() {
+consteval bool require_rows() {
   static_assert(Derived::RowsAtCompileTime == Rows,
                 "SAC_BATCH_ROWS_DO_NOT_MATCH_LAYER_INPUT: the batch must have the layer's input size as its "
                 "compile-time row count (features are rows, samples are columns)");
+  return Derived::RowsAtCompileTime == Rows;
 }
 
 /// A standalone fully connected layer with its own parameters, gradients and no workspace: the
@@ -439,13 +442,13 @@ class Linear {
   /// y = W x + b; x is In x B, y is Out x B (any B).
   template <class X, class Y>
   void forward(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<Y>& y) const {
-    require_rows<In, X>();
-    static_assert(Y::RowsAtCompileTime == Out,
-                  "SAC_OUTPUT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: the output batch must have Out rows");
-    auto& out = const_cast<Eigen::MatrixBase<Y>&>(y);  // Eigen's idiom for output parameters
-    expects(out.cols() == x.cols(), "Linear::forward: input and output batches differ in size");
-    out.noalias() = weight() * x;
-    Kernel::add_bias(bias(), out);
+    static_assert(Y::RowsAtCompileTime == Out, "SAC_OUTPUT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: the output batch must have Out rows");
+    if constexpr (require_rows<In, X>() && Y::RowsAtCompileTime == Out) {  // (else the checks are the only errors)
+      auto& out = const_cast<Eigen::MatrixBase<Y>&>(y);  // Eigen's idiom for output parameters
+      expects(out.cols() == x.cols(), "Linear::forward: input and output batches differ in size");
+      out.noalias() = weight() * x;
+      Kernel::add_bias(bias(), out);
+    }
   }
   /// Given x and dL/dy, stores dL/dW and dL/db and writes dL/dx = W^T dy.
   template <class X, class DY, class DX>
@@ -456,21 +459,24 @@ class Linear {
   /// Given x and dL/dy, stores dL/dW and dL/db only.
   template <class X, class DY>
   void backward_parameters(const Eigen::MatrixBase<X>& x, const Eigen::MatrixBase<DY>& dy) {
-    require_rows<In, X>();
     static_assert(DY::RowsAtCompileTime == Out, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: dy must have Out rows");
-    expects(x.cols() == dy.cols(), "Linear::backward: x and dy differ in batch size");
-    Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(grads_.data(), Out, In);  // see LinearKernel
-    dw.noalias() = dy * x.transpose();
-    Kernel::bias(grads_.data()).noalias() = dy.rowwise().sum();
+    if constexpr (require_rows<In, X>() && DY::RowsAtCompileTime == Out) {
+      expects(x.cols() == dy.cols(), "Linear::backward: x and dy differ in batch size");
+      Eigen::Map<Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, weight_order<In>>> dw(grads_.data(), Out, In);  // see LinearKernel
+      dw.noalias() = dy * x.transpose();
+      Kernel::bias(grads_.data()).noalias() = dy.rowwise().sum();
+    }
   }
   /// Writes dL/dx = W^T dy only: the parameters' gradients are left untouched.
   template <class DY, class DX>
   void backward_input(const Eigen::MatrixBase<DY>& dy, const Eigen::MatrixBase<DX>& dx) const {
     static_assert(DY::RowsAtCompileTime == Out, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_OUTPUT: dy must have Out rows");
     static_assert(DX::RowsAtCompileTime == In, "SAC_GRADIENT_ROWS_DO_NOT_MATCH_LAYER_INPUT: dx must have In rows");
-    auto& out = const_cast<Eigen::MatrixBase<DX>&>(dx);
-    expects(out.cols() == dy.cols(), "Linear::backward_input: dy and dx differ in batch size");
-    out.noalias() = weight().transpose() * dy;
+    if constexpr (DY::RowsAtCompileTime == Out && DX::RowsAtCompileTime == In) {
+      auto& out = const_cast<Eigen::MatrixBase<DX>&>(dx);
+      expects(out.cols() == dy.cols(), "Linear::backward_input: dy and dx differ in batch size");
+      out.noalias() = weight().transpose() * dy;
+    }
   }
 
  private:

@@ -221,10 +221,9 @@ class Sequential {
   /// threads, each writing half of a wide layer's rows (the same copies; stage_split says which).
   template <class X>
   void load(const MatrixBase<X>& x, PairRunner* runner = nullptr) {
-    require_rows<in, X>();
     const Index batch = x.cols();
     expects(batch >= 1 && batch <= max_batch_, "Sequential::forward: batch size must be in [1, max_batch]");
-    batch_map<in>(input_.data(), batch) = x;
+    if constexpr (require_rows<in, X>()) batch_map<in>(input_.data(), batch) = x;
     batch_ = batch;
     loaded_ = batch;
     stage_weights(runner);
@@ -235,12 +234,10 @@ class Sequential {
   /// A two-thread runner shares the copies of W between its threads, as load() says.
   template <class X, class X2>
   void load_pair(const MatrixBase<X>& x, const MatrixBase<X2>& x2, PairRunner* runner = nullptr) {
-    require_rows<in, X>();
-    require_rows<in, X2>();
     const Index b = x.cols(), b2 = x2.cols(), second = pair_offset(b);
     expects(b >= 1 && b2 >= 1 && second + b2 <= max_batch_, "Sequential::load_pair: the two batches must fit in max_batch");
-    batch_map<in>(input_.data(), b) = x;
-    batch_map<in>(input_.data() + std::size_t(in) * std::size_t(second), b2) = x2;
+    if constexpr (require_rows<in, X>()) batch_map<in>(input_.data(), b) = x;
+    if constexpr (require_rows<in, X2>()) batch_map<in>(input_.data() + std::size_t(in) * std::size_t(second), b2) = x2;
     batch_ = b;
     loaded_ = second + b2;
     stage_weights(runner);
@@ -319,15 +316,13 @@ class Sequential {
   /// products may round a column differently for another column count.
   template <class DY>
   ConstBatchMap<in, Scalar> backward_input_columns(const MatrixBase<DY>& dy, std::span<const Index> columns) {
-    static_assert(DY::RowsAtCompileTime == out,
-                  "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
     const Index n = Index(columns.size());
     expects(dy.cols() == n && n <= batch_, "Sequential::backward_input_columns: dy needs one column per listed column, at most the batch");
     for (const Index c : columns) {
       expects(c >= 0 && c < batch_, "Sequential::backward_input_columns: a column lies outside the last forward's batch");
     }
     check_unchanged();
-    batch_map<out>(grad_buffer<L - 1>(), n) = dy;
+    if constexpr (require_gradient_rows<DY>()) batch_map<out>(grad_buffer<L - 1>(), n) = dy;
     input_layers(n, columns.data(), std::make_index_sequence<L>{});
     backward_pairs_made();
     grad_x_columns_ = n;
@@ -596,13 +591,19 @@ class Sequential {
   Scalar* grad_buffer() {
     return (L - 1 - l) % 2 == 0 ? grad_a_.data() : grad_b_.data();
   }
+  // Checks at compile time that dL/dy has the network's output rows, naming the mistake, and says
+  // whether it has (as require_rows does, for an `if constexpr`).
   template <class DY>
-  void start_backward(const MatrixBase<DY>& dy) {
+  static consteval bool require_gradient_rows() {
     static_assert(DY::RowsAtCompileTime == out,
                   "SAC_GRADIENT_ROWS_DO_NOT_MATCH_NETWORK_OUTPUT: dy must have the network's output size as rows");
+    return DY::RowsAtCompileTime == out;
+  }
+  template <class DY>
+  void start_backward(const MatrixBase<DY>& dy) {
     expects(dy.cols() == batch_, "Sequential::backward: dy must match the batch of the last forward");
     check_unchanged();
-    batch_map<out>(grad_buffer<L - 1>(), batch_) = dy;
+    if constexpr (require_gradient_rows<DY>()) batch_map<out>(grad_buffer<L - 1>(), batch_) = dy;
   }
   template <bool Params, bool Input, class DY>
   void backward_impl(const MatrixBase<DY>& dy) {

@@ -76,8 +76,10 @@ class TwinCritic {
     expects(states.cols() == actions.cols(), "TwinCritic::forward: states and actions differ in batch size");
     batch_ = states.cols();
     nn::BatchMap<S + A, Scalar> x = nn::batch_map<S + A>(input_.data(), batch_);
-    x.template topRows<S>() = states;
-    x.template bottomRows<A>() = actions;
+    if constexpr (X::RowsAtCompileTime == S && U::RowsAtCompileTime == A) {  // (else the checks above are the only errors)
+      x.template topRows<S>() = states;
+      x.template bottomRows<A>() = actions;
+    }
     return nn::batch_map<S + A>(std::as_const(input_).data(), batch_);
   }
   /// Calls f(Q1's network, 0) and, when twin, f(Q2's network, 1): at once on a two-thread runner,
@@ -131,44 +133,8 @@ class TwinCritic {
                             PairRunner* runner = nullptr) {
     static_assert(GM::RowsAtCompileTime == 1, "SAC_CRITIC_GRADIENT_ROWS_MISMATCH: dL/dmin Q has one row");
     static_assert(GA::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: dL/da must have A rows");
-    auto& out = const_cast<nn::MatrixBase<GA>&>(grad_actions);
-    expects(grad_min.cols() == batch_ && out.cols() == batch_,
-            "TwinCritic::backward_min_actions: the gradients must match the last forward's batch");
-    if (!twin_) {  // min(Q1) = Q1: every column through Q1
-      out = q1_.backward_input(grad_min).template bottomRows<A>();
-      return;
-    }
-    const nn::ConstBatchMap<1, Scalar> q1 = q1_.output(), q2 = q2_.output();
-    const std::size_t half = dy_.size() / 2;  // (a multiple of column_alignment: Q2's half stays aligned for its map)
-    nn::Index* const columns[2] = {columns_.data(), columns_.data() + half};
-    Scalar* const dy[2] = {dy_.data(), dy_.data() + half};
-    nn::Index count[2] = {0, 0};
-    bool tie = false;
-    for (nn::Index j = 0; j < batch_; ++j) {
-      const Scalar g = grad_min(0, j);
-      // The critic whose value is min(Q1, Q2) takes the column; Q1 = Q2 (or a NaN): g / 2 through each.
-      const int first = q2(0, j) < q1(0, j) ? 1 : 0, last = q1(0, j) < q2(0, j) ? 0 : 1;
-      const Scalar share = first == last ? g : g / Scalar(2);
-      for (int i = first; i <= last; ++i) {
-        columns[i][count[i]] = j;
-        dy[i][count[i]++] = share;
-      }
-      tie = tie || first != last;
-    }
-    each([&](Network& q, int i) {
-      (void)q.backward_input_columns(nn::batch_map<1>(std::as_const(dy_).data() + i * half, count[i]),
-                                     std::span<const nn::Index>(columns[i], std::size_t(count[i])));
-    }, runner);
-    if (tie) out.setZero();  // a tied column adds both halves into its entry
-    for (int i = 0; i < 2; ++i) {
-      const nn::ConstBatchMap<S + A, Scalar> dx = network(i).input_gradient();
-      for (nn::Index c = 0; c < count[i]; ++c) {
-        if (tie) {
-          out.col(columns[i][c]) += dx.col(c).template bottomRows<A>();
-        } else {
-          out.col(columns[i][c]) = dx.col(c).template bottomRows<A>();
-        }
-      }
+    if constexpr (GM::RowsAtCompileTime == 1 && GA::RowsAtCompileTime == A) {  // (else the checks above are the only errors)
+      min_actions_backward(grad_min, grad_actions, runner);
     }
   }
 
@@ -234,6 +200,50 @@ class TwinCritic {
   }
 
  private:
+  // backward_min_actions() once its operands' rows are checked.
+  template <class GM, class GA>
+  void min_actions_backward(const nn::MatrixBase<GM>& grad_min, const nn::MatrixBase<GA>& grad_actions, PairRunner* runner) {
+    auto& out = const_cast<nn::MatrixBase<GA>&>(grad_actions);
+    expects(grad_min.cols() == batch_ && out.cols() == batch_,
+            "TwinCritic::backward_min_actions: the gradients must match the last forward's batch");
+    if (!twin_) {  // min(Q1) = Q1: every column through Q1
+      out = q1_.backward_input(grad_min).template bottomRows<A>();
+      return;
+    }
+    const nn::ConstBatchMap<1, Scalar> q1 = q1_.output(), q2 = q2_.output();
+    const std::size_t half = dy_.size() / 2;  // (a multiple of column_alignment: Q2's half stays aligned for its map)
+    nn::Index* const columns[2] = {columns_.data(), columns_.data() + half};
+    Scalar* const dy[2] = {dy_.data(), dy_.data() + half};
+    nn::Index count[2] = {0, 0};
+    bool tie = false;
+    for (nn::Index j = 0; j < batch_; ++j) {
+      const Scalar g = grad_min(0, j);
+      // The critic whose value is min(Q1, Q2) takes the column; Q1 = Q2 (or a NaN): g / 2 through each.
+      const int first = q2(0, j) < q1(0, j) ? 1 : 0, last = q1(0, j) < q2(0, j) ? 0 : 1;
+      const Scalar share = first == last ? g : g / Scalar(2);
+      for (int i = first; i <= last; ++i) {
+        columns[i][count[i]] = j;
+        dy[i][count[i]++] = share;
+      }
+      tie = tie || first != last;
+    }
+    each([&](Network& q, int i) {
+      (void)q.backward_input_columns(nn::batch_map<1>(std::as_const(dy_).data() + i * half, count[i]),
+                                     std::span<const nn::Index>(columns[i], std::size_t(count[i])));
+    }, runner);
+    if (tie) out.setZero();  // a tied column adds both halves into its entry
+    for (int i = 0; i < 2; ++i) {
+      const nn::ConstBatchMap<S + A, Scalar> dx = network(i).input_gradient();
+      for (nn::Index c = 0; c < count[i]; ++c) {
+        if (tie) {
+          out.col(columns[i][c]) += dx.col(c).template bottomRows<A>();
+        } else {
+          out.col(columns[i][c]) = dx.col(c).template bottomRows<A>();
+        }
+      }
+    }
+  }
+
   // Q1's work and, when twin, Q2's: at once on a two-thread runner, else one after the other.
   template <class F1, class F2>
   void both(F1&& f1, F2&& f2, PairRunner* runner) {

@@ -46,9 +46,11 @@ concept Environment = requires(E env, const E& cenv, std::uint64_t seed, const t
 template <class E, int S, int A>
 concept EnvironmentOfSize = Environment<E> && E::observation_size == S && E::action_size == A;
 
-/// Checks at compile time that an environment fits an agent's sizes, naming the mismatch.
+/// Checks at compile time that an environment fits an agent's sizes, naming the mismatch, and says
+/// whether it does: the code that a mismatch would fill with the compiler's own errors goes under
+/// `if constexpr (require_environment_fits<...>())`, so that the message here is the only one.
 template <class E, int S, int A>
-consteval void require_environment_fits() {
+consteval bool require_environment_fits() {
   static_assert(Environment<E>, "SAC_NOT_AN_ENVIRONMENT: the type does not satisfy sac::rl::Environment "
                                 "(see docs/environments.md for what it needs)");
   if constexpr (Environment<E>) {
@@ -56,6 +58,9 @@ consteval void require_environment_fits() {
                   "SAC_OBSERVATION_SIZE_MISMATCH: the environment's observation_size differs from the agent's state size");
     static_assert(E::action_size == A,
                   "SAC_ACTION_SIZE_MISMATCH: the environment's action_size differs from the agent's action size");
+    return E::observation_size == S && E::action_size == A;
+  } else {
+    return false;
   }
 }
 

@@ -657,91 +657,94 @@ struct PpoCallbacks {
 template <Environment E, int S, int A, class H, class Scalar>
 Expected<TrainSummary> train_ppo(PpoAgent<S, A, H, Scalar>& agent, E& env, E& eval_env, const PpoTrainOptions& options,
                                  const PpoCallbacks<S, A, Scalar>& callbacks = {}, std::stop_token stop = {}) {
-  require_environment_fits<E, S, A>();
-  if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
-  const Action<A> low = env.action_low(), high = env.action_high();
-  if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
-    return fail(ErrorCode::invalid_argument, "train_ppo: the task's " + *bad);
-  }
-  const PpoOptions& o = agent.options();
-  Rng reset_seeds(options.seed, 0), eval_seeds(options.seed, 3);  // the off-policy Trainer's stream numbers
-  Expected<PpoRollout<S, A, Scalar>> made = catching_bad_alloc("a rollout of " + std::to_string(o.rollout_steps) + " steps",
-                                                               [&] { return PpoRollout<S, A, Scalar>(nn::Index(o.rollout_steps)); });
-  if (!made) return Unexpected<Error>(made.error());
-  PpoRollout<S, A, Scalar>& rollout = *made;
-  RewardScaler rewards(o.gamma, o.reward_clip);
-  const long long iterations = options.total_steps / o.rollout_steps;
-  TrainSummary summary;
-  EpisodeRecord episode;
+  if constexpr (!require_environment_fits<E, S, A>()) {
+    return fail(ErrorCode::mismatch, "train_ppo: the task's sizes are not the agent's");  // (the build stops above)
+  } else {
+    if (Expected<void> valid = options.validate(); !valid) return Unexpected<Error>(valid.error());
+    const Action<A> low = env.action_low(), high = env.action_high();
+    if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
+      return fail(ErrorCode::invalid_argument, "train_ppo: the task's " + *bad);
+    }
+    const PpoOptions& o = agent.options();
+    Rng reset_seeds(options.seed, 0), eval_seeds(options.seed, 3);  // the off-policy Trainer's stream numbers
+    Expected<PpoRollout<S, A, Scalar>> made = catching_bad_alloc("a rollout of " + std::to_string(o.rollout_steps) + " steps",
+                                                                 [&] { return PpoRollout<S, A, Scalar>(nn::Index(o.rollout_steps)); });
+    if (!made) return Unexpected<Error>(made.error());
+    PpoRollout<S, A, Scalar>& rollout = *made;
+    RewardScaler rewards(o.gamma, o.reward_clip);
+    const long long iterations = options.total_steps / o.rollout_steps;
+    TrainSummary summary;
+    EpisodeRecord episode;
 
-  // What cannot be learnt from is refused (non_finite) before it reaches the normaliser or the rollout.
-  const auto refuse = [](long long step, const std::string& what) {
-    return fail(ErrorCode::non_finite, "training step " + std::to_string(step) + ": " + what);
-  };
-  Observation<S> raw = env.reset(reset_seeds.next_u64());
-  if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(0, "the task's reset " + *bad);
-  agent.observe(raw);
-  nn::Vector<S, Scalar> s = agent.normalize(raw);
-  long long step = 0;
-  for (; step < options.total_steps && !stop.stop_requested(); ++step) {
-    if (rollout.size() == 0 && o.anneal_lr && summary.updates < iterations) {
-      agent.set_learning_rate(o.lr * (1.0 - double(summary.updates) / double(iterations)));  // frac = 1 - (k - 1) / K
-    }
-    const PpoSample<A, Scalar> sample = agent.sample(s);
-    if (std::optional<std::string> bad = non_finite_entry<A>(sample.action.template cast<float>(), "action")) {
-      return refuse(step, "the policy's " + *bad + ": training diverged (the agent's parameters are no longer finite)");
-    }
-    Action<A> a;
-    for (int j = 0; j < A; ++j) a[j] = float(std::clamp(sample.action[j], Scalar(-1), Scalar(1)));  // ClipAction
-    Expected<Step<S>> st = env.step(rescale_action<A>(a, low, high));
-    if (!st) return fail(st.error().code, "training step " + std::to_string(step) + ": " + st.error().detail);
-    if (std::optional<std::string> bad = unlearnable_step<S>(*st)) return refuse(step, *bad + " (not stored)");
-    const bool ended = st->terminated || st->truncated;
-    double r = o.normalize_rewards ? rewards.scale(st->reward, st->terminated) : st->reward;
-    if (st->truncated && !st->terminated) {  // a time limit: bootstrap, r += gamma V(s_final)
-      r += o.gamma * double(agent.value(agent.normalize(st->observation)));
-    }
-    rollout.add(s, sample.action, sample.log_prob, sample.value, Scalar(r), ended);
-    episode.episode_return += st->reward;
-    ++episode.length;
-    raw = st->observation;
-    if (ended) {
-      episode.step = step + 1;
-      ++summary.episodes;
-      if (callbacks.on_episode) callbacks.on_episode(episode);
-      episode = {};
-      raw = env.reset(reset_seeds.next_u64());
-      if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(step + 1, "the task's reset " + *bad);
-    }
+    // What cannot be learnt from is refused (non_finite) before it reaches the normaliser or the rollout.
+    const auto refuse = [](long long step, const std::string& what) {
+      return fail(ErrorCode::non_finite, "training step " + std::to_string(step) + ": " + what);
+    };
+    Observation<S> raw = env.reset(reset_seeds.next_u64());
+    if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(0, "the task's reset " + *bad);
     agent.observe(raw);
-    s = agent.normalize(raw);
-    if (rollout.size() == rollout.capacity()) {
-      rollout.compute_advantages(agent.value(s), o.gamma, o.gae_lambda);
-      if (callbacks.on_rollout) callbacks.on_rollout(rollout);
-      const PpoStats stats = agent.update(rollout);
-      rollout.clear();
-      ++summary.updates;
-      if (std::optional<std::string> bad = non_finite_value({{"policy_loss", stats.policy_loss}, {"value_loss", stats.value_loss},
-                                                             {"entropy", stats.entropy}, {"approx_kl", stats.approx_kl}})) {
-        return refuse(step, "update " + std::to_string(summary.updates) + ": " + *bad + ": training diverged (lower the learning rate)");
+    nn::Vector<S, Scalar> s = agent.normalize(raw);
+    long long step = 0;
+    for (; step < options.total_steps && !stop.stop_requested(); ++step) {
+      if (rollout.size() == 0 && o.anneal_lr && summary.updates < iterations) {
+        agent.set_learning_rate(o.lr * (1.0 - double(summary.updates) / double(iterations)));  // frac = 1 - (k - 1) / K
       }
-      if (callbacks.on_update) callbacks.on_update(step + 1, stats);
+      const PpoSample<A, Scalar> sample = agent.sample(s);
+      if (std::optional<std::string> bad = non_finite_entry<A>(sample.action.template cast<float>(), "action")) {
+        return refuse(step, "the policy's " + *bad + ": training diverged (the agent's parameters are no longer finite)");
+      }
+      Action<A> a;
+      for (int j = 0; j < A; ++j) a[j] = float(std::clamp(sample.action[j], Scalar(-1), Scalar(1)));  // ClipAction
+      Expected<Step<S>> st = env.step(rescale_action<A>(a, low, high));
+      if (!st) return fail(st.error().code, "training step " + std::to_string(step) + ": " + st.error().detail);
+      if (std::optional<std::string> bad = unlearnable_step<S>(*st)) return refuse(step, *bad + " (not stored)");
+      const bool ended = st->terminated || st->truncated;
+      double r = o.normalize_rewards ? rewards.scale(st->reward, st->terminated) : st->reward;
+      if (st->truncated && !st->terminated) {  // a time limit: bootstrap, r += gamma V(s_final)
+        r += o.gamma * double(agent.value(agent.normalize(st->observation)));
+      }
+      rollout.add(s, sample.action, sample.log_prob, sample.value, Scalar(r), ended);
+      episode.episode_return += st->reward;
+      ++episode.length;
+      raw = st->observation;
+      if (ended) {
+        episode.step = step + 1;
+        ++summary.episodes;
+        if (callbacks.on_episode) callbacks.on_episode(episode);
+        episode = {};
+        raw = env.reset(reset_seeds.next_u64());
+        if (std::optional<std::string> bad = non_finite_entry<S>(raw, "observation")) return refuse(step + 1, "the task's reset " + *bad);
+      }
+      agent.observe(raw);
+      s = agent.normalize(raw);
+      if (rollout.size() == rollout.capacity()) {
+        rollout.compute_advantages(agent.value(s), o.gamma, o.gae_lambda);
+        if (callbacks.on_rollout) callbacks.on_rollout(rollout);
+        const PpoStats stats = agent.update(rollout);
+        rollout.clear();
+        ++summary.updates;
+        if (std::optional<std::string> bad = non_finite_value({{"policy_loss", stats.policy_loss}, {"value_loss", stats.value_loss},
+                                                               {"entropy", stats.entropy}, {"approx_kl", stats.approx_kl}})) {
+          return refuse(step, "update " + std::to_string(summary.updates) + ": " + *bad + ": training diverged (lower the learning rate)");
+        }
+        if (callbacks.on_update) callbacks.on_update(step + 1, stats);
+      }
+      if (options.eval_interval > 0 && (step + 1) % options.eval_interval == 0 && step + 1 < options.total_steps) {
+        Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
+        if (!e) return Unexpected<Error>(e.error());
+        e->step = step + 1;
+        if (callbacks.on_eval) callbacks.on_eval(*e);
+      }
     }
-    if (options.eval_interval > 0 && (step + 1) % options.eval_interval == 0 && step + 1 < options.total_steps) {
-      Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
-      if (!e) return Unexpected<Error>(e.error());
-      e->step = step + 1;
-      if (callbacks.on_eval) callbacks.on_eval(*e);
-    }
+    Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
+    if (!e) return Unexpected<Error>(e.error());
+    e->step = step;
+    if (callbacks.on_eval) callbacks.on_eval(*e);
+    summary.steps = step;
+    summary.final_eval = *e;
+    summary.stopped = step < options.total_steps;
+    return summary;
   }
-  Expected<EvalRecord> e = evaluate(agent, eval_env, options.eval_episodes, eval_seeds, options.eval_max_episode_steps);
-  if (!e) return Unexpected<Error>(e.error());
-  e->step = step;
-  if (callbacks.on_eval) callbacks.on_eval(*e);
-  summary.steps = step;
-  summary.final_eval = *e;
-  summary.stopped = step < options.total_steps;
-  return summary;
 }
 
 }  // namespace sac::rl

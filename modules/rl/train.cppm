@@ -128,53 +128,56 @@ struct TrainSummary {
 template <Environment E, ActingAgent Ag>
 Expected<EvalRecord> evaluate(Ag& agent, E& env, int episodes, Rng& seeds, long long max_episode_steps = default_max_eval_episode_steps) {
   constexpr int S = Ag::state_size, A = Ag::action_size;
-  require_environment_fits<E, S, A>();
-  if (episodes < 1) return fail(ErrorCode::invalid_argument, "evaluate: episodes must be >= 1, not " + std::to_string(episodes));
-  if (max_episode_steps < 1) {
-    return fail(ErrorCode::invalid_argument, "evaluate: max_episode_steps must be >= 1, not " + std::to_string(max_episode_steps));
-  }
-  const Action<A> low = env.action_low(), high = env.action_high();
-  if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
-    return fail(ErrorCode::invalid_argument, "evaluate: the task's " + *bad);
-  }
-  double sum = 0, sum_sq = 0;
-  int successes = 0;
-  for (int k = 0; k < episodes; ++k) {
-    Observation<S> obs = env.reset(seeds.next_u64());
-    double ret = 0;
-    const auto refuse = [&](ErrorCode code, long long t, const std::string& what) {
-      return fail(code, "evaluation episode " + std::to_string(k) + ", step " + std::to_string(t) + ": " + what);
-    };
-    if (std::optional<std::string> bad = non_finite_entry<S>(obs, "observation")) {
-      return refuse(ErrorCode::non_finite, 0, "the task's reset " + *bad);
+  if constexpr (!require_environment_fits<E, S, A>()) {
+    return fail(ErrorCode::mismatch, "evaluate: the task's sizes are not the agent's");  // (the build stops above)
+  } else {
+    if (episodes < 1) return fail(ErrorCode::invalid_argument, "evaluate: episodes must be >= 1, not " + std::to_string(episodes));
+    if (max_episode_steps < 1) {
+      return fail(ErrorCode::invalid_argument, "evaluate: max_episode_steps must be >= 1, not " + std::to_string(max_episode_steps));
     }
-    for (long long t = 0;; ++t) {
-      if (t == max_episode_steps) {
-        return fail(ErrorCode::invalid_argument, "evaluation episode " + std::to_string(k) + " did not end within " + std::to_string(t) +
-                                                     " steps: the task has no time limit (wrap it in TimeLimit), or raise the limit");
-      }
-      const Action<A> a = agent.act(obs, ActMode::deterministic);
-      if (std::optional<std::string> bad = non_finite_entry<A>(a, "action")) {
-        return refuse(ErrorCode::non_finite, t, "the policy's " + *bad + " (the agent's parameters are not finite, or overflow)");
-      }
-      Expected<Step<S>> s = env.step(rescale_action<A>(a, low, high));
-      if (!s) return refuse(s.error().code, t, s.error().detail);
-      std::optional<std::string> bad = non_finite_entry<S>(s->observation, "observation");
-      if (!bad) bad = non_finite_value({{"reward", s->reward}});
-      if (bad) return refuse(ErrorCode::non_finite, t, "the task's " + *bad);
-      ret += s->reward;
-      obs = s->observation;
-      if (s->terminated) ++successes;
-      if (s->terminated || s->truncated) break;
+    const Action<A> low = env.action_low(), high = env.action_high();
+    if (std::optional<std::string> bad = unusable_action_bounds<A>(low, high)) {
+      return fail(ErrorCode::invalid_argument, "evaluate: the task's " + *bad);
     }
-    sum += ret;
-    sum_sq += ret * ret;
+    double sum = 0, sum_sq = 0;
+    int successes = 0;
+    for (int k = 0; k < episodes; ++k) {
+      Observation<S> obs = env.reset(seeds.next_u64());
+      double ret = 0;
+      const auto refuse = [&](ErrorCode code, long long t, const std::string& what) {
+        return fail(code, "evaluation episode " + std::to_string(k) + ", step " + std::to_string(t) + ": " + what);
+      };
+      if (std::optional<std::string> bad = non_finite_entry<S>(obs, "observation")) {
+        return refuse(ErrorCode::non_finite, 0, "the task's reset " + *bad);
+      }
+      for (long long t = 0;; ++t) {
+        if (t == max_episode_steps) {
+          return fail(ErrorCode::invalid_argument, "evaluation episode " + std::to_string(k) + " did not end within " + std::to_string(t) +
+                                                       " steps: the task has no time limit (wrap it in TimeLimit), or raise the limit");
+        }
+        const Action<A> a = agent.act(obs, ActMode::deterministic);
+        if (std::optional<std::string> bad = non_finite_entry<A>(a, "action")) {
+          return refuse(ErrorCode::non_finite, t, "the policy's " + *bad + " (the agent's parameters are not finite, or overflow)");
+        }
+        Expected<Step<S>> s = env.step(rescale_action<A>(a, low, high));
+        if (!s) return refuse(s.error().code, t, s.error().detail);
+        std::optional<std::string> bad = non_finite_entry<S>(s->observation, "observation");
+        if (!bad) bad = non_finite_value({{"reward", s->reward}});
+        if (bad) return refuse(ErrorCode::non_finite, t, "the task's " + *bad);
+        ret += s->reward;
+        obs = s->observation;
+        if (s->terminated) ++successes;
+        if (s->terminated || s->truncated) break;
+      }
+      sum += ret;
+      sum_sq += ret * ret;
+    }
+    EvalRecord r;
+    r.mean_return = sum / episodes;
+    r.std_return = std::sqrt(std::max(0.0, sum_sq / episodes - r.mean_return * r.mean_return));
+    r.success_rate = double(successes) / episodes;
+    return r;
   }
-  EvalRecord r;
-  r.mean_return = sum / episodes;
-  r.std_return = std::sqrt(std::max(0.0, sum_sq / episodes - r.mean_return * r.mean_return));
-  r.success_rate = double(successes) / episodes;
-  return r;
 }
 
 /// A task whose mid-episode state can be saved and restored exactly (for exact resume).
@@ -211,7 +214,7 @@ class Trainer {
         eval_seeds_(options.seed, 3),
         buffer_(options.buffer_capacity),
         batch_(agent.options().batch_size) {
-    require_environment_fits<E, S, A>();
+    (void)require_environment_fits<E, S, A>();  // a Trainer made directly: a mismatch named first
     expects(options.validate_with(agent.options().batch_size).has_value(), "Trainer: invalid TrainOptions (validate_with them first)");
   }
   /// Not copyable: a copy would drive the same agent and tasks as the original (it holds them by
@@ -422,10 +425,13 @@ using TrainerFor = Trainer<E, Ag::state_size, Ag::action_size, typename Ag::Hidd
 /// (TrainOptions::validate_with), or one that cannot be allocated (out_of_memory).
 template <Environment E, TrainableAgent Ag>
 Expected<TrainerFor<E, Ag>> make_trainer(Ag& agent, E& env, E& eval_env, const TrainOptions& options) {
-  require_environment_fits<E, Ag::state_size, Ag::action_size>();
-  if (Expected<void> valid = options.validate_with(agent.options().batch_size); !valid) return Unexpected<Error>(valid.error());
-  return catching_bad_alloc("a replay buffer of " + std::to_string(options.buffer_capacity) + " transitions",
-                            [&] { return TrainerFor<E, Ag>(agent, env, eval_env, options); });
+  if constexpr (!require_environment_fits<E, Ag::state_size, Ag::action_size>()) {
+    return fail(ErrorCode::mismatch, "make_trainer: the task's sizes are not the agent's");  // (the build stops above)
+  } else {
+    if (Expected<void> valid = options.validate_with(agent.options().batch_size); !valid) return Unexpected<Error>(valid.error());
+    return catching_bad_alloc("a replay buffer of " + std::to_string(options.buffer_capacity) + " transitions",
+                              [&] { return TrainerFor<E, Ag>(agent, env, eval_env, options); });
+  }
 }
 
 /// Trains `agent` on `env` for options.total_steps steps, evaluating on `eval_env` every
@@ -435,20 +441,24 @@ Expected<TrainerFor<E, Ag>> make_trainer(Ag& agent, E& env, E& eval_env, const T
 template <Environment E, TrainableAgent Ag>
 Expected<TrainSummary> train(Ag& agent, E& env, E& eval_env, const TrainOptions& options,
                              const TrainCallbacks& callbacks = {}, std::stop_token stop = {}) {
-  Expected<TrainerFor<E, Ag>> made = make_trainer(agent, env, eval_env, options);
-  if (!made) return Unexpected<Error>(made.error());
-  TrainerFor<E, Ag>& trainer = *made;
-  if (Expected<void> r = trainer.run(options.total_steps, callbacks, stop); !r) return Unexpected<Error>(r.error());
-  Expected<EvalRecord> e = trainer.evaluate_now();
-  if (!e) return Unexpected<Error>(e.error());
-  if (callbacks.on_eval) callbacks.on_eval(*e);
-  TrainSummary summary;
-  summary.steps = trainer.steps();
-  summary.updates = trainer.updates();
-  summary.episodes = trainer.episodes();
-  summary.final_eval = *e;
-  summary.stopped = trainer.steps() < options.total_steps;
-  return summary;
+  if constexpr (!require_environment_fits<E, Ag::state_size, Ag::action_size>()) {
+    return fail(ErrorCode::mismatch, "train: the task's sizes are not the agent's");  // (the build stops above)
+  } else {
+    Expected<TrainerFor<E, Ag>> made = make_trainer(agent, env, eval_env, options);
+    if (!made) return Unexpected<Error>(made.error());
+    TrainerFor<E, Ag>& trainer = *made;
+    if (Expected<void> r = trainer.run(options.total_steps, callbacks, stop); !r) return Unexpected<Error>(r.error());
+    Expected<EvalRecord> e = trainer.evaluate_now();
+    if (!e) return Unexpected<Error>(e.error());
+    if (callbacks.on_eval) callbacks.on_eval(*e);
+    TrainSummary summary;
+    summary.steps = trainer.steps();
+    summary.updates = trainer.updates();
+    summary.episodes = trainer.episodes();
+    summary.final_eval = *e;
+    summary.stopped = trainer.steps() < options.total_steps;
+    return summary;
+  }
 }
 
 }  // namespace sac::rl
