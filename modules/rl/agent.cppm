@@ -71,6 +71,14 @@ class Agent {
                               [&] { return Agent(options, seed); });
   }
 
+  /// An observation of another size than S: refused at compile time, naming the mismatch (a
+  /// conversion to Observation<S> gave Eigen's YOU_MIXED_MATRICES_OF_DIFFERENT_SIZES).
+  template <int N>
+    requires(N != S)
+  Action<A> act(const Observation<N>&, ActMode) {
+    static_assert(N == S, "SAC_ACT_OBSERVATION_SIZE_MISMATCH: Agent::act takes observations of the agent's state size S");
+    return {};
+  }
   /// One action for one observation; allocation-free. An observation with NaN or Inf gives NaN
   /// and changes nothing (the training loop and evaluate() refuse one before it reaches act).
   Action<A> act(const Observation<S>& observation, ActMode mode) {

@@ -297,6 +297,14 @@ class PpoAgent {
 
   // --- Acting. ------------------------------------------------------------------------------
 
+  /// An observation of another size than S: refused at compile time, naming the mismatch (a
+  /// conversion to Observation<S> gave Eigen's YOU_MIXED_MATRICES_OF_DIFFERENT_SIZES).
+  template <int N>
+    requires(N != S)
+  Action<A> act(const Observation<N>&, ActMode) {
+    static_assert(N == S, "SAC_ACT_OBSERVATION_SIZE_MISMATCH: PpoAgent::act takes observations of the agent's state size S");
+    return {};
+  }
   /// clip(mu(s), -1, 1), or clip(a, -1, 1) with a ~ N(mu(s), sigma^2) when `mode` is stochastic,
   /// for a raw observation (normalised, the statistics unchanged); allocation-free. A NaN in it
   /// gives NaN and changes nothing; +-Inf acts as any huge value (clipped, or saturating tanh).

@@ -103,6 +103,14 @@ class Td3Agent {
                               [&] { return Td3Agent(options, seed); });
   }
 
+  /// An observation of another size than S: refused at compile time, naming the mismatch (a
+  /// conversion to Observation<S> gave Eigen's YOU_MIXED_MATRICES_OF_DIFFERENT_SIZES).
+  template <int N>
+    requires(N != S)
+  Action<A> act(const Observation<N>&, ActMode) {
+    static_assert(N == S, "SAC_ACT_OBSERVATION_SIZE_MISMATCH: Td3Agent::act takes observations of the agent's state size S");
+    return {};
+  }
   /// mu(s), or clip(mu(s) + N(0, exploration_noise^2), -1, 1) when `mode` is stochastic; allocation-free.
   /// An observation with NaN or Inf gives NaN and changes nothing.
   Action<A> act(const Observation<S>& observation, ActMode mode) {
