@@ -50,6 +50,15 @@ inline std::string changed_flags(const sac::rl::SacOptions& saved, const sac::rl
   return changed;
 }
 
+/// For a --checkpoint or --resume path that is a run folder, what to give instead, as " (a run
+/// folder: its checkpoint is DIR/checkpoint.safetensors)"; empty for any other path.
+inline std::string run_folder_hint(const std::string& path) {
+  std::error_code ec;
+  const std::filesystem::path inside = std::filesystem::path(path) / "checkpoint.safetensors";
+  if (!std::filesystem::is_directory(path, ec) || !std::filesystem::is_regular_file(inside, ec)) return "";
+  return " (a run folder: its checkpoint is " + inside.string() + ")";
+}
+
 /// Whether `c` resumes its checkpoint in the checkpoint's own folder `out`: the run goes on there
 /// and appends to its logs. A resume into any other folder starts its logs there.
 inline bool resumes_in_place(const RunConfig& c, const std::filesystem::path& out) {
@@ -143,7 +152,8 @@ int train_on(const RunConfig& c) {
     // The file is read once, for that check and the load.
     sac::Expected<sac::TensorFile> file = sac::TensorFile::read(c.resume);
     if (!file) {
-      std::fprintf(stderr, "sac train: cannot resume from %s: %s\n", c.resume.c_str(), file.error().message().c_str());
+      std::fprintf(stderr, "sac train: cannot resume from %s: %s%s\n", c.resume.c_str(), file.error().message().c_str(),
+                   run_folder_hint(c.resume).c_str());
       return 1;
     }
     if (const std::string* trained_on = file->metadata("env"); trained_on != nullptr && *trained_on != c.env) {

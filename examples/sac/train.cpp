@@ -92,7 +92,7 @@ int run_eval(const std::string& checkpoint, int episodes, std::uint64_t seed, bo
              const std::string& env_given) {
   auto file = sac::TensorFile::read(checkpoint);
   if (!file) {
-    std::fprintf(stderr, "sac eval: %s\n", file.error().message().c_str());
+    std::fprintf(stderr, "sac eval: %s%s\n", file.error().message().c_str(), run_folder_hint(checkpoint).c_str());
     return 1;
   }
   // The task: --env, else the one `sac train` recorded. A checkpoint the library saved names none

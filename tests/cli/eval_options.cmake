@@ -24,6 +24,15 @@ execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/float32/checkpoint.safe
 if(NOT rc EQUAL 2 OR NOT err MATCHES "sac eval: point-reach has observation size 4 and action size 2, the policy in [^\n]*float32/checkpoint.safetensors 3 and 1 \\(tasks of those sizes: pendulum, box2d-pendulum\\)")
   message(FATAL_ERROR "sac eval --env point-reach of a Pendulum checkpoint: expected a usage error naming the tasks of its sizes, got ${rc}: ${err}")
 endif()
+# A run folder given for the checkpoint is refused naming the checkpoint in it (it said "a directory").
+execute_process(COMMAND ${SAC} eval --checkpoint ${WORK}/float32 RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL 1 OR NOT err MATCHES "a directory \\(a run folder: its checkpoint is [^\n]*float32/checkpoint.safetensors\\)")
+  message(FATAL_ERROR "sac eval --checkpoint of a run folder: expected its checkpoint named, got ${rc}: ${err}")
+endif()
+execute_process(COMMAND ${SAC} train ${common} --resume ${WORK}/float32 --out ${WORK}/resume-folder RESULT_VARIABLE rc ERROR_VARIABLE err)
+if(NOT rc EQUAL 1 OR NOT err MATCHES "cannot resume from [^\n]*float32: [^\n]*a directory \\(a run folder: its checkpoint is [^\n]*float32/checkpoint.safetensors\\)")
+  message(FATAL_ERROR "sac train --resume of a run folder: expected its checkpoint named, got ${rc}: ${err}")
+endif()
 # A checkpoint that names no task (the library's save_checkpoint writes none) needs --env.
 if(PYTHON)
   execute_process(COMMAND ${PYTHON} ${CMAKE_CURRENT_LIST_DIR}/set_metadata.py ${WORK}/float32/checkpoint.safetensors
