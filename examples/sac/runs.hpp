@@ -80,7 +80,8 @@ namespace runs {
 namespace fs = std::filesystem;
 
 // Live progress: a rewritten line on a terminal, plain periodic lines otherwise (at the first
-// episode's end at or past each 1000th step, and at the run's end; one line per step), nothing if quiet.
+// episode's end at or past each 1000th step, and at the run's end; one line per step), nothing
+// if quiet.
 class Progress {
  public:
   Progress(long long total, bool quiet) : total_(total), quiet_(quiet), tty_(::isatty(STDOUT_FILENO) != 0) {}

@@ -1,8 +1,8 @@
 // A file replaced whole or not at all, and durably: its bytes go into a temporary file beside it
 // ("<path>.tmp-<process id>"), are flushed to the disk (fsync), and the temporary file is renamed
-// over `path`; then the folder's entry is flushed too. A process stopped at any point (killed, out
-// of power, a full disk) leaves the old file or the new one, never a part, and no partial file
-// under `path`'s name. Checkpoints and a run folder's text files are written so.
+// over `path`; then the folder's entry is flushed too. A write stopped at any point (the process
+// killed, the power cut, the disk full) leaves the old file or the new one under `path`'s name,
+// never a part of one. Checkpoints and a run folder's text files are written so.
 module;
 #include <fcntl.h>
 #include <sys/types.h>
