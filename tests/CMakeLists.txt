@@ -68,6 +68,7 @@ sac_compile_fail(cf_td3_env_mismatch compile_fail/td3_env_mismatch.cpp SAC_ACTIO
 sac_compile_fail(cf_ppo_env_mismatch compile_fail/ppo_env_mismatch.cpp SAC_OBSERVATION_SIZE_MISMATCH sac::envs)
 # The concept check fails first, naming the unmet requirement (the template is constrained).
 sac_compile_fail(cf_act_wrong_observation compile_fail/act_wrong_observation.cpp SAC_ACT_OBSERVATION_SIZE_MISMATCH sac::rl)
+sac_compile_fail(cf_buffer_wrong_action compile_fail/buffer_wrong_action.cpp SAC_BUFFER_ACTION_SIZE_MISMATCH sac::rl)
 sac_compile_fail(cf_not_an_environment compile_fail/not_an_environment.cpp "constraints not satisfied|Environment" sac::rl)
 
 # The installed package works from a separate project: install, configure tests/consumer against

@@ -115,10 +115,14 @@ class TwinCritic {
   template <class G1, class G2, class GA>
   void backward_actions(const nn::MatrixBase<G1>& grad_q1, const nn::MatrixBase<G2>& grad_q2,
                         const nn::MatrixBase<GA>& grad_actions, PairRunner* runner = nullptr) {
-    auto& out = const_cast<nn::MatrixBase<GA>&>(grad_actions);
-    both([&] { (void)q1_.backward_input(grad_q1); }, [&] { (void)q2_.backward_input(grad_q2); }, runner);
-    out = q1_.input_gradient().template bottomRows<A>();
-    if (twin_) out += q2_.input_gradient().template bottomRows<A>();
+    static_assert(G1::RowsAtCompileTime == 1 && G2::RowsAtCompileTime == 1, "SAC_CRITIC_GRADIENT_ROWS_MISMATCH: dL/dQ has one row");
+    static_assert(GA::RowsAtCompileTime == A, "SAC_CRITIC_ACTION_ROWS_MISMATCH: dL/da must have A rows");
+    if constexpr (G1::RowsAtCompileTime == 1 && G2::RowsAtCompileTime == 1 && GA::RowsAtCompileTime == A) {  // (else those are the only errors)
+      auto& out = const_cast<nn::MatrixBase<GA>&>(grad_actions);
+      both([&] { (void)q1_.backward_input(grad_q1); }, [&] { (void)q2_.backward_input(grad_q2); }, runner);
+      out = q1_.input_gradient().template bottomRows<A>();
+      if (twin_) out += q2_.input_gradient().template bottomRows<A>();
+    }
   }
 
   /// dL/da (A x B, written to `grad_actions`) given dL/dmin(Q1, Q2) per column of the last forward,

@@ -121,6 +121,15 @@ class ReplayBuffer {
     if (size_ < capacity_) ++size_;
   }
 
+  /// A transition of other sizes than S and A: refused at compile time, naming the mismatch (a
+  /// conversion to the buffer's sizes gave Eigen's YOU_MIXED_MATRICES_OF_DIFFERENT_SIZES).
+  template <int N, int M, int N2>
+    requires(N != S || M != A || N2 != S)
+  void add(const Observation<N>&, const Action<M>&, float, const Observation<N2>&, bool) {
+    static_assert(N == S && N2 == S, "SAC_BUFFER_STATE_SIZE_MISMATCH: ReplayBuffer<S, A>::add takes states of size S");
+    static_assert(M == A, "SAC_BUFFER_ACTION_SIZE_MISMATCH: ReplayBuffer<S, A>::add takes actions of size A");
+  }
+
   /// Fills `batch` with batch.size() transitions drawn uniformly with replacement (as the
   /// tutorial's np.random.randint); precondition: the buffer is not empty.
   template <class Scalar>
