@@ -297,8 +297,8 @@ class PpoAgent {
 
   // --- Acting. ------------------------------------------------------------------------------
 
-  /// An observation of another size than S: refused at compile time, naming the mismatch (a
-  /// conversion to Observation<S> gave Eigen's YOU_MIXED_MATRICES_OF_DIFFERENT_SIZES).
+  /// An observation of another size than S: refused at compile time, naming the mismatch
+  /// (without this overload, its conversion to Observation<S> fails with Eigen's message).
   template <int N>
     requires(N != S)
   Action<A> act(const Observation<N>&, ActMode) {

@@ -121,8 +121,8 @@ class ReplayBuffer {
     if (size_ < capacity_) ++size_;
   }
 
-  /// A transition of other sizes than S and A: refused at compile time, naming the mismatch (a
-  /// conversion to the buffer's sizes gave Eigen's YOU_MIXED_MATRICES_OF_DIFFERENT_SIZES).
+  /// A transition of other sizes than S and A: refused at compile time, naming the mismatch
+  /// (without this overload, its conversion to the buffer's sizes fails with Eigen's message).
   template <int N, int M, int N2>
     requires(N != S || M != A || N2 != S)
   void add(const Observation<N>&, const Action<M>&, float, const Observation<N2>&, bool) {
