@@ -2,8 +2,9 @@
 // the files are written whole by sac::write_file_atomically), and its logs cut back to its
 // checkpoint's step for a run resumed in its own folder (trim_log, last_row_step). A run stopped
 // without its last save (killed, out of power, a crash) has logged rows past the checkpoint it
-// resumes from, and perhaps a last line cut short. Resumed, it writes those steps again: appended after them, they
-// stood twice, the cut line ran into the next row and `sac plot` refused it.
+// resumes from, and perhaps a last line cut short. Resumed, it writes those steps again:
+// appended after them, they stood twice, the cut line ran into the next row and `sac plot`
+// refused it.
 #pragma once
 #include <cstddef>
 #include <filesystem>
@@ -59,8 +60,8 @@ inline std::optional<long long> row_step(std::string_view row, int column) {
 /// Log file `path` (a header line, then rows whose field `column` is the step) without its rows
 /// past `last_step` and without a last line that lacks its newline (a write cut short cannot be
 /// told from a whole row), rewritten whole (sac::write_file_atomically) when there is any to
-/// drop. Rows whose step does not read stay as they are. Returns how many lines were dropped (0 for a file that does
-/// not exist), or an io Error.
+/// drop. Rows whose step does not read stay as they are. Returns how many lines were dropped
+/// (0 for a file that does not exist), or an io Error.
 inline sac::Expected<std::size_t> trim_log(const std::filesystem::path& path, int column, long long last_step) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return std::size_t{0};
